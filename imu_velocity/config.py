@@ -1,0 +1,333 @@
+"""Configuration objects shared by the nodes and the CLI, and their YAML form.
+
+Every config is a dataclass whose fields carry their ROS parameter metadata
+(``param(...)``): a description, a numeric range, allowed choices and
+whether the value is read-only once a node runs. Nested dataclasses become
+dotted parameter names (``zupt.enabled``), exactly as ROS 2 flattens nested
+YAML under ``node_name: ros__parameters:``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from .errors import ConfigError
+
+__all__ = [
+    'CompareConfig',
+    'DriverConfig',
+    'EstimatorConfig',
+    'ParamSpec',
+    'flatten',
+    'from_flat',
+    'load_node_parameters',
+    'param',
+    'param_specs',
+    'validate',
+]
+
+T = TypeVar('T')
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+
+
+def param(default: Any, description: str, *, low: float | None = None, high: float | None = None,
+          choices: tuple[str, ...] | None = None, read_only: bool = False) -> Any:
+    meta = {'description': description, 'low': low, 'high': high, 'choices': choices,
+            'read_only': read_only}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: type(default)(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _sub(cls: type) -> Any:
+    return field(default_factory=cls)
+
+
+# ---------------------------------------------------------------- estimator
+
+@dataclass
+class NoiseConfig:
+    accel_noise_density: float = param(
+        0.02, 'accelerometer white noise, m/s^2/sqrt(Hz) (road vibration included)', low=1e-6, high=10.0)
+    gyro_noise_density: float = param(
+        0.002, 'gyro white noise, rad/s/sqrt(Hz)', low=1e-7, high=1.0)
+    accel_bias_random_walk: float = param(
+        0.002, 'accelerometer bias random walk, m/s^3/sqrt(Hz)', low=0.0, high=1.0)
+    gyro_bias_random_walk: float = param(
+        2e-5, 'gyro bias random walk, rad/s^2/sqrt(Hz)', low=0.0, high=1.0)
+    accel_range: float = param(
+        0.0, 'accelerometer full scale, m/s^2, for saturation detection (0 = unknown)', low=0.0, high=2000.0)
+    gyro_range: float = param(
+        0.0, 'gyro full scale, rad/s, for saturation detection (0 = unknown)', low=0.0, high=100.0)
+
+
+@dataclass
+class CalibrationConfig:
+    enabled: bool = param(True, 'still-start calibration: gyro bias, accel bias along gravity, tilt')
+    duration_s: float = param(2.0, 'still time collected at the start', low=0.05, high=120.0)
+    max_wait_s: float = param(
+        30.0, 'give up waiting for a still start after this long and start from the samples seen',
+        low=0.0, high=3600.0)
+
+
+@dataclass
+class StillConfig:
+    window_s: float = param(0.5, 'length of the still-detector window', low=0.02, high=10.0)
+    accel_std: float = param(0.15, 'still if the std of |accel| in the window is below, m/s^2', low=0.0, high=10.0)
+    gyro_rate: float = param(
+        0.02, 'still if the mean bias-corrected |gyro| is below, rad/s (guards slow turns)', low=0.0, high=5.0)
+    max_speed: float = param(
+        3.0, 'never declare still while the estimated speed is above this, m/s', low=0.0, high=100.0)
+
+
+@dataclass
+class ZuptConfig:
+    enabled: bool = param(True, 'zero-velocity (and zero-rate) updates while still')
+    velocity_sigma: float = param(0.02, 'velocity std of a zero-velocity update, m/s', low=1e-5, high=10.0)
+
+
+@dataclass
+class NhcConfig:
+    enabled: bool = param(True, 'non-holonomic constraint: no sideways or vertical vehicle velocity')
+    lateral_sigma: float = param(0.1, 'sideways velocity std, m/s', low=1e-4, high=10.0)
+    vertical_sigma: float = param(0.1, 'vertical velocity std, m/s', low=1e-4, high=10.0)
+    lever_arm_m: float = param(
+        1.0, 'sensor distance from the rear axle (adds |yaw rate| x this to the sideways std), m',
+        low=0.0, high=20.0)
+    min_speed: float = param(0.5, 'apply only above this speed, m/s', low=0.0, high=100.0)
+    estimate_mount_yaw: bool = param(True, 'estimate the sensor yaw in the vehicle as a filter state')
+
+
+@dataclass
+class GatingConfig:
+    enabled: bool = param(True, 'Mahalanobis gating of every measurement update')
+    chi2_probability: float = param(0.9999, 'gate at this chi-square quantile', low=0.5, high=0.9999999)
+    max_consecutive_rejections: int = param(
+        200, 'accept an update after this many rejections in a row (resynchronise)', low=1, high=100000)
+    spike_sigma: float = param(
+        8.0, 'clip accel samples further than this many running stds from the running mean (0 = off)',
+        low=0.0, high=100.0)
+
+
+@dataclass
+class AidingConfig:
+    speed_topic: str = param('', 'optional forward-speed topic (wheel speed / GNSS), empty = IMU only')
+    speed_sigma: float = param(0.1, 'std of an aiding speed, m/s', low=1e-4, high=100.0)
+
+
+@dataclass
+class EstimatorConfig:
+    method: str = param('strapdown', 'estimator: strapdown EKF or the thesis per-axis filter',
+                        choices=('strapdown', 'thesis'), read_only=True)
+    frame_id: str = param('odom', 'odometry frame (REP-105)', read_only=True)
+    child_frame_id: str = param('base_link', 'vehicle body frame (REP-105)', read_only=True)
+    initial_speed: float = param(0.0, 'forward speed at the first sample (recordings that start moving), m/s',
+                                 low=0.0, high=100.0)
+    max_dt: float = param(0.2, 'a sample interval above this is a gap: counted, the filter coasts over it',
+                          low=1e-4, high=10.0)
+    noise: NoiseConfig = _sub(NoiseConfig)
+    calibration: CalibrationConfig = _sub(CalibrationConfig)
+    still: StillConfig = _sub(StillConfig)
+    zupt: ZuptConfig = _sub(ZuptConfig)
+    nhc: NhcConfig = _sub(NhcConfig)
+    gating: GatingConfig = _sub(GatingConfig)
+    aiding: AidingConfig = _sub(AidingConfig)
+
+
+# ---------------------------------------------------------------- driver
+
+@dataclass
+class I2cConfig:
+    bus: int = param(1, 'I2C bus number (/dev/i2c-N)', low=0, high=255, read_only=True)
+    address: int = param(0x68, 'MPU-6050 address: 0x68 (AD0 low) or 0x69 (AD0 high)', low=0x68, high=0x69,
+                         read_only=True)
+    gyro_range_code: int = param(0, 'FS_SEL: 0=250, 1=500, 2=1000, 3=2000 deg/s', low=0, high=3)
+    accel_range_code: int = param(0, 'AFS_SEL: 0=2, 1=4, 2=8, 3=16 g', low=0, high=3)
+    dlpf_cfg: int = param(3, 'DLPF_CFG 0..6 (3 = 44 Hz accel / 42 Hz gyro)', low=0, high=6)
+    sample_rate_hz: float = param(100.0, 'output rate (sets SMPLRT_DIV)', low=4.0, high=1000.0)
+    use_fifo: bool = param(False, 'read samples through the FIFO instead of 14-byte bursts', read_only=True)
+    calibrate_on_start: bool = param(False, 'still-start calibration when the node starts')
+    calibration_seconds: float = param(2.0, 'still time used by the start calibration', low=0.1, high=60.0)
+    calibration_file: str = param('', 'YAML file the calibration is saved to and loaded from')
+    retry_initial_s: float = param(0.05, 'first back-off after an I2C error', low=0.001, high=10.0)
+    retry_max_s: float = param(2.0, 'longest back-off', low=0.01, high=60.0)
+
+
+@dataclass
+class BagSourceConfig:
+    path: str = param('', 'recording: rosbag2 folder/.mcap/.db3, ROS 1 .bag, thesis .txt or .csv',
+                      read_only=True)
+    topic: str = param('', 'IMU topic in the bag (empty = the only sensor_msgs/Imu topic)', read_only=True)
+    rate: float = param(1.0, 'replay speed factor (0 = as fast as possible)', low=0.0, high=1000.0)
+    loop: bool = param(False, 'start again at the end')
+    restamp: bool = param(False, 'stamp messages with the current time instead of the recorded one')
+
+
+@dataclass
+class SimSourceConfig:
+    case: int = param(1, 'thesis test case 1..16', low=1, high=16, read_only=True)
+    seed: int = param(1, 'random seed of the scenario', low=0, high=2**31 - 1, read_only=True)
+    rate_hz: float = param(100.0, 'sensor rate', low=1.0, high=1000.0, read_only=True)
+
+
+@dataclass
+class DriverConfig:
+    source: str = param('sim', 'where samples come from', choices=('i2c', 'bag', 'sim'), read_only=True)
+    frame_id: str = param('imu_link', 'frame_id of the published Imu')
+    topic: str = param('imu/data_raw', 'output topic', read_only=True)
+    reliable: bool = param(False, 'reliable QoS instead of sensor-data (best effort)', read_only=True)
+    queue_depth: int = param(10, 'publisher history depth', low=1, high=100000, read_only=True)
+    i2c: I2cConfig = _sub(I2cConfig)
+    bag: BagSourceConfig = _sub(BagSourceConfig)
+    sim: SimSourceConfig = _sub(SimSourceConfig)
+
+
+# ---------------------------------------------------------------- comparison
+
+@dataclass
+class CompareConfig:
+    imu_topic: str = param('', 'IMU topic (empty = the only sensor_msgs/Imu topic)')
+    truth_topic: str = param('', 'ground-truth nav_msgs/Odometry topic (empty = the only one, if any)')
+    truth_distance: float = param(0.0, 'known route length when there is no truth topic, m (0 = none)',
+                                  low=0.0, high=1e7)
+    triangle_points: int = param(10, 'repeated triangles: intermediate points per interval (n)', low=1, high=1000)
+    triangle_area: str = param('signed', 'triangle area convention', choices=('signed', 'unsigned', 'listing'))
+    thesis_noise: bool = param(False, 'thesis mode: random w and v draws in the per-axis filter')
+    seed: int = param(0, 'seed of the thesis-mode draws', low=0, high=2**31 - 1)
+    baseline_calibration: bool = param(
+        True, 'remove the still-start gyro bias and horizontal accel offset before the baselines '
+        '(as the thesis logger did on the sensor)')
+    align_distance_m: float = param(
+        10.0, 'rotate each path about its start so its heading after this distance matches the truth', low=0.0,
+        high=1e5)
+
+
+# ---------------------------------------------------------------- machinery
+
+def param_specs(cls_or_obj: Any, prefix: str = '') -> list[ParamSpec]:
+    """Flat list of the parameters of a config class (nested ones dotted)."""
+    cls = cls_or_obj if isinstance(cls_or_obj, type) else type(cls_or_obj)
+    specs: list[ParamSpec] = []
+    instance = cls()
+    for f in dataclasses.fields(cls):
+        value = getattr(instance, f.name)
+        if dataclasses.is_dataclass(value):
+            specs.extend(param_specs(type(value), f'{prefix}{f.name}.'))
+            continue
+        m = f.metadata
+        specs.append(ParamSpec(f'{prefix}{f.name}', value, m.get('description', ''), m.get('low'),
+                               m.get('high'), m.get('choices'), bool(m.get('read_only'))))
+    return specs
+
+
+def flatten(obj: Any, prefix: str = '') -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            out.update(flatten(value, f'{prefix}{f.name}.'))
+        else:
+            out[f'{prefix}{f.name}'] = value
+    return out
+
+
+def _flatten_mapping(mapping: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            out.update(_flatten_mapping(value, f'{prefix}{key}.'))
+        else:
+            out[f'{prefix}{key}'] = value
+    return out
+
+
+def check_value(spec: ParamSpec, value: Any, where: str = '') -> Any:
+    """Return ``value`` coerced to the spec's type, or raise ConfigError with the reason."""
+    name = f'{where}{spec.name}'
+    expected = type(spec.default)
+    if expected is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f'{name}: expected true or false, got {value!r}')
+    elif expected is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f'{name}: expected an integer, got {value!r}')
+    elif expected is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f'{name}: expected a number, got {value!r}')
+        value = float(value)
+    elif expected is str and not isinstance(value, str):
+        raise ConfigError(f'{name}: expected a string, got {value!r}')
+    if spec.low is not None and value < spec.low:
+        raise ConfigError(f'{name}: {value} is below the minimum {spec.low}')
+    if spec.high is not None and value > spec.high:
+        raise ConfigError(f'{name}: {value} is above the maximum {spec.high}')
+    if spec.choices is not None and value not in spec.choices:
+        raise ConfigError(f'{name}: {value!r} is not one of {", ".join(spec.choices)}')
+    return value
+
+
+def from_flat(cls: type[T], values: dict[str, Any], where: str = '') -> T:
+    """Build ``cls`` from flat (dotted) or nested values; unknown names are an error."""
+    values = _flatten_mapping(values)
+    specs = {s.name: s for s in param_specs(cls)}
+    unknown = sorted(set(values) - set(specs))
+    if unknown:
+        raise ConfigError(f'{where}unknown parameter(s) {", ".join(unknown)}; known: {", ".join(sorted(specs))}')
+    obj = cls()
+    for name, value in values.items():
+        value = check_value(specs[name], value, where)
+        target = obj
+        *parents, leaf = name.split('.')
+        for part in parents:
+            target = getattr(target, part)
+        setattr(target, leaf, value)
+    return obj
+
+
+def validate(obj: Any) -> None:
+    """Re-check every value of a config object against its spec."""
+    specs = {s.name: s for s in param_specs(type(obj))}
+    for name, value in flatten(obj).items():
+        check_value(specs[name], value)
+
+
+def load_node_parameters(path: str | Path, node_name: str) -> dict[str, Any]:
+    """The ``node_name: ros__parameters:`` mapping of a ROS 2 parameter file (flattened)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f'{path}: cannot read parameter file: {exc}') from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f'{path}: expected a mapping of node names at the top level')
+    section = data.get(node_name) or data.get(f'/{node_name}') or data.get('/**') or {}
+    if section and 'ros__parameters' not in section:
+        raise ConfigError(f'{path}: {node_name}: expected a ros__parameters mapping')
+    return _flatten_mapping(section.get('ros__parameters', {}) if section else {})
+
+
+def load_config(cls: type[T], path: str | Path | None, node_name: str,
+                overrides: dict[str, Any] | None = None) -> T:
+    values = load_node_parameters(path, node_name) if path else {}
+    values.update(overrides or {})
+    return from_flat(cls, values, f'{path}: {node_name}: ' if path else '')
+
+
+__all__ += ['AidingConfig', 'BagSourceConfig', 'CalibrationConfig', 'GatingConfig', 'I2cConfig',
+            'NhcConfig', 'NoiseConfig', 'SimSourceConfig', 'StillConfig', 'ZuptConfig', 'check_value',
+            'load_config']

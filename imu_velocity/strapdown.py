@@ -1,0 +1,454 @@
+"""Strapdown error-state EKF for a ground vehicle with an IMU alone.
+
+The multi-dimensional filter the thesis asks for. Nominal state: position
+and velocity in the odometry (world, z up) frame, the sensor attitude, the
+accelerometer and gyro biases and the sensor's yaw in the vehicle. The 16
+error states are ``[dp, dv, dtheta, dba, dbg, dmount_yaw]``.
+
+What keeps velocity honest without aiding (after Brossard et al., AI-IMU
+and RINS-W, minus the learned parts):
+
+- still-start calibration: gyro bias, accel bias along gravity, tilt;
+- gravity removed through the tracked attitude (tilt and road slope);
+- zero-velocity and zero-rate updates while a windowed detector says still;
+- the non-holonomic constraint: no sideways or vertical vehicle velocity;
+- Mahalanobis gating of every update, spike clipping and saturation counts.
+
+Nothing here imports ROS: the node and the offline tool drive
+:meth:`StrapdownEstimator.update` with the same samples and get the same
+result.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import chi2
+
+from .config import EstimatorConfig
+from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
+from .types import GRAVITY
+
+__all__ = ['Estimate', 'SpikeGate', 'StillDetector', 'StrapdownEstimator']
+
+_P, _V, _TH, _BA, _BG, _MY = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15), 15
+N_ERR = 16
+GRAVITY_WORLD = np.array([0.0, 0.0, -GRAVITY])
+
+
+@dataclass
+class Estimate:
+    """The estimator's output for one sample, in REP-105 terms (odom → base_link)."""
+
+    t: float
+    position: np.ndarray
+    heading: float
+    velocity_world: np.ndarray
+    velocity_body: np.ndarray
+    yaw_rate: float
+    accel_body: np.ndarray
+    pose_covariance: np.ndarray
+    """3x3 covariance of (x, y, heading)."""
+    twist_covariance: np.ndarray
+    """4x4 covariance of (vx, vy, vz body, yaw rate)."""
+    still: bool
+    calibrating: bool
+
+
+class StillDetector:
+    """Windowed still detector on the IMU alone.
+
+    Still when, over the last ``window_s``, the spread of |accel| is small
+    *and* the mean bias-corrected rotation rate is small. The rate test is
+    what keeps a slow, smooth turn (quiet accelerometer, steady gyro) from
+    passing as still (the failure of imu_tools #87).
+    """
+
+    def __init__(self, window_s: float, accel_std: float, gyro_rate: float) -> None:
+        self.window_s = window_s
+        self.accel_std = accel_std
+        self.gyro_rate = gyro_rate
+        self._t: deque[float] = deque()
+        self._a: deque[float] = deque()
+        self._g: deque[float] = deque()
+        self._sa = self._saa = self._sg = 0.0
+
+    def reset(self) -> None:
+        self._t.clear()
+        self._a.clear()
+        self._g.clear()
+        self._sa = self._saa = self._sg = 0.0
+
+    def push(self, t: float, accel_norm: float, rate_norm: float) -> bool:
+        self._t.append(t)
+        self._a.append(accel_norm)
+        self._g.append(rate_norm)
+        self._sa += accel_norm
+        self._saa += accel_norm * accel_norm
+        self._sg += rate_norm
+        while self._t and t - self._t[0] > self.window_s:
+            self._t.popleft()
+            a = self._a.popleft()
+            self._sa -= a
+            self._saa -= a * a
+            self._sg -= self._g.popleft()
+        return self.is_still
+
+    @property
+    def full(self) -> bool:
+        return len(self._t) > 2 and self._t[-1] - self._t[0] >= 0.8 * self.window_s
+
+    @property
+    def is_still(self) -> bool:
+        n = len(self._t)
+        if not self.full:
+            return False
+        mean = self._sa / n
+        var = max(self._saa / n - mean * mean, 0.0)
+        return math.sqrt(var) < self.accel_std and self._sg / n < self.gyro_rate
+
+
+class SpikeGate:
+    """Clips accelerometer samples far outside a running mean ± k running std.
+
+    The test is a per-axis Mahalanobis distance of the sample against a fast
+    running mean, with the spread learnt slowly, so a pothole's single-sample
+    kick is cut while vibration and braking, which build up, pass.
+    """
+
+    def __init__(self, k_sigma: float, mean_tau_s: float = 0.1, var_tau_s: float = 5.0,
+                 warmup_s: float = 1.0) -> None:
+        self.k = k_sigma
+        self.mean_tau = mean_tau_s
+        self.var_tau = var_tau_s
+        self.warmup = warmup_s
+        self.reset()
+
+    def reset(self) -> None:
+        self.mean: np.ndarray | None = None
+        self.var = np.zeros(3)
+        self.elapsed = 0.0
+
+    def apply(self, accel: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
+        if self.mean is None:
+            self.mean = accel.copy()
+            return accel, False
+        dev = accel - self.mean
+        clipped = False
+        out = accel
+        if self.k > 0 and self.elapsed >= self.warmup:
+            bound = self.k * np.sqrt(self.var) + 1e-3
+            if np.any(np.abs(dev) > bound):
+                clipped = True
+                dev = np.clip(dev, -bound, bound)
+                out = self.mean + dev
+        self.elapsed += dt
+        self.mean = self.mean + min(dt / self.mean_tau, 1.0) * dev
+        self.var = self.var + min(dt / self.var_tau, 1.0) * (dev * dev - self.var)
+        return out, clipped
+
+
+@dataclass
+class _Counters:
+    samples: int = 0
+    calibrating: int = 0
+    bad_values: int = 0
+    nonpositive_dt: int = 0
+    gaps: int = 0
+    spikes_clipped: int = 0
+    saturated: int = 0
+    still: int = 0
+    zupt_updates: int = 0
+    nhc_updates: int = 0
+    speed_updates: int = 0
+    gated: dict[str, int] = field(default_factory=lambda: {'zupt': 0, 'zaru': 0, 'nhc': 0, 'speed': 0})
+
+    def as_dict(self) -> dict[str, int]:
+        out = {k: v for k, v in self.__dict__.items() if k != 'gated'}
+        out.update({f'gated_{k}': v for k, v in self.gated.items()})
+        return out
+
+
+class StrapdownEstimator:
+    """Sample-by-sample estimator; public ``x`` (nominal pieces), ``P``; per-call ``dt`` from stamps."""
+
+    def __init__(self, config: EstimatorConfig | None = None) -> None:
+        self.config = config or EstimatorConfig()
+        c = self.config
+        self.still_detector = StillDetector(c.still.window_s, c.still.accel_std, c.still.gyro_rate)
+        self.spike_gate = SpikeGate(c.gating.spike_sigma)
+        self._gate_cache: dict[int, float] = {}
+        self.reset()
+
+    # ------------------------------------------------------------ state
+
+    def reset(self) -> None:
+        """Forget everything: the next samples calibrate again."""
+        self.initialised = False
+        self.p = np.zeros(3)
+        self.v = np.zeros(3)
+        self.R = np.eye(3)
+        self.ba = np.zeros(3)
+        self.bg = np.zeros(3)
+        self.mount_yaw = 0.0
+        self.level = np.eye(3)
+        self.P = np.zeros((N_ERR, N_ERR))
+        self.t: float | None = None
+        self.counters = _Counters()
+        self._calib: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
+        self._calib_started: float | None = None
+        self._rejections: dict[str, int] = {}
+        self._last_still = False
+        self._last_rate = 0.0
+        self._last_accel_body = np.zeros(3)
+        self.still_detector.reset()
+        self.spike_gate.reset()
+
+    @property
+    def vehicle_from_sensor(self) -> np.ndarray:
+        return rot_z(self.mount_yaw) @ self.level
+
+    def _initialise(self, t: float, accel_mean: np.ndarray, gyro_mean: np.ndarray, still: bool) -> None:
+        c = self.config
+        self.R = tilt_from_gravity(accel_mean)
+        self.level = self.R.copy()
+        norm = float(np.linalg.norm(accel_mean))
+        if still and c.calibration.enabled:
+            self.bg = gyro_mean.copy()
+            self.ba = accel_mean / norm * (norm - GRAVITY)
+        self.v = np.array([c.initial_speed, 0.0, 0.0])
+        p0 = np.zeros(N_ERR)
+        p0[_P] = 1e-6
+        p0[_V] = 1e-4 if c.initial_speed == 0 else 0.5**2
+        p0[6:8] = math.radians(0.5) ** 2 if still else math.radians(3.0) ** 2
+        p0[8] = 1e-6
+        p0[_BA] = 0.05**2 if still else 0.2**2
+        p0[11] = 0.02**2 if still else 0.2**2
+        p0[_BG] = math.radians(0.05) ** 2 if still else math.radians(1.0) ** 2
+        p0[_MY] = math.radians(10.0) ** 2 if c.nhc.estimate_mount_yaw else 0.0
+        self.P = np.diag(p0)
+        self.t = t
+        self.initialised = True
+
+    # ------------------------------------------------------------ input
+
+    def update(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> Estimate | None:
+        """Process one sample; returns its estimate, or None when the sample was rejected."""
+        c = self.config
+        accel = np.asarray(accel, dtype=float)
+        gyro = np.asarray(gyro, dtype=float)
+        if not (math.isfinite(t) and np.all(np.isfinite(accel)) and np.all(np.isfinite(gyro))):
+            self.counters.bad_values += 1
+            return None
+        if self.t is not None and t <= self.t:
+            self.counters.nonpositive_dt += 1
+            return None
+        self.counters.samples += 1
+        if not self.initialised:
+            return self._calibrate(t, accel, gyro)
+        dt = t - self.t
+        self.t = t
+        if dt > c.max_dt:
+            self.counters.gaps += 1
+            self._inflate(dt)
+            self.spike_gate.reset()
+            self.still_detector.reset()
+            return self._estimate(gyro)
+        if c.noise.accel_range > 0 and np.any(np.abs(accel) >= 0.995 * c.noise.accel_range):
+            self.counters.saturated += 1
+            saturated = True
+        elif c.noise.gyro_range > 0 and np.any(np.abs(gyro) >= 0.995 * c.noise.gyro_range):
+            self.counters.saturated += 1
+            saturated = True
+        else:
+            saturated = False
+        accel, clipped = self.spike_gate.apply(accel, dt)
+        if clipped:
+            self.counters.spikes_clipped += 1
+        self._predict(accel, gyro, dt, inflate=100.0 if saturated else 1.0)
+        rate = gyro - self.bg
+        speed = float(np.linalg.norm(self.v))
+        still = self.still_detector.push(t, float(np.linalg.norm(accel)), float(np.linalg.norm(rate)))
+        still = still and speed < c.still.max_speed
+        self._last_still = still
+        if still:
+            self.counters.still += 1
+            if c.zupt.enabled:
+                self._zupt(gyro, dt)
+        elif c.nhc.enabled and speed > c.nhc.min_speed:
+            self._nhc(rate)
+        return self._estimate(gyro)
+
+    def update_speed(self, speed: float, sigma: float | None = None) -> bool:
+        """Aiding: a measured forward speed of the vehicle (wheel speed, GNSS). Returns whether it was used."""
+        if not self.initialised or not math.isfinite(speed):
+            return False
+        sigma = sigma if sigma is not None else self.config.aiding.speed_sigma
+        c_m = self.vehicle_from_sensor
+        u = self.R.T @ self.v
+        w = c_m @ u
+        h = np.zeros((1, N_ERR))
+        h[0, _V] = (c_m @ self.R.T)[0]
+        h[0, _TH] = (c_m @ skew(u))[0]
+        if self.config.nhc.estimate_mount_yaw:
+            h[0, _MY] = -w[1]
+        used = self._correct('speed', np.array([speed - w[0]]), h, np.array([[sigma * sigma]]))
+        if used:
+            self.counters.speed_updates += 1
+        return used
+
+    # ------------------------------------------------------------ calibration
+
+    def _calibrate(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> Estimate:
+        c = self.config
+        self.counters.calibrating += 1
+        if self._calib_started is None:
+            self._calib_started = t
+        self._calib.append((t, accel, gyro))
+        self.t = t
+        if c.initial_speed > 0 or not c.calibration.enabled:
+            self._initialise(t, accel, gyro, still=False)
+            return self._estimate(gyro, calibrating=True)
+        times = np.array([s[0] for s in self._calib])
+        accels = np.array([s[1] for s in self._calib])
+        gyros = np.array([s[2] for s in self._calib])
+        moving = (np.std(np.linalg.norm(accels, axis=1)) > c.still.accel_std
+                  or np.linalg.norm(np.std(gyros, axis=0)) > c.still.gyro_rate)
+        if moving and len(self._calib) > 1:
+            self._calib.clear()
+            self._calib.append((t, accel, gyro))
+            times, accels, gyros = times[-1:], accels[-1:], gyros[-1:]
+        span = times[-1] - times[0]
+        waited = t - self._calib_started
+        if span >= c.calibration.duration_s or waited >= c.calibration.max_wait_s:
+            still = span >= c.calibration.duration_s
+            self._initialise(t, accels.mean(axis=0), gyros.mean(axis=0), still=still)
+            self._calib.clear()
+        return self._estimate(gyro, calibrating=True)
+
+    # ------------------------------------------------------------ filter
+
+    def _noise_q(self, dt: float) -> np.ndarray:
+        n = self.config.noise
+        q = np.zeros(N_ERR)
+        q[_V] = n.accel_noise_density**2 * dt
+        q[_TH] = n.gyro_noise_density**2 * dt
+        q[_BA] = n.accel_bias_random_walk**2 * dt
+        q[_BG] = n.gyro_bias_random_walk**2 * dt
+        q[_MY] = 1e-10 * dt
+        return q
+
+    def _inflate(self, dt: float) -> None:
+        self.P[np.diag_indices(N_ERR)] += self._noise_q(dt)
+
+    def _predict(self, accel: np.ndarray, gyro: np.ndarray, dt: float, inflate: float = 1.0) -> None:
+        f = accel - self.ba
+        omega = gyro - self.bg
+        r = self.R
+        a_world = r @ f + GRAVITY_WORLD
+        self.p = self.p + self.v * dt + 0.5 * dt * dt * a_world
+        self.v = self.v + a_world * dt
+        d_rot = exp_so3(omega * dt)
+        self.R = r @ d_rot
+        self._last_rate = float(omega[2])
+        self._last_accel_body = self.vehicle_from_sensor @ (f + r.T @ GRAVITY_WORLD)
+        F = np.eye(N_ERR)
+        F[_P, _V] = np.eye(3) * dt
+        F[_V, _TH] = -(r @ skew(f)) * dt
+        F[_V, _BA] = -r * dt
+        F[_TH, _TH] = d_rot.T
+        F[_TH, _BG] = -np.eye(3) * dt
+        q = self._noise_q(dt)
+        q[_V] *= inflate
+        self.P = F @ self.P @ F.T
+        self.P[np.diag_indices(N_ERR)] += q
+
+    def _gate(self, dof: int) -> float:
+        if dof not in self._gate_cache:
+            self._gate_cache[dof] = float(chi2.ppf(self.config.gating.chi2_probability, dof))
+        return self._gate_cache[dof]
+
+    def _correct(self, name: str, innovation: np.ndarray, h: np.ndarray, r: np.ndarray) -> bool:
+        p_ht = self.P @ h.T
+        s = h @ p_ht + r
+        s_inv = np.linalg.inv(s)
+        g = self.config.gating
+        if g.enabled:
+            d2 = float(innovation @ s_inv @ innovation)
+            if d2 > self._gate(innovation.size):
+                run = self._rejections.get(name, 0) + 1
+                self._rejections[name] = run
+                if run < g.max_consecutive_rejections or name == 'zupt':
+                    self.counters.gated[name] += 1
+                    return False
+        self._rejections[name] = 0
+        k = p_ht @ s_inv
+        dx = k @ innovation
+        i_kh = np.eye(N_ERR) - k @ h
+        self.P = i_kh @ self.P @ i_kh.T + k @ r @ k.T
+        self.p = self.p + dx[_P]
+        self.v = self.v + dx[_V]
+        self.R = self.R @ exp_so3(dx[_TH])
+        self.ba = self.ba + dx[_BA]
+        self.bg = self.bg + dx[_BG]
+        self.mount_yaw += float(dx[_MY])
+        return True
+
+    def _zupt(self, gyro: np.ndarray, dt: float) -> None:
+        c = self.config
+        h = np.zeros((3, N_ERR))
+        h[:, _V] = np.eye(3)
+        if self._correct('zupt', -self.v, h, np.eye(3) * c.zupt.velocity_sigma**2):
+            self.counters.zupt_updates += 1
+        h = np.zeros((3, N_ERR))
+        h[:, _BG] = np.eye(3)
+        rate_var = c.noise.gyro_noise_density**2 / dt
+        self._correct('zaru', gyro - self.bg, h, np.eye(3) * rate_var)
+
+    def _nhc(self, rate: np.ndarray) -> None:
+        c = self.config.nhc
+        c_m = self.vehicle_from_sensor
+        u = self.R.T @ self.v
+        w = c_m @ u
+        h = np.zeros((2, N_ERR))
+        h[:, _V] = (c_m @ self.R.T)[1:3]
+        h[:, _TH] = (c_m @ skew(u))[1:3]
+        if c.estimate_mount_yaw:
+            h[0, _MY] = w[0]
+        lateral = c.lateral_sigma**2 + (c.lever_arm_m * rate[2]) ** 2
+        r = np.diag([lateral, c.vertical_sigma**2])
+        if self._correct('nhc', -w[1:3], h, r):
+            self.counters.nhc_updates += 1
+
+    # ------------------------------------------------------------ output
+
+    def _estimate(self, gyro: np.ndarray, calibrating: bool = False) -> Estimate:
+        c_m = self.vehicle_from_sensor
+        world_from_vehicle = self.R @ c_m.T
+        body_from_world = c_m @ self.R.T
+        pv = body_from_world @ self.P[_V, _V] @ body_from_world.T
+        yaw_var = self.P[8, 8] + self.P[_MY, _MY]
+        pose_cov = np.zeros((3, 3))
+        pose_cov[:2, :2] = self.P[0:2, 0:2]
+        pose_cov[2, 2] = yaw_var
+        pose_cov[:2, 2] = pose_cov[2, :2] = self.P[0:2, 8]
+        twist_cov = np.zeros((4, 4))
+        twist_cov[:3, :3] = pv
+        n = self.config.noise
+        twist_cov[3, 3] = self.P[14, 14] + n.gyro_noise_density**2 * 100.0
+        return Estimate(
+            t=float(self.t),
+            position=self.p.copy(),
+            heading=yaw_of(world_from_vehicle),
+            velocity_world=self.v.copy(),
+            velocity_body=body_from_world @ self.v,
+            yaw_rate=float((self.R @ (gyro - self.bg))[2]),
+            accel_body=self._last_accel_body.copy(),
+            pose_covariance=pose_cov,
+            twist_covariance=twist_cov,
+            still=self._last_still or calibrating,
+            calibrating=calibrating,
+        )

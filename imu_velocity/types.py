@@ -1,0 +1,152 @@
+"""Plain data types shared by every module (no ROS, no rosbags)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import TimestampError
+
+__all__ = [
+    'GRAVITY',
+    'GroundTruth',
+    'ImuSample',
+    'ImuSeries',
+    'PlanarPath',
+    'check_timestamps',
+]
+
+GRAVITY = 9.80665
+"""Standard gravity, m/s^2 (the scale the MPU-6050 datasheet's 'g' refers to)."""
+
+
+def check_timestamps(t: np.ndarray, where: str) -> None:
+    """Raise TimestampError unless ``t`` is finite and strictly increasing."""
+    if t.size and not np.all(np.isfinite(t)):
+        index = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise TimestampError(f'{where}: timestamp {index} is not finite')
+    steps = np.diff(t)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        i = int(bad[0])
+        kind = 'duplicate' if steps[i] == 0 else 'non-monotonic'
+        raise TimestampError(
+            f'{where}: {kind} timestamp at sample {i + 1} '
+            f'({t[i + 1]:.9f} s after {t[i]:.9f} s); timestamps must strictly increase',
+        )
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """One IMU reading: stamp in seconds, body-frame accel (m/s^2, gravity included), gyro (rad/s)."""
+
+    t: float
+    accel: np.ndarray
+    gyro: np.ndarray
+    temperature: float | None = None
+
+
+@dataclass(frozen=True)
+class ImuSeries:
+    """A recording of IMU samples in the REP-103 body frame (x forward, y left, z up)."""
+
+    t: np.ndarray
+    accel: np.ndarray
+    gyro: np.ndarray
+    frame_id: str = 'imu_link'
+    source: str = ''
+    accel_range: float | None = None
+    """Full-scale accelerometer range in m/s^2 when known (for saturation detection)."""
+    gyro_range: float | None = None
+    """Full-scale gyro range in rad/s when known."""
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        accel = np.asarray(self.accel, dtype=float).reshape(-1, 3)
+        gyro = np.asarray(self.gyro, dtype=float).reshape(-1, 3)
+        if not (t.shape[0] == accel.shape[0] == gyro.shape[0]):
+            msg = (f'{self.source or "IMU series"}: {t.shape[0]} stamps, {accel.shape[0]} accel '
+                   f'and {gyro.shape[0]} gyro rows; all must be equal')
+            raise ValueError(msg)
+        object.__setattr__(self, 't', t)
+        object.__setattr__(self, 'accel', accel)
+        object.__setattr__(self, 'gyro', gyro)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0]) if len(self) > 1 else 0.0
+
+    @property
+    def rate_hz(self) -> float:
+        return (len(self) - 1) / self.duration if self.duration > 0 else 0.0
+
+    def validate(self) -> None:
+        """Check stamps are strictly increasing (raises TimestampError naming the source)."""
+        check_timestamps(self.t, self.source or 'IMU series')
+
+    def samples(self):
+        for i in range(len(self)):
+            yield ImuSample(float(self.t[i]), self.accel[i], self.gyro[i])
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """Reference trajectory: stamps (s), planar position (m, odom frame), ground speed (m/s), yaw (rad)."""
+
+    t: np.ndarray
+    xy: np.ndarray
+    speed: np.ndarray | None = None
+    yaw: np.ndarray | None = None
+    distance_m: float | None = None
+    """Known route length, when only that is known (``--truth-distance``)."""
+
+    @property
+    def has_path(self) -> bool:
+        return self.t.size > 1
+
+    @property
+    def distance(self) -> float:
+        """Distance travelled: the given route length, else the speed integral, else the path length."""
+        if self.distance_m is not None:
+            return float(self.distance_m)
+        if self.speed is not None and self.t.size > 1:
+            return float(np.trapezoid(self.speed, self.t))
+        return path_length(self.xy)
+
+    @property
+    def end_xy(self) -> np.ndarray | None:
+        return self.xy[-1] - self.xy[0] if self.has_path else None
+
+
+def path_length(xy: np.ndarray) -> float:
+    if len(xy) < 2:
+        return 0.0
+    return float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+
+
+@dataclass
+class PlanarPath:
+    """A method's 2-D dead-reckoning result at the IMU sample times."""
+
+    method: str
+    t: np.ndarray
+    xy: np.ndarray
+    velocity: np.ndarray
+    heading: np.ndarray
+    accel_filtered: np.ndarray | None = None
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def distance(self) -> float:
+        return path_length(self.xy)
+
+    @property
+    def speed(self) -> np.ndarray:
+        return np.hypot(self.velocity[:, 0], self.velocity[:, 1])
+
+
+__all__ += ['path_length']
