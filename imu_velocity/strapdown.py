@@ -2,8 +2,8 @@
 
 The multi-dimensional filter the thesis asks for. Nominal state: position
 and velocity in the odometry (world, z up) frame, the sensor attitude, the
-accelerometer and gyro biases and the sensor's yaw in the vehicle. The 16
-error states are ``[dp, dv, dtheta, dba, dbg, dmount_yaw]``.
+accelerometer and gyro biases and the sensor's mounting rotation in the
+vehicle. The 18 error states are ``[dp, dv, dtheta, dba, dbg, dmount]``.
 
 What keeps velocity honest without aiding (after Brossard et al., AI-IMU
 and RINS-W, minus the learned parts):
@@ -29,13 +29,14 @@ import numpy as np
 from scipy.stats import chi2
 
 from .config import EstimatorConfig
-from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
+from .rotation import exp_so3, skew, tilt_from_gravity, yaw_of
 from .types import GRAVITY
 
 __all__ = ['Estimate', 'SpikeGate', 'StillDetector', 'StrapdownEstimator']
 
-_P, _V, _TH, _BA, _BG, _MY = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15), 15
-N_ERR = 16
+_P, _V, _TH, _BA, _BG, _M = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15),
+                              slice(15, 18))
+N_ERR = 18
 GRAVITY_WORLD = np.array([0.0, 0.0, -GRAVITY])
 
 
@@ -61,40 +62,36 @@ class Estimate:
 class StillDetector:
     """Windowed still detector on the IMU alone.
 
-    Still when, over the last ``window_s``, the spread of |accel| is small
-    *and* the mean bias-corrected rotation rate is small. The rate test is
-    what keeps a slow, smooth turn (quiet accelerometer, steady gyro) from
-    passing as still (the failure of imu_tools #87).
+    Still when, over the last ``window_s``: the spread of |accel| is small,
+    the mean gravity-free acceleration is small, *and* the mean
+    bias-corrected rotation rate is small. The acceleration test keeps a
+    smooth pull-away from passing as still; the rate test keeps a slow,
+    smooth turn (quiet accelerometer, steady gyro) from passing as still
+    (the failure of imu_tools #87).
     """
 
-    def __init__(self, window_s: float, accel_std: float, gyro_rate: float) -> None:
+    def __init__(self, window_s: float, accel_std: float, gyro_rate: float, linear_accel: float) -> None:
         self.window_s = window_s
         self.accel_std = accel_std
         self.gyro_rate = gyro_rate
+        self.linear_accel = linear_accel
         self._t: deque[float] = deque()
-        self._a: deque[float] = deque()
-        self._g: deque[float] = deque()
-        self._sa = self._saa = self._sg = 0.0
+        self._rows: deque[np.ndarray] = deque()
+        self.reset()
 
     def reset(self) -> None:
         self._t.clear()
-        self._a.clear()
-        self._g.clear()
-        self._sa = self._saa = self._sg = 0.0
+        self._rows.clear()
+        self._sum = np.zeros(6)
 
-    def push(self, t: float, accel_norm: float, rate_norm: float) -> bool:
+    def push(self, t: float, accel_norm: float, rate_norm: float, linear_accel: np.ndarray) -> bool:
+        row = np.array([accel_norm, accel_norm * accel_norm, rate_norm, *linear_accel])
         self._t.append(t)
-        self._a.append(accel_norm)
-        self._g.append(rate_norm)
-        self._sa += accel_norm
-        self._saa += accel_norm * accel_norm
-        self._sg += rate_norm
-        while self._t and t - self._t[0] > self.window_s:
+        self._rows.append(row)
+        self._sum += row
+        while t - self._t[0] > self.window_s:
             self._t.popleft()
-            a = self._a.popleft()
-            self._sa -= a
-            self._saa -= a * a
-            self._sg -= self._g.popleft()
+            self._sum -= self._rows.popleft()
         return self.is_still
 
     @property
@@ -103,12 +100,12 @@ class StillDetector:
 
     @property
     def is_still(self) -> bool:
-        n = len(self._t)
         if not self.full:
             return False
-        mean = self._sa / n
-        var = max(self._saa / n - mean * mean, 0.0)
-        return math.sqrt(var) < self.accel_std and self._sg / n < self.gyro_rate
+        mean = self._sum / len(self._t)
+        std = math.sqrt(max(mean[1] - mean[0] * mean[0], 0.0))
+        return (std < self.accel_std and mean[2] < self.gyro_rate
+                and float(np.linalg.norm(mean[3:6])) < self.linear_accel)
 
 
 class SpikeGate:
@@ -178,7 +175,8 @@ class StrapdownEstimator:
     def __init__(self, config: EstimatorConfig | None = None) -> None:
         self.config = config or EstimatorConfig()
         c = self.config
-        self.still_detector = StillDetector(c.still.window_s, c.still.accel_std, c.still.gyro_rate)
+        self.still_detector = StillDetector(c.still.window_s, c.still.accel_std, c.still.gyro_rate,
+                                            c.still.linear_accel)
         self.spike_gate = SpikeGate(c.gating.spike_sigma)
         self._gate_cache: dict[int, float] = {}
         self.reset()
@@ -193,8 +191,10 @@ class StrapdownEstimator:
         self.R = np.eye(3)
         self.ba = np.zeros(3)
         self.bg = np.zeros(3)
-        self.mount_yaw = 0.0
+        self.mount = np.eye(3)
+        """vehicle-from-sensor rotation"""
         self.level = np.eye(3)
+        self.gyro_sample_var = np.zeros(3)
         self.P = np.zeros((N_ERR, N_ERR))
         self.t: float | None = None
         self.counters = _Counters()
@@ -202,6 +202,7 @@ class StrapdownEstimator:
         self._calib_started: float | None = None
         self._rejections: dict[str, int] = {}
         self._last_still = False
+        self._last_nhc = -math.inf
         self._last_rate = 0.0
         self._last_accel_body = np.zeros(3)
         self.still_detector.reset()
@@ -209,12 +210,21 @@ class StrapdownEstimator:
 
     @property
     def vehicle_from_sensor(self) -> np.ndarray:
-        return rot_z(self.mount_yaw) @ self.level
+        return self.mount
 
-    def _initialise(self, t: float, accel_mean: np.ndarray, gyro_mean: np.ndarray, still: bool) -> None:
+    @property
+    def mount_yaw(self) -> float:
+        """Yaw of the vehicle's forward axis seen from the levelled sensor, rad."""
+        return yaw_of(self.mount @ self.level.T)
+
+    def _initialise(self, t: float, accel_mean: np.ndarray, gyro_mean: np.ndarray, still: bool,
+                    gyro_var: np.ndarray | None = None, samples: int = 1) -> None:
         c = self.config
+        density_var = c.noise.gyro_noise_density**2 * 100.0
+        self.gyro_sample_var = gyro_var if gyro_var is not None else np.full(3, density_var)
         self.R = tilt_from_gravity(accel_mean)
         self.level = self.R.copy()
+        self.mount = self.R.copy()
         norm = float(np.linalg.norm(accel_mean))
         if still and c.calibration.enabled:
             self.bg = gyro_mean.copy()
@@ -227,8 +237,11 @@ class StrapdownEstimator:
         p0[8] = 1e-6
         p0[_BA] = 0.05**2 if still else 0.2**2
         p0[11] = 0.02**2 if still else 0.2**2
-        p0[_BG] = math.radians(0.05) ** 2 if still else math.radians(1.0) ** 2
-        p0[_MY] = math.radians(10.0) ** 2 if c.nhc.estimate_mount_yaw else 0.0
+        if still:
+            p0[_BG] = self.gyro_sample_var / max(samples, 1) + math.radians(0.01) ** 2
+        else:
+            p0[_BG] = math.radians(1.0) ** 2
+        p0[_M] = np.radians([0.05, 0.05, 10.0 if c.nhc.estimate_mount_yaw else 0.0]) ** 2
         self.P = np.diag(p0)
         self.t = t
         self.initialised = True
@@ -271,14 +284,16 @@ class StrapdownEstimator:
         self._predict(accel, gyro, dt, inflate=100.0 if saturated else 1.0)
         rate = gyro - self.bg
         speed = float(np.linalg.norm(self.v))
-        still = self.still_detector.push(t, float(np.linalg.norm(accel)), float(np.linalg.norm(rate)))
+        linear = accel - self.ba + self.R.T @ GRAVITY_WORLD
+        still = self.still_detector.push(t, float(np.linalg.norm(accel)), float(np.linalg.norm(rate)), linear)
         still = still and speed < c.still.max_speed
         self._last_still = still
         if still:
             self.counters.still += 1
             if c.zupt.enabled:
-                self._zupt(gyro, dt)
-        elif c.nhc.enabled and speed > c.nhc.min_speed:
+                self._zupt(gyro)
+        elif c.nhc.enabled and speed > c.nhc.min_speed and t - self._last_nhc >= c.nhc.period_s:
+            self._last_nhc = t
             self._nhc(rate)
         return self._estimate(gyro)
 
@@ -293,8 +308,7 @@ class StrapdownEstimator:
         h = np.zeros((1, N_ERR))
         h[0, _V] = (c_m @ self.R.T)[0]
         h[0, _TH] = (c_m @ skew(u))[0]
-        if self.config.nhc.estimate_mount_yaw:
-            h[0, _MY] = -w[1]
+        h[0, _M] = -skew(w)[0]
         used = self._correct('speed', np.array([speed - w[0]]), h, np.array([[sigma * sigma]]))
         if used:
             self.counters.speed_updates += 1
@@ -325,7 +339,8 @@ class StrapdownEstimator:
         waited = t - self._calib_started
         if span >= c.calibration.duration_s or waited >= c.calibration.max_wait_s:
             still = span >= c.calibration.duration_s
-            self._initialise(t, accels.mean(axis=0), gyros.mean(axis=0), still=still)
+            self._initialise(t, accels.mean(axis=0), gyros.mean(axis=0), still=still,
+                             gyro_var=np.maximum(gyros.var(axis=0), 1e-10), samples=len(gyros))
             self._calib.clear()
         return self._estimate(gyro, calibrating=True)
 
@@ -338,7 +353,7 @@ class StrapdownEstimator:
         q[_TH] = n.gyro_noise_density**2 * dt
         q[_BA] = n.accel_bias_random_walk**2 * dt
         q[_BG] = n.gyro_bias_random_walk**2 * dt
-        q[_MY] = 1e-10 * dt
+        q[_M] = 1e-12 * dt
         return q
 
     def _inflate(self, dt: float) -> None:
@@ -394,10 +409,10 @@ class StrapdownEstimator:
         self.R = self.R @ exp_so3(dx[_TH])
         self.ba = self.ba + dx[_BA]
         self.bg = self.bg + dx[_BG]
-        self.mount_yaw += float(dx[_MY])
+        self.mount = exp_so3(dx[_M]) @ self.mount
         return True
 
-    def _zupt(self, gyro: np.ndarray, dt: float) -> None:
+    def _zupt(self, gyro: np.ndarray) -> None:
         c = self.config
         h = np.zeros((3, N_ERR))
         h[:, _V] = np.eye(3)
@@ -405,8 +420,7 @@ class StrapdownEstimator:
             self.counters.zupt_updates += 1
         h = np.zeros((3, N_ERR))
         h[:, _BG] = np.eye(3)
-        rate_var = c.noise.gyro_noise_density**2 / dt
-        self._correct('zaru', gyro - self.bg, h, np.eye(3) * rate_var)
+        self._correct('zaru', gyro - self.bg, h, np.diag(self.gyro_sample_var))
 
     def _nhc(self, rate: np.ndarray) -> None:
         c = self.config.nhc
@@ -416,8 +430,7 @@ class StrapdownEstimator:
         h = np.zeros((2, N_ERR))
         h[:, _V] = (c_m @ self.R.T)[1:3]
         h[:, _TH] = (c_m @ skew(u))[1:3]
-        if c.estimate_mount_yaw:
-            h[0, _MY] = w[0]
+        h[:, _M] = -skew(w)[1:3]
         lateral = c.lateral_sigma**2 + (c.lever_arm_m * rate[2]) ** 2
         r = np.diag([lateral, c.vertical_sigma**2])
         if self._correct('nhc', -w[1:3], h, r):
@@ -430,7 +443,7 @@ class StrapdownEstimator:
         world_from_vehicle = self.R @ c_m.T
         body_from_world = c_m @ self.R.T
         pv = body_from_world @ self.P[_V, _V] @ body_from_world.T
-        yaw_var = self.P[8, 8] + self.P[_MY, _MY]
+        yaw_var = self.P[8, 8] + self.P[17, 17]
         pose_cov = np.zeros((3, 3))
         pose_cov[:2, :2] = self.P[0:2, 0:2]
         pose_cov[2, 2] = yaw_var
