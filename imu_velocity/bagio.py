@@ -296,3 +296,42 @@ def write_bag(path: Path, imu: ImuSeries, truth: GroundTruth | None = None, *,
                 speed = float(truth.speed[i]) if truth.speed is not None else 0.0
                 bag.write(truth_topic, stamp, odometry_message(stamp, *truth.xy[i], yaw, speed))
     return Path(path)
+
+
+# ---------------------------------------------------------------- any recording
+
+TEXT_SUFFIXES = ('.txt', '.csv')
+
+
+def read_recording_imu(path: Path, topic: str | None = None) -> ImuSeries:
+    """IMU samples of a bag, a thesis logger ``.txt`` or a ``.csv``."""
+    from .importers import read_csv, read_thesis_txt
+
+    path = Path(path)
+    if path.suffix.lower() == '.txt':
+        return read_thesis_txt(path)
+    if path.suffix.lower() == '.csv':
+        return read_csv(path)
+    return read_imu(path, topic)
+
+
+def read_recording_truth(path: Path, topic: str | None = None) -> GroundTruth | None:
+    """Ground truth of a bag; for text logs the route length of a ``<stem>.truth.yaml`` sidecar, if any."""
+    import yaml
+
+    path = Path(path)
+    if path.suffix.lower() in TEXT_SUFFIXES:
+        sidecar = path.with_name(path.stem + '.truth.yaml')
+        if not sidecar.exists():
+            return None
+        data = yaml.safe_load(sidecar.read_text()) or {}
+        distance = data.get('truth_distance_m')
+        if isinstance(distance, dict):
+            distance = distance.get('speed_integral', distance.get('position_path'))
+        if not isinstance(distance, (int, float)):
+            raise BagError(f'{sidecar}: truth_distance_m must be a number or have speed_integral')
+        return GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=float(distance))
+    return read_truth(path, topic)
+
+
+__all__ += ['read_recording_imu', 'read_recording_truth']

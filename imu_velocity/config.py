@@ -87,12 +87,12 @@ class CalibrationConfig:
 
 @dataclass
 class StillConfig:
-    window_s: float = param(0.5, 'length of the still-detector window', low=0.02, high=10.0)
+    window_s: float = param(0.3, 'length of the still-detector window', low=0.02, high=10.0)
     accel_std: float = param(0.17, 'still if the std of |accel| in the window is below, m/s^2', low=0.0, high=10.0)
     gyro_rate: float = param(
         0.02, 'still if the mean bias-corrected |gyro| is below, rad/s (guards slow turns)', low=0.0, high=5.0)
     linear_accel: float = param(
-        0.3, 'still if the window mean of the gravity-free acceleration is below, m/s^2', low=0.0, high=10.0)
+        0.12, 'still if the window mean of the gravity-free acceleration is below, m/s^2', low=0.0, high=10.0)
     max_speed: float = param(
         3.0, 'never declare still while the estimated speed is above this, m/s', low=0.0, high=100.0)
 

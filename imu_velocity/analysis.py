@@ -1,0 +1,154 @@
+"""Runs every integration method on a recording and scores it against ground truth.
+
+ROS-free: takes an :class:`ImuSeries` (and :class:`GroundTruth`), returns
+plain results that ``report`` writes out and the comparison node publishes.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import CompareConfig, EstimatorConfig
+from .deadreckoning import BASELINE_METHODS, baseline_inputs, planar_by_integral, planar_kalman_thesis, planar_strapdown
+from .kalman import ThesisKalmanConfig
+from .types import GroundTruth, ImuSeries, PlanarPath, path_length
+
+__all__ = ['BagResult', 'MethodScore', 'align_to_truth', 'compare_recording', 'score_path']
+
+METHOD_ORDER = ('trapezoidal', 'triangles', 'triangles_pchip', 'kalman_thesis', 'kalman')
+
+
+@dataclass
+class MethodScore:
+    distance_m: float
+    end_xy: list[float]
+    final_speed_mps: float
+    distance_error_pct: float | None
+    end_error_m: float | None
+    path_rmse_m: float | None
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class BagResult:
+    bag: str
+    series: ImuSeries
+    truth: GroundTruth | None
+    paths: dict[str, PlanarPath]
+    scores: dict[str, MethodScore]
+    counters: dict[str, float] = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        truth = None
+        if self.truth is not None:
+            end = self.truth.end_xy
+            truth = {'distance_m': _finite(self.truth.distance),
+                     'end_xy': [float(end[0]), float(end[1])] if end is not None else None}
+        return {'bag': self.bag, 'samples': len(self.series), 'duration_s': float(self.series.duration),
+                'truth': truth, 'methods': {name: s.as_dict() for name, s in self.scores.items()}}
+
+
+def _finite(value: float | None) -> float | None:
+    if value is None or not math.isfinite(value):
+        return None
+    return float(value)
+
+
+def _heading_after(xy: np.ndarray, distance: float) -> float | None:
+    steps = np.hypot(*np.diff(xy, axis=0).T)
+    travelled = np.concatenate([[0.0], np.cumsum(steps)])
+    k = int(np.searchsorted(travelled, distance))
+    if k >= len(xy) or distance <= 0:
+        return None
+    d = xy[k] - xy[0]
+    return math.atan2(d[1], d[0])
+
+
+def align_to_truth(xy: np.ndarray, truth: GroundTruth, distance: float) -> np.ndarray:
+    """Rotate a path about its start so its direction after ``distance`` metres matches the truth's.
+
+    IMU-only odometry has no absolute heading: its odom frame starts at yaw 0.
+    The truth is in ENU. One rigid rotation, fixed by the first metres of
+    travel, puts both in one frame; nothing later is fitted.
+    """
+    if not truth.has_path:
+        return xy
+    start = xy[0]
+    truth_xy = truth.xy - truth.xy[0]
+    h_truth = _heading_after(truth_xy, distance)
+    h_path = _heading_after(xy - start, distance)
+    if h_truth is None or h_path is None:
+        return xy - start
+    a = h_truth - h_path
+    c, s = math.cos(a), math.sin(a)
+    rel = xy - start
+    return np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], axis=1)
+
+
+def score_path(path: PlanarPath, truth: GroundTruth | None, align_distance: float) -> tuple[MethodScore, np.ndarray]:
+    xy = path.xy - path.xy[0]
+    distance = path_length(xy)
+    speed = path.speed
+    final_speed = float(speed[-1]) if speed.size else 0.0
+    if truth is None:
+        return MethodScore(distance, [float(xy[-1, 0]), float(xy[-1, 1])], final_speed, None, None, None), xy
+    truth_distance = truth.distance
+    err_pct = 100.0 * (distance - truth_distance) / truth_distance if truth_distance > 0 else None
+    end_error = rmse = None
+    if truth.has_path:
+        xy = align_to_truth(xy, truth, align_distance)
+        truth_xy = truth.xy - truth.xy[0]
+        end_error = float(np.hypot(*(xy[-1] - truth_xy[-1])))
+        inside = (truth.t >= path.t[0]) & (truth.t <= path.t[-1])
+        if inside.any():
+            ex = np.interp(truth.t[inside], path.t, xy[:, 0])
+            ey = np.interp(truth.t[inside], path.t, xy[:, 1])
+            rmse = float(np.sqrt(np.mean((ex - truth_xy[inside, 0]) ** 2 + (ey - truth_xy[inside, 1]) ** 2)))
+    return MethodScore(float(distance), [float(xy[-1, 0]), float(xy[-1, 1])], final_speed, _finite(err_pct),
+                       _finite(end_error), _finite(rmse)), xy
+
+
+def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, config: CompareConfig,
+                      estimator: EstimatorConfig, progress: Callable[[str, float], None] | None = None,
+                      methods: tuple[str, ...] = METHOD_ORDER) -> BagResult:
+    """Every method on one recording: 2-D path, velocity, distance, scores."""
+    report = progress or (lambda _m, _f: None)
+    accel, gyro = baseline_inputs(series, config.baseline_calibration, estimator)
+    v0 = estimator.initial_speed
+    paths: dict[str, PlanarPath] = {}
+    counters: dict[str, float] = {}
+    for method in methods:
+        report(method, 0.0)
+        if method in BASELINE_METHODS:
+            paths[method] = planar_by_integral(method, series.t, accel, gyro, BASELINE_METHODS[method](config), v0)
+        elif method == 'kalman_thesis':
+            paths[method] = planar_kalman_thesis(
+                series.t, accel, gyro, ThesisKalmanConfig(thesis_noise=config.thesis_noise, seed=config.seed), v0)
+        elif method == 'kalman':
+            cfg = estimator
+            if series.accel_range and not cfg.noise.accel_range:
+                cfg = _with_ranges(cfg, series)
+            n = max(len(series), 1)
+            paths[method], counters = planar_strapdown(series, cfg, lambda i: report(method, i / n))
+        else:
+            raise ValueError(f'unknown method {method!r}; known: {", ".join(METHOD_ORDER)}')
+        report(method, 1.0)
+    scores: dict[str, MethodScore] = {}
+    for method, path in paths.items():
+        scores[method], aligned = score_path(path, truth, config.align_distance_m)
+        path.extras['xy_aligned'] = aligned
+    return BagResult(name, series, truth, paths, scores, counters)
+
+
+def _with_ranges(cfg: EstimatorConfig, series: ImuSeries) -> EstimatorConfig:
+    cfg = copy.deepcopy(cfg)
+    cfg.noise.accel_range = float(series.accel_range or 0.0)
+    cfg.noise.gyro_range = float(series.gyro_range or 0.0)
+    return cfg

@@ -1,0 +1,208 @@
+"""``imu-velocity``: one console script, one subcommand per job.
+
+The subcommands build the same config objects as the nodes, from the same
+YAML files (``--config``, sections keyed by node name).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import __version__
+from .config import CompareConfig, EstimatorConfig, load_config
+from .errors import ImuVelocityError
+
+__all__ = ['main']
+
+ESTIMATOR_NODE = 'velocity_estimator'
+COMPARISON_NODE = 'integration_comparison'
+DRIVER_NODE = 'imu_driver'
+
+
+def _progress(label: str):
+    state = {'last': 0.0, 'method': None}
+
+    def report(method: str, fraction: float) -> None:
+        now = time.monotonic()
+        if method != state['method'] or fraction >= 1.0 or now - state['last'] > 1.0:
+            state['last'], state['method'] = now, method
+            print(f'  {label}: {method} {100 * fraction:5.1f} %', file=sys.stderr, flush=True)
+
+    return report
+
+
+def _configs(args: argparse.Namespace) -> tuple[CompareConfig, EstimatorConfig]:
+    overrides = {}
+    if args.imu_topic is not None:
+        overrides['imu_topic'] = args.imu_topic
+    if args.truth_topic is not None:
+        overrides['truth_topic'] = args.truth_topic
+    if args.truth_distance is not None:
+        overrides['truth_distance'] = float(args.truth_distance)
+    compare = load_config(CompareConfig, args.config, COMPARISON_NODE, overrides)
+    est_overrides = {'initial_speed': float(args.initial_speed)} if args.initial_speed is not None else {}
+    estimator = load_config(EstimatorConfig, args.config, ESTIMATOR_NODE, est_overrides)
+    return compare, estimator
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .analysis import compare_recording
+    from .bagio import read_recording_imu, read_recording_truth
+    from .report import format_table, write_bag_outputs, write_report, write_summary
+    from .types import GroundTruth
+    import numpy as np
+
+    compare, estimator = _configs(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results, files, errors = [], {}, []
+    for bag in args.bags:
+        name = Path(bag).name
+        try:
+            series = read_recording_imu(Path(bag), compare.imu_topic or None)
+            if compare.truth_distance > 0:
+                truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=compare.truth_distance)
+            else:
+                truth = read_recording_truth(Path(bag), compare.truth_topic or None)
+            result = compare_recording(name, series, truth, compare, estimator, _progress(name))
+            files[name] = {} if args.no_figures else write_bag_outputs(result, out)
+        except ImuVelocityError as exc:
+            errors.append(str(exc))
+            print(f'error: {exc}', file=sys.stderr)
+            continue
+        results.append(result)
+        print(format_table(result))
+        print()
+    complete = not errors
+    if results or complete:
+        write_report(results, files, out, errors)
+        summary = write_summary(results, out, complete)
+        print(f'summary: {summary}')
+        print(f'report: {out / "report.md"}')
+    return 0 if complete else 1
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .bagio import write_bag
+    from .mpu6050 import NoiseModel
+    from .simulator import scenario, simulate
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    noise = NoiseModel()
+    for case in _parse_cases(args.cases):
+        sc = scenario(case)
+        imu, truth = simulate(sc, args.rate, args.seed)
+        target = out / sc.name
+        if target.exists():
+            if not args.force:
+                raise ImuVelocityError(f'{target}: exists; use --force to regenerate')
+            import shutil
+
+            shutil.rmtree(target)
+        g, a = sc.range_codes
+        write_bag(target, imu, truth, accel_var=noise.accel_variance(44.0, a), gyro_var=noise.gyro_variance(42.0, g))
+        size = sum(f.stat().st_size for f in target.iterdir())
+        rows.append((sc, len(imu), imu.duration, truth.distance, size))
+        print(f'{target}: {len(imu)} samples, {imu.duration:.1f} s, {truth.distance:.1f} m, {size / 1e6:.2f} MB')
+    if args.readme:
+        _write_bags_readme(out / 'README.md', rows, args.rate, args.seed)
+    return 0
+
+
+def _parse_cases(text: str) -> list[int]:
+    cases: list[int] = []
+    for part in text.split(','):
+        if '-' in part:
+            lo, hi = part.split('-')
+            cases.extend(range(int(lo), int(hi) + 1))
+        elif part.strip():
+            cases.append(int(part))
+    bad = [c for c in cases if not 1 <= c <= 16]
+    if bad:
+        raise ImuVelocityError(f'--cases: {bad} out of range 1..16')
+    return cases
+
+
+def _write_bags_readme(path: Path, rows, rate: float, seed: int) -> None:
+    lines = ['# Simulated thesis cases', '',
+             f'Generated by `imu-velocity simulate --out bags --cases 1-16 --rate {rate:g} --seed {seed} --readme`',
+             '(seeded: the same command writes the same data). rosbag2 MCAP, zstd chunks; IMU',
+             '(`sensor_msgs/Imu`, frame `imu_link`, gravity included) on `/imu/data_raw`, ground truth',
+             '(`nav_msgs/Odometry`, `odom` -> `base_link`, 10 Hz) on `/ground_truth/odom`.', '',
+             '| case | bag | route | surface | speed | range (gyro / accel) | max speed m/s | samples | duration s '
+             '| truth distance m | size MB |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
+    for sc, n, duration, distance, size in rows:
+        rng = '±250 °/s / ±2 g' if sc.range == 'low' else '±2000 °/s / ±16 g'
+        lines.append(f'| {sc.case} | `{sc.name}` | {sc.shape} | {sc.surface} | {sc.speed} | {rng} | '
+                     f'{sc.max_speed_mps:.1f} | {n} | {duration:.1f} | {distance:.1f} | {size / 1e6:.2f} |')
+    total = sum(r[4] for r in rows)
+    lines += ['', f'Total: {total / 1e6:.2f} MB.', '']
+    path.write_text('\n'.join(lines))
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    from .bagio import read_recording_imu, write_bag
+
+    series = read_recording_imu(Path(args.input), args.imu_topic)
+    write_bag(Path(args.output), series, imu_topic=args.topic, storage=args.storage)
+    print(f'{args.output}: {len(series)} samples on {args.topic}')
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='imu-velocity', description=__doc__.splitlines()[0])
+    parser.add_argument('--version', action='version', version=__version__)
+    sub = parser.add_subparsers(dest='command', required=True)
+
+    p = sub.add_parser('compare', help='trapezoidal, repeated triangles and Kalman on recorded bags')
+    p.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 folder/.mcap/.db3, ROS 1 .bag, thesis .txt, .csv')
+    p.add_argument('--out', required=True, help='output folder (summary.json, report.md, figures)')
+    p.add_argument('--imu-topic')
+    p.add_argument('--truth-topic')
+    p.add_argument('--truth-distance', type=float, metavar='METRES', help='route length when there is no truth')
+    p.add_argument('--initial-speed', type=float, metavar='MPS', help='forward speed at the first sample')
+    p.add_argument('--config', help='ROS 2 parameter YAML (velocity_estimator, integration_comparison sections)')
+    p.add_argument('--no-figures', action='store_true', help='skip figures and per-sample CSV')
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser('simulate', help='generate the 16 thesis cases as bags')
+    p.add_argument('--out', required=True)
+    p.add_argument('--cases', default='1-16', help='e.g. 1-16 or 2,4,9')
+    p.add_argument('--rate', type=float, default=100.0, help='sensor rate, Hz')
+    p.add_argument('--seed', type=int, default=1)
+    p.add_argument('--readme', action='store_true', help='write OUT/README.md with the table of cases')
+    p.add_argument('--force', action='store_true', help='replace existing bags')
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser('convert', help='thesis .txt / .csv (or another bag) to a bag')
+    p.add_argument('input')
+    p.add_argument('output')
+    p.add_argument('--imu-topic', help='IMU topic of an input bag')
+    p.add_argument('--topic', default='/imu/data_raw', help='IMU topic in the output bag')
+    p.add_argument('--storage', default='mcap', choices=('mcap', 'sqlite3'))
+    p.set_defaults(func=cmd_convert)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ImuVelocityError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print('interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

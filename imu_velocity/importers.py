@@ -1,0 +1,130 @@
+"""Importers for the thesis logger's text files and for plain CSV.
+
+Thesis logger (Listing A.1): file ``G{g}A{a}R{r}.txt``, one sample per line,
+``ax ay az gx gy gz t_ms`` — raw signed 16-bit readings scaled by the gyro
+and accel full-scale codes ``g`` and ``a`` of the file name, and integer
+milliseconds since the recording started. Gravity is included.
+
+CSV: a header line naming the columns ``t, ax, ay, az, gx, gy, gz``
+(any order; extra columns ignored): ``t`` in seconds, accelerations in
+m/s² (gravity included), rates in rad/s, body frame x forward / y left /
+z up. Lines starting with ``#`` are comments.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputFormatError
+from .mpu6050 import accel_range, accel_scale, gyro_range, gyro_scale
+from .types import ImuSeries, check_timestamps
+
+__all__ = ['CSV_COLUMNS', 'THESIS_NAME', 'read_csv', 'read_thesis_txt', 'write_csv', 'write_thesis_txt']
+
+THESIS_NAME = re.compile(r'G([0-3])A([0-3])R(\d+)', re.IGNORECASE)
+CSV_COLUMNS = ('t', 'ax', 'ay', 'az', 'gx', 'gy', 'gz')
+
+
+def thesis_codes(path: Path) -> tuple[int, int]:
+    match = THESIS_NAME.search(path.stem)
+    if not match:
+        raise InputFormatError(
+            f'{path}: file name must contain G{{g}}A{{a}}R{{r}} (full-scale codes 0-3), e.g. G0A0R1.txt')
+    return int(match.group(1)), int(match.group(2))
+
+
+def read_thesis_txt(path: str | Path) -> ImuSeries:
+    path = Path(path)
+    g_code, a_code = thesis_codes(path)
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFormatError(f'{path}: cannot read: {exc}') from exc
+    rows = []
+    for number, line in enumerate(lines, start=1):
+        fields = line.split()
+        if not fields:
+            continue
+        if len(fields) != 7:
+            raise InputFormatError(f'{path}:{number}: expected 7 fields "ax ay az gx gy gz t_ms", got {len(fields)}')
+        try:
+            values = [int(f) for f in fields]
+        except ValueError:
+            raise InputFormatError(f'{path}:{number}: fields must be integers, got {line.strip()!r}') from None
+        if any(not -32768 <= v <= 32767 for v in values[:6]):
+            raise InputFormatError(f'{path}:{number}: readings must be signed 16-bit (-32768..32767)')
+        rows.append(values)
+    if not rows:
+        raise InputFormatError(f'{path}: no samples')
+    data = np.array(rows, dtype=float)
+    t = data[:, 6] / 1000.0
+    check_timestamps(t, str(path))
+    return ImuSeries(t, data[:, 0:3] * accel_scale(a_code), data[:, 3:6] * gyro_scale(g_code),
+                     source=str(path), accel_range=accel_range(a_code), gyro_range=gyro_range(g_code))
+
+
+def write_thesis_txt(path: str | Path, series: ImuSeries, gyro_code: int, accel_code: int) -> Path:
+    """Write in the logger's format (readings quantised and clipped to int16, t_ms from 0)."""
+    path = Path(path)
+    accel = np.clip(np.round(series.accel / accel_scale(accel_code)), -32768, 32767).astype(int)
+    gyro = np.clip(np.round(series.gyro / gyro_scale(gyro_code)), -32768, 32767).astype(int)
+    t_ms = np.round((series.t - series.t[0]) * 1000.0).astype(int)
+    tmp = path.with_name(path.name + '.partial')
+    with tmp.open('w') as f:
+        for a, g, t in zip(accel, gyro, t_ms):
+            f.write(f'{a[0]} {a[1]} {a[2]} {g[0]} {g[1]} {g[2]} {t}\n')
+    tmp.replace(path)
+    return path
+
+
+def read_csv(path: str | Path) -> ImuSeries:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFormatError(f'{path}: cannot read: {exc}') from exc
+    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith('#')]
+    if not lines:
+        raise InputFormatError(f'{path}: empty file; expected a header {",".join(CSV_COLUMNS)}')
+    header_number, header = lines[0]
+    names = [h.strip().lower() for h in next(csv.reader([header]))]
+    missing = [c for c in CSV_COLUMNS if c not in names]
+    if missing:
+        raise InputFormatError(f'{path}:{header_number}: header lacks column(s) {", ".join(missing)}; '
+                               f'expected {",".join(CSV_COLUMNS)}')
+    index = [names.index(c) for c in CSV_COLUMNS]
+    rows = []
+    for number, line in lines[1:]:
+        fields = next(csv.reader([line]))
+        if len(fields) != len(names):
+            raise InputFormatError(f'{path}:{number}: expected {len(names)} fields, got {len(fields)}')
+        try:
+            values = [float(fields[i]) for i in index]
+        except ValueError:
+            raise InputFormatError(f'{path}:{number}: not a number in {line.strip()!r}') from None
+        if not np.all(np.isfinite(values)):
+            raise InputFormatError(f'{path}:{number}: NaN or infinite value')
+        rows.append(values)
+    if not rows:
+        raise InputFormatError(f'{path}: header but no samples')
+    data = np.array(rows)
+    check_timestamps(data[:, 0], str(path))
+    return ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path))
+
+
+def write_csv(path: str | Path, series: ImuSeries) -> Path:
+    path = Path(path)
+    tmp = path.with_name(path.name + '.partial')
+    with tmp.open('w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(CSV_COLUMNS)
+        for i in range(len(series)):
+            writer.writerow([f'{series.t[i]:.9f}', *(f'{v:.9g}' for v in series.accel[i]),
+                             *(f'{v:.9g}' for v in series.gyro[i])])
+    tmp.replace(path)
+    return path

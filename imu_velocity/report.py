@@ -1,0 +1,194 @@
+"""Writes a comparison: table, ``summary.json``, per-sample CSV, figures and ``report.md``.
+
+Every file is written under a temporary name and renamed when complete.
+``summary.json`` is written last and only when every recording succeeded;
+otherwise the finished recordings go to ``summary.incomplete.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .analysis import BagResult  # noqa: E402
+
+__all__ = ['format_table', 'write_bag_outputs', 'write_report', 'write_summary']
+
+METHOD_STYLE = {
+    'trapezoidal': ('tab:blue', 'trapezoidal'),
+    'triangles': ('tab:orange', 'repeated triangles'),
+    'triangles_pchip': ('tab:olive', 'triangles (pchip variant)'),
+    'kalman_thesis': ('tab:purple', 'Kalman (thesis, per axis)'),
+    'kalman': ('tab:red', 'Kalman (strapdown EKF)'),
+}
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + '.partial')
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _slug(name: str) -> str:
+    return ''.join(ch if ch.isalnum() or ch in '-_' else '_' for ch in Path(name).name.removesuffix('.mcap'))
+
+
+def _fmt(value: float | None, digits: int = 1) -> str:
+    return '—' if value is None else f'{value:.{digits}f}'
+
+
+def format_table(result: BagResult) -> str:
+    truth = result.truth
+    head = (f'{result.bag}: {len(result.series)} samples, {result.series.duration:.1f} s'
+            + (f', truth distance {truth.distance:.1f} m' if truth is not None else ', no truth'))
+    rows = [f'{"method":<16} {"distance m":>11} {"dist err %":>10} {"end err m":>10} {"RMSE m":>9} {"v end m/s":>9}']
+    for name, s in result.scores.items():
+        rows.append(f'{name:<16} {s.distance_m:>11.1f} {_fmt(s.distance_error_pct, 2):>10} '
+                    f'{_fmt(s.end_error_m):>10} {_fmt(s.path_rmse_m):>9} {s.final_speed_mps:>9.2f}')
+    return '\n'.join([head, *rows])
+
+
+def _figure_signals(result: BagResult, path: Path) -> None:
+    s = result.series
+    t = s.t - s.t[0]
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    thesis = result.paths.get('kalman_thesis')
+    for k, label in enumerate(('ground x (forward at start)', 'ground y')):
+        ax = axes[k]
+        if thesis is not None:
+            ax.plot(t, thesis.extras['accel_ground_raw'][:, k], lw=0.4, color='0.6', label='raw')
+            ax.plot(t, thesis.accel_filtered[:, k], lw=0.8, color='tab:purple', label='Kalman filtered (thesis)')
+        ax.set_ylabel(f'accel {label}\nm/s²')
+        ax.legend(loc='upper right', fontsize=8)
+    ax = axes[2]
+    ax.plot(t, s.gyro[:, 2], lw=0.4, color='0.6', label='raw gyro z')
+    ekf = result.paths.get('kalman')
+    if ekf is not None and ekf.t.size > 2:
+        rate = np.gradient(np.unwrap(ekf.heading), ekf.t)
+        ax.plot(ekf.t - s.t[0], rate, lw=0.8, color='tab:red', label='EKF heading rate')
+    ax.set_ylabel('yaw rate\nrad/s')
+    ax.set_xlabel('time s')
+    ax.legend(loc='upper right', fontsize=8)
+    fig.suptitle(f'{result.bag}: raw and filtered signals')
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _figure_path(result: BagResult, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(8, 8))
+    truth = result.truth
+    if truth is not None and truth.has_path:
+        txy = truth.xy - truth.xy[0]
+        ax.plot(txy[:, 0], txy[:, 1], color='black', lw=2.0, label='ground truth')
+    for name, p in result.paths.items():
+        color, label = METHOD_STYLE.get(name, (None, name))
+        xy = p.extras.get('xy_aligned', p.xy)
+        ax.plot(xy[:, 0], xy[:, 1], lw=1.0, color=color, label=label)
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('x m')
+    ax.set_ylabel('y m')
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f'{result.bag}: 2-D path of each method')
+    _save(fig, path)
+
+
+def _figure_speed(result: BagResult, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(10, 4))
+    t0 = result.series.t[0]
+    truth = result.truth
+    if truth is not None and truth.speed is not None and truth.has_path:
+        ax.plot(truth.t - t0, truth.speed, color='black', lw=2.0, label='ground truth')
+    for name, p in result.paths.items():
+        color, label = METHOD_STYLE.get(name, (None, name))
+        ax.plot(p.t - t0, p.speed, lw=0.8, color=color, label=label)
+    ax.set_xlabel('time s')
+    ax.set_ylabel('speed m/s')
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f'{result.bag}: speed')
+    _save(fig, path)
+
+
+def _save(fig, path: Path) -> None:
+    tmp = path.with_name(path.stem + '.partial.png')
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def _write_samples(result: BagResult, path: Path) -> None:
+    s = result.series
+    names = list(result.paths)
+    header = ['t', 'ax', 'ay', 'az', 'gx', 'gy', 'gz']
+    columns = [s.t - s.t[0], *s.accel.T, *s.gyro.T]
+    for name in names:
+        p = result.paths[name]
+        xy = p.extras.get('xy_aligned', p.xy)
+        for label, values in (('x', xy[:, 0]), ('y', xy[:, 1]), ('speed', p.speed), ('heading', p.heading)):
+            header.append(f'{name}_{label}')
+            columns.append(np.interp(s.t, p.t, values) if p.t.size != s.t.size else values)
+    tmp = path.with_name(path.name + '.partial')
+    with tmp.open('w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(header)
+        writer.writerows(np.column_stack(columns).round(6).tolist())
+    os.replace(tmp, path)
+
+
+def write_bag_outputs(result: BagResult, out: Path) -> dict[str, str]:
+    """Figures and CSV of one recording; returns their paths relative to ``out``."""
+    slug = _slug(result.bag)
+    folder = out / slug
+    folder.mkdir(parents=True, exist_ok=True)
+    files = {'signals': folder / 'signals.png', 'path': folder / 'path.png', 'speed': folder / 'speed.png',
+             'samples': folder / 'samples.csv'}
+    _figure_signals(result, files['signals'])
+    _figure_path(result, files['path'])
+    _figure_speed(result, files['speed'])
+    _write_samples(result, files['samples'])
+    return {k: str(v.relative_to(out)) for k, v in files.items()}
+
+
+def write_summary(results: Sequence[BagResult], out: Path, complete: bool) -> Path:
+    payload = {'bags': [r.summary() for r in results]}
+    target = out / ('summary.json' if complete else 'summary.incomplete.json')
+    _atomic_write_text(target, json.dumps(payload, indent=2) + '\n')
+    if complete:
+        (out / 'summary.incomplete.json').unlink(missing_ok=True)
+    return target
+
+
+def write_report(results: Sequence[BagResult], files: dict[str, dict[str, str]], out: Path,
+                 errors: Sequence[str] = ()) -> Path:
+    lines = ['# imu_velocity comparison', '',
+             'Methods: trapezoidal (cumtrapz), repeated triangles (thesis IntTriang), the pchip variant of the',
+             'triangles, the thesis per-axis Kalman filter, and the strapdown EKF (`kalman`). Paths are rotated',
+             'about their start so their direction after the first metres matches the truth (IMU-only odometry',
+             'has no absolute heading).', '']
+    if errors:
+        lines += ['## Failed recordings', '', *[f'- {e}' for e in errors], '']
+    for r in results:
+        f = files.get(r.bag, {})
+        lines += [f'## {r.bag}', '', '```', format_table(r), '```', '']
+        if r.counters:
+            shown = ', '.join(f'{k} {v:.3g}' if isinstance(v, float) else f'{k} {v}' for k, v in r.counters.items()
+                              if v)
+            lines += [f'Estimator counters: {shown}', '']
+        for key, title in (('path', '2-D path'), ('speed', 'speed'), ('signals', 'raw vs filtered signals')):
+            if key in f:
+                lines += [f'![{title}]({f[key]})', '']
+        if 'samples' in f:
+            lines += [f'Per-sample values: [{f["samples"]}]({f["samples"]})', '']
+    target = out / 'report.md'
+    _atomic_write_text(target, '\n'.join(lines) + '\n')
+    return target

@@ -1,0 +1,80 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imu_velocity.bagio import read_imu, read_recording_imu
+from imu_velocity.cli import main
+from imu_velocity.errors import InputFormatError, TimestampError
+from imu_velocity.importers import read_csv, read_thesis_txt, write_csv, write_thesis_txt
+from imu_velocity.mpu6050 import accel_scale, gyro_scale
+from imu_velocity.types import GRAVITY, ImuSeries
+
+
+def sample_series(n=100):
+    t = np.arange(n) * 0.01
+    accel = np.tile([0.5, -0.2, GRAVITY], (n, 1))
+    gyro = np.tile([0.01, 0.0, -0.1], (n, 1))
+    return ImuSeries(t, accel, gyro)
+
+
+@pytest.mark.parametrize('g_code,a_code', [(0, 0), (3, 3), (1, 2)])
+def test_thesis_txt_scaling_by_file_name(tmp_path, g_code, a_code):
+    path = write_thesis_txt(tmp_path / f'G{g_code}A{a_code}R3.txt', sample_series(), g_code, a_code)
+    s = read_thesis_txt(path)
+    np.testing.assert_allclose(s.accel[0], [0.5, -0.2, GRAVITY], atol=accel_scale(a_code))
+    np.testing.assert_allclose(s.gyro[0], [0.01, 0.0, -0.1], atol=gyro_scale(g_code))
+    assert s.accel_range == pytest.approx([2, 4, 8, 16][a_code] * GRAVITY)
+
+
+def test_raw_lsb_of_the_logger(tmp_path):
+    path = tmp_path / 'G0A0R1.txt'
+    path.write_text('0 0 16384 131 0 0 0\n0 0 16384 131 0 0 10\n0 0 16384 131 0 0 21\n')
+    s = read_thesis_txt(path)
+    assert s.accel[0, 2] == pytest.approx(GRAVITY)
+    assert s.gyro[0, 0] == pytest.approx(np.radians(1.0))
+    np.testing.assert_allclose(s.t, [0.0, 0.01, 0.021])
+
+
+def test_malformed_line_names_file_and_line(tmp_path):
+    path = tmp_path / 'G0A0R0.txt'
+    path.write_text('1 2 3 4 5 6 0\n1 2 3 4 5 6\n')
+    with pytest.raises(InputFormatError, match=r'G0A0R0.txt:2: expected 7 fields'):
+        read_thesis_txt(path)
+    path.write_text('1 2 3 4 5 6 0\n1 2 x 4 5 6 10\n')
+    with pytest.raises(InputFormatError, match=r'G0A0R0.txt:2: fields must be integers'):
+        read_thesis_txt(path)
+
+
+def test_thesis_name_required(tmp_path):
+    path = tmp_path / 'log.txt'
+    path.write_text('1 2 3 4 5 6 0\n')
+    with pytest.raises(InputFormatError, match='G\\{g\\}A\\{a\\}R\\{r\\}'):
+        read_thesis_txt(path)
+
+
+def test_duplicate_ms_stamp_is_an_error(tmp_path):
+    path = tmp_path / 'G0A0R0.txt'
+    path.write_text('1 2 3 4 5 6 0\n1 2 3 4 5 6 10\n1 2 3 4 5 6 10\n')
+    with pytest.raises(TimestampError, match='duplicate timestamp at sample 2'):
+        read_thesis_txt(path)
+
+
+def test_csv_round_trip_and_errors(tmp_path):
+    path = write_csv(tmp_path / 'imu.csv', sample_series())
+    s = read_csv(path)
+    np.testing.assert_allclose(s.accel[5], [0.5, -0.2, GRAVITY])
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('t,ax,ay,az,gx,gy\n0,1,2,3,4,5\n')
+    with pytest.raises(InputFormatError, match='bad.csv:1: header lacks column'):
+        read_csv(bad)
+    bad.write_text('t,ax,ay,az,gx,gy,gz\n0,1,2,3,4,5,6\n0.01,1,2,oops,4,5,6\n')
+    with pytest.raises(InputFormatError, match='bad.csv:3: not a number'):
+        read_csv(bad)
+
+
+def test_convert_to_bag(tmp_path):
+    txt = write_thesis_txt(tmp_path / 'G0A0R2.txt', sample_series(), 0, 0)
+    assert main(['convert', str(txt), str(tmp_path / 'bag')]) == 0
+    s = read_imu(tmp_path / 'bag')
+    np.testing.assert_allclose(s.accel, read_recording_imu(txt).accel)
