@@ -249,12 +249,12 @@ class BagWriter:
 
     def close(self) -> Path:
         self.writer.close()
-        stem = self.partial.name[: -len('.partial')]
+        old, new = self.partial.name, self.path.name
         for f in self.partial.iterdir():
-            if f.name.startswith(stem) and f.name != f.name.replace(stem, self.path.name, 1):
-                f.rename(self.partial / f.name.replace(stem, self.path.name, 1))
+            if f.name.startswith(old):
+                f.rename(self.partial / (new + f.name[len(old):]))
         meta = self.partial / 'metadata.yaml'
-        meta.write_text(meta.read_text().replace(f'{stem}', self.path.name))
+        meta.write_text(meta.read_text().replace(old, new))
         self.partial.rename(self.path)
         return self.path
 

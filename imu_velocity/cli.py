@@ -156,6 +156,70 @@ def cmd_convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ros_args(args: argparse.Namespace) -> list[str]:
+    ros = ['imu-velocity', '--ros-args']
+    if args.config:
+        ros += ['--params-file', str(args.config)]
+    for item in args.param or []:
+        ros += ['-p', item]
+    return ros
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Driver + estimator (+ comparison, + recorder) in one process on one executor."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from .nodes.comparison import IntegrationComparisonNode
+    from .nodes.driver import ImuDriverNode
+    from .nodes.estimator import VelocityEstimatorNode
+    from .nodes.recorder import RecorderNode
+
+    rclpy.init(args=_ros_args(args))
+    nodes = []
+    code = 0
+    try:
+        driver = ImuDriverNode()
+        nodes = [driver, VelocityEstimatorNode()]
+        if args.compare:
+            nodes.append(IntegrationComparisonNode())
+        if args.record:
+            nodes.append(RecorderNode(Path(args.record)))
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        finished_at = None
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+            if args.until_done and driver.finished:
+                finished_at = finished_at or time.monotonic()
+                if time.monotonic() - finished_at > args.linger:
+                    break
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ImuVelocityError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        for node in reversed(nodes):
+            close = getattr(node, 'close', None)
+            if close is not None:
+                result = close()
+                if result is not None:
+                    print(f'wrote {result}', file=sys.stderr)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """Record the package's live topics to an MCAP bag until Ctrl-C / SIGTERM."""
+    from .nodes.common import spin_nodes
+    from .nodes.recorder import RecorderNode
+
+    return spin_nodes([lambda: RecorderNode(Path(args.out))], ['imu-velocity'])
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='imu-velocity', description=__doc__.splitlines()[0])
     parser.add_argument('--version', action='version', version=__version__)
@@ -188,6 +252,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--topic', default='/imu/data_raw', help='IMU topic in the output bag')
     p.add_argument('--storage', default='mcap', choices=('mcap', 'sqlite3'))
     p.set_defaults(func=cmd_convert)
+
+    p = sub.add_parser('run', help='driver + estimator (+ comparison) in one process')
+    p.add_argument('--config', help='ROS 2 parameter YAML (sections imu_driver, velocity_estimator, ...)')
+    p.add_argument('-p', '--param', action='append', metavar='NODE:NAME:=VALUE',
+                   help='parameter override, e.g. imu_driver:source:=bag (repeatable)')
+    p.add_argument('--compare', action='store_true', help='also run integration_comparison')
+    p.add_argument('--record', metavar='OUT', help='record the live topics to this MCAP bag')
+    p.add_argument('--until-done', action='store_true', help='stop when a bag/sim replay has finished')
+    p.add_argument('--linger', type=float, default=1.0, help='seconds to keep spinning after the replay ends')
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser('record', help='record the package topics to an MCAP bag until Ctrl-C')
+    p.add_argument('out')
+    p.set_defaults(func=cmd_record)
     return parser
 
 

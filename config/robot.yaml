@@ -1,0 +1,12 @@
+# Estimator settings for slow wheeled robots (skid steer: more sideways slip, lower speeds).
+velocity_estimator:
+  ros__parameters:
+    method: strapdown
+    still:
+      max_speed: 0.5
+    nhc:
+      enabled: true
+      lateral_sigma: 0.3
+      vertical_sigma: 0.2
+      lever_arm_m: 0.3
+      min_speed: 0.1

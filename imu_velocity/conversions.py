@@ -1,0 +1,116 @@
+"""Conversions between rclpy messages and the package's plain types (the only module that does this)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import TwistWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu
+
+from .strapdown import Estimate
+
+__all__ = [
+    'estimate_to_odometry',
+    'estimate_to_twist',
+    'imu_from_msg',
+    'imu_to_msg',
+    'planar_odometry',
+    'stamp_to_seconds',
+    'seconds_to_stamp',
+]
+
+
+def seconds_to_stamp(t: float) -> Time:
+    sec = math.floor(t)
+    nsec = int(round((t - sec) * 1e9))
+    if nsec >= 1_000_000_000:
+        sec, nsec = sec + 1, nsec - 1_000_000_000
+    return Time(sec=int(sec), nanosec=nsec)
+
+
+def stamp_to_seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def imu_to_msg(t: float, accel, gyro, frame_id: str, accel_var: float, gyro_var: float) -> Imu:
+    """An Imu message without orientation (orientation_covariance[0] = -1), covariances diagonal."""
+    msg = Imu()
+    msg.header.stamp = seconds_to_stamp(t)
+    msg.header.frame_id = frame_id
+    msg.orientation.w = 1.0
+    msg.orientation_covariance[0] = -1.0
+    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (float(v) for v in gyro)
+    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(v) for v in accel)
+    for i in (0, 4, 8):
+        msg.angular_velocity_covariance[i] = gyro_var
+        msg.linear_acceleration_covariance[i] = accel_var
+    return msg
+
+
+def imu_from_msg(msg: Imu) -> tuple[float, np.ndarray, np.ndarray]:
+    a, g = msg.linear_acceleration, msg.angular_velocity
+    return stamp_to_seconds(msg.header.stamp), np.array([a.x, a.y, a.z]), np.array([g.x, g.y, g.z])
+
+
+def _yaw_quaternion(msg_orientation, yaw: float) -> None:
+    msg_orientation.x = 0.0
+    msg_orientation.y = 0.0
+    msg_orientation.z = math.sin(yaw / 2.0)
+    msg_orientation.w = math.cos(yaw / 2.0)
+
+
+def estimate_to_odometry(e: Estimate, frame_id: str, child_frame_id: str) -> Odometry:
+    """REP-105 odometry: pose (x, y, heading) in ``frame_id``, twist in ``child_frame_id``."""
+    msg = Odometry()
+    msg.header.stamp = seconds_to_stamp(e.t)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(e.position[0]), float(e.position[1])
+    _yaw_quaternion(msg.pose.pose.orientation, e.heading)
+    pose = np.zeros((6, 6))
+    pose[0:2, 0:2] = e.pose_covariance[0:2, 0:2]
+    pose[0:2, 5] = pose[5, 0:2] = e.pose_covariance[0:2, 2]
+    pose[5, 5] = e.pose_covariance[2, 2]
+    pose[2, 2] = pose[3, 3] = pose[4, 4] = 1e6  # z, roll, pitch: not estimated for a planar output
+    msg.pose.covariance = pose.ravel().tolist()
+    v = e.velocity_body
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.linear.z = (float(x) for x in v)
+    msg.twist.twist.angular.z = float(e.yaw_rate)
+    msg.twist.covariance = _twist_covariance(e).ravel().tolist()
+    return msg
+
+
+def _twist_covariance(e: Estimate) -> np.ndarray:
+    twist = np.zeros((6, 6))
+    twist[0:3, 0:3] = e.twist_covariance[0:3, 0:3]
+    twist[3, 3] = twist[4, 4] = 1e6
+    twist[5, 5] = e.twist_covariance[3, 3]
+    return twist
+
+
+def estimate_to_twist(e: Estimate, child_frame_id: str) -> TwistWithCovarianceStamped:
+    msg = TwistWithCovarianceStamped()
+    msg.header.stamp = seconds_to_stamp(e.t)
+    msg.header.frame_id = child_frame_id
+    v = e.velocity_body
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.linear.z = (float(x) for x in v)
+    msg.twist.twist.angular.z = float(e.yaw_rate)
+    msg.twist.covariance = _twist_covariance(e).ravel().tolist()
+    return msg
+
+
+def planar_odometry(t: float, xy, heading: float, velocity_xy, frame_id: str, child_frame_id: str) -> Odometry:
+    """Odometry of a baseline method: pose and body velocity; no noise model, so covariances stay 0 (unknown)."""
+    msg = Odometry()
+    msg.header.stamp = seconds_to_stamp(t)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(xy[0]), float(xy[1])
+    _yaw_quaternion(msg.pose.pose.orientation, heading)
+    c, s = math.cos(heading), math.sin(heading)
+    msg.twist.twist.linear.x = float(c * velocity_xy[0] + s * velocity_xy[1])
+    msg.twist.twist.linear.y = float(-s * velocity_xy[0] + c * velocity_xy[1])
+    return msg

@@ -1,0 +1,1 @@
+"""The rclpy nodes: thin wrappers over the ROS-free modules of the package."""

@@ -1,0 +1,65 @@
+"""Small pieces every node uses: QoS choice, diagnostics, spinning a node from main()."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, qos_profile_sensor_data
+
+from ..errors import ImuVelocityError
+
+__all__ = ['diagnostic_array', 'imu_qos', 'spin_nodes']
+
+
+def imu_qos(reliable: bool, depth: int) -> QoSProfile:
+    """Sensor-data QoS (best effort) by default; reliable with a deep queue for lossless replays."""
+    if not reliable:
+        profile = QoSProfile(depth=depth)
+        profile.reliability = qos_profile_sensor_data.reliability
+        profile.durability = qos_profile_sensor_data.durability
+        profile.history = HistoryPolicy.KEEP_LAST
+        return profile
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+def diagnostic_array(node: Node, name: str, level: bytes, message: str, values: dict[str, object]) -> DiagnosticArray:
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=node.get_name())
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    array = DiagnosticArray()
+    array.header.stamp = node.get_clock().now().to_msg()
+    array.status = [status]
+    return array
+
+
+def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
+               on_shutdown: Callable[[Sequence[Node]], None] | None = None) -> int:
+    """Init rclpy, build the nodes, spin them on one executor until Ctrl-C / SIGTERM, then clean up."""
+    rclpy.init(args=args)
+    nodes: list[Node] = []
+    code = 0
+    try:
+        nodes = [f() for f in factories]
+        executor = SingleThreadedExecutor()
+        for n in nodes:
+            executor.add_node(n)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ImuVelocityError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        if on_shutdown is not None:
+            on_shutdown(nodes)
+        for n in nodes:
+            close = getattr(n, 'close', None)
+            if close is not None:
+                close()
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return code

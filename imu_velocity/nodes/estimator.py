@@ -1,0 +1,97 @@
+"""``velocity_estimator``: Imu in, nav_msgs/Odometry and velocity out, sample by sample."""
+
+from __future__ import annotations
+
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import TwistWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from ..config import EstimatorConfig
+from ..conversions import estimate_to_odometry, estimate_to_twist, imu_from_msg
+from ..strapdown import StrapdownEstimator
+from .common import diagnostic_array, imu_qos, spin_nodes
+from .params import ConfigParameters
+
+__all__ = ['VelocityEstimatorNode', 'main']
+
+
+class VelocityEstimatorNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__('velocity_estimator', **kwargs)
+        ro = ParameterDescriptor(read_only=True)
+        self.declare_parameter('imu_topic', 'imu/data_raw', ro)
+        self.declare_parameter('reliable', False, ro)
+        self.declare_parameter('queue_depth', 10, ro)
+        self.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
+            description='a stamp this far behind the last one resets the filter (bag loop, clock jump)'))
+        self.config = EstimatorConfig()
+        self.params = ConfigParameters(self, self.config, on_change=self._config_changed)
+        self.estimator = StrapdownEstimator(self.config)
+        qos = imu_qos(self.get_parameter('reliable').value, self.get_parameter('queue_depth').value)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', qos)
+        self.velocity_pub = self.create_publisher(TwistWithCovarianceStamped, 'velocity', qos)
+        self.still_pub = self.create_publisher(Bool, 'still', 10)
+        self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.subscription = self.create_subscription(Imu, self.get_parameter('imu_topic').value,
+                                                     self._on_imu, qos)
+        self.reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
+        self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self.resets = 0
+        self.rejected = 0
+        self.last_still: bool | None = None
+
+    def _config_changed(self, names: list[str]) -> None:
+        d, s = self.estimator.still_detector, self.config.still
+        d.window_s, d.accel_std, d.gyro_rate, d.linear_accel = s.window_s, s.accel_std, s.gyro_rate, s.linear_accel
+        self.estimator.spike_gate.k = self.config.gating.spike_sigma
+
+    def _on_imu(self, msg: Imu) -> None:
+        t, accel, gyro = imu_from_msg(msg)
+        last = self.estimator.t
+        if last is not None and t < last - self.get_parameter('time_jump_reset_s').value:
+            self.get_logger().warning(f'time jumped back {last - t:.3f} s: resetting the filter')
+            self._reset()
+        estimate = self.estimator.update(t, accel, gyro)
+        if estimate is None:
+            self.rejected += 1
+            return
+        c = self.config
+        self.odom_pub.publish(estimate_to_odometry(estimate, c.frame_id, c.child_frame_id))
+        self.velocity_pub.publish(estimate_to_twist(estimate, c.child_frame_id))
+        if estimate.still != self.last_still:
+            self.still_pub.publish(Bool(data=estimate.still))
+            self.last_still = estimate.still
+
+    def _reset(self) -> None:
+        self.estimator.reset()
+        self.resets += 1
+        self.last_still = None
+
+    def _on_reset(self, _request, response):
+        self._reset()
+        response.success = True
+        response.message = 'filter reset: calibrating from the next samples'
+        return response
+
+    def _publish_diagnostics(self) -> None:
+        counters = self.estimator.counters.as_dict()
+        bad = counters['bad_values'] + counters['nonpositive_dt'] + counters['gaps']
+        level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
+        message = 'calibrating' if not self.estimator.initialised else ('bad samples skipped' if bad else 'ok')
+        values = {**counters, 'resets': self.resets, 'initialised': self.estimator.initialised}
+        self.diagnostics.publish(diagnostic_array(self, 'imu_velocity: velocity_estimator', level, message, values))
+
+
+def main(args=None) -> int:
+    return spin_nodes([VelocityEstimatorNode], args if args is not None else sys.argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,206 @@
+"""Where the driver's samples come from, without ROS: the MPU-6050 on I2C, or a replayed series.
+
+The node calls :meth:`I2cSource.poll` / :meth:`ReplaySource.due` from a
+timer and publishes what they return.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .calibration import StillCalibration, still_calibration
+from .config import I2cConfig
+from .errors import DeviceError
+from .mpu6050 import Mpu6050, NoiseModel, accel_range, gyro_range
+from .types import ImuSample, ImuSeries
+
+__all__ = ['I2cSource', 'RateStats', 'ReplaySource']
+
+
+class RateStats:
+    """Achieved rate and stamp jitter over the last ``window`` samples."""
+
+    def __init__(self, window: int = 500) -> None:
+        self.stamps: deque[float] = deque(maxlen=window)
+
+    def add(self, t: float) -> None:
+        self.stamps.append(t)
+
+    @property
+    def rate_hz(self) -> float:
+        if len(self.stamps) < 2 or self.stamps[-1] <= self.stamps[0]:
+            return 0.0
+        return (len(self.stamps) - 1) / (self.stamps[-1] - self.stamps[0])
+
+    @property
+    def jitter_s(self) -> float:
+        if len(self.stamps) < 3:
+            return 0.0
+        return float(np.std(np.diff(np.asarray(self.stamps))))
+
+
+class ReplaySource:
+    """Plays a recorded series back in time: at recorded speed × ``rate`` (0 = all at once), optionally looping.
+
+    ``restamp`` gives each sample the wall time it is played at instead of
+    its recorded stamp.
+    """
+
+    def __init__(self, series: ImuSeries, rate: float = 1.0, loop: bool = False, restamp: bool = False,
+                 batch: int = 200) -> None:
+        if len(series) == 0:
+            raise DeviceError(f'{series.source}: nothing to replay')
+        self.series = series
+        self.rate = rate
+        self.loop = loop
+        self.restamp = restamp
+        self.batch = batch
+        self.index = 0
+        self.laps = 0
+        self.start: float | None = None
+        self.finished = False
+
+    def due(self, now: float) -> list[ImuSample]:
+        """Samples whose replay time has come; each at most once per lap."""
+        if self.finished:
+            return []
+        if self.start is None:
+            self.start = now
+        s = self.series
+        out: list[ImuSample] = []
+        rel = s.t - s.t[0]
+        while True:
+            if self.index >= len(s):
+                if not self.loop:
+                    self.finished = True
+                    break
+                self.index = 0
+                self.laps += 1
+                self.start = now
+            if self.rate > 0:
+                if rel[self.index] / self.rate > now - self.start:
+                    break
+            elif len(out) >= self.batch:
+                break
+            i = self.index
+            stamp = now if self.restamp else float(s.t[i])
+            out.append(ImuSample(stamp, s.accel[i], s.gyro[i]))
+            self.index += 1
+        return out
+
+
+@dataclass
+class I2cStatus:
+    errors: int = 0
+    consecutive_errors: int = 0
+    reconfigurations: int = 0
+    saturated: int = 0
+    last_error: str = ''
+    temperature_c: float | None = None
+    calibration: StillCalibration | None = None
+    calibrating: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+
+
+class I2cSource:
+    """The MPU-6050 read through a bus, surviving bus errors with exponential back-off.
+
+    Every I2C call may raise OSError (EIO, NACK, device gone); ``poll``
+    catches it, counts it, waits ``retry_initial_s`` doubling to
+    ``retry_max_s``, and re-configures the device before the next read (a
+    device that lost power wakes up asleep).
+    """
+
+    def __init__(self, bus_factory: Callable[[], object], config: I2cConfig,
+                 noise: NoiseModel | None = None) -> None:
+        self.bus_factory = bus_factory
+        self.config = config
+        self.noise = noise or NoiseModel()
+        self.status = I2cStatus()
+        self.device: Mpu6050 | None = None
+        self.configured = False
+        self.rate_hz = config.sample_rate_hz
+        self.retry_at = -math.inf
+        self.backoff = config.retry_initial_s
+
+    # -- set-up
+    def _configure(self) -> None:
+        if self.device is None:
+            self.device = Mpu6050(self.bus_factory(), self.config.address)
+        c = self.config
+        self.rate_hz = self.device.configure(c.gyro_range_code, c.accel_range_code, c.dlpf_cfg,
+                                             c.sample_rate_hz, c.use_fifo)
+        self.configured = True
+        self.status.reconfigurations += 1
+
+    @property
+    def accel_variance(self) -> float:
+        dev = self.device
+        bw = dev.bandwidth_hz if dev else 44.0
+        return self.noise.accel_variance(bw, self.config.accel_range_code)
+
+    @property
+    def gyro_variance(self) -> float:
+        dev = self.device
+        bw = dev.bandwidth_hz if dev else 42.0
+        return self.noise.gyro_variance(bw, self.config.gyro_range_code)
+
+    @property
+    def accel_range(self) -> float:
+        return accel_range(self.config.accel_range_code)
+
+    @property
+    def gyro_range(self) -> float:
+        return gyro_range(self.config.gyro_range_code)
+
+    def use_calibration(self, calibration: StillCalibration | None) -> None:
+        self.status.calibration = calibration
+
+    # -- reading
+    def poll(self, now: float) -> list[ImuSample]:
+        """Samples read now (one burst, or the FIFO's content); [] while backing off or on error."""
+        if now < self.retry_at:
+            return []
+        try:
+            if not self.configured:
+                self._configure()
+            dev = self.device
+            raws = dev.read_fifo() if self.config.use_fifo else [dev.read_raw()]
+        except (OSError, DeviceError) as exc:
+            self._failed(now, exc)
+            return []
+        self.status.consecutive_errors = 0
+        self.backoff = self.config.retry_initial_s
+        out = []
+        period = 1.0 / self.rate_hz
+        for k, raw in enumerate(raws):
+            if dev.saturated(raw):
+                self.status.saturated += 1
+            accel, gyro, temp = dev.to_si(raw)
+            if temp is not None:
+                self.status.temperature_c = temp
+            if self.status.calibration is not None:
+                accel, gyro = self.status.calibration.apply(accel, gyro)
+            out.append(ImuSample(now - (len(raws) - 1 - k) * period, accel, gyro, temp))
+        return out
+
+    def _failed(self, now: float, exc: Exception) -> None:
+        s = self.status
+        s.errors += 1
+        s.consecutive_errors += 1
+        s.last_error = f'{type(exc).__name__}: {exc}'
+        self.configured = False
+        self.retry_at = now + self.backoff
+        self.backoff = min(self.backoff * 2.0, self.config.retry_max_s)
+
+    def calibrate(self, samples: list[ImuSample]) -> StillCalibration:
+        """Still-start calibration from raw samples (gravity kept on the vertical axis)."""
+        accel = np.array([s.accel for s in samples])
+        gyro = np.array([s.gyro for s in samples])
+        cal = still_calibration(accel, gyro)
+        self.status.calibration = cal
+        return cal

@@ -1,0 +1,101 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from imu_velocity.bagio import IMU_TYPE, BagWriter, imu_message, write_bag
+from imu_velocity.cli import main
+from imu_velocity.types import ImuSeries
+
+from conftest import BAGS, REPO
+
+CASE2 = BAGS / 'case02_straight_asphalt_fast_low'
+METHOD_KEYS = {'distance_m', 'end_xy', 'final_speed_mps', 'distance_error_pct', 'end_error_m', 'path_rmse_m'}
+
+
+def test_compare_writes_summary_figures_csv_and_report(tmp_path, capsys):
+    assert main(['compare', str(CASE2), '--out', str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    assert 'trapezoidal' in printed and 'dist err %' in printed
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert list(summary) == ['bags']
+    bag = summary['bags'][0]
+    assert set(bag) == {'bag', 'samples', 'duration_s', 'truth', 'methods'}
+    assert bag['samples'] == 6043
+    assert set(bag['truth']) == {'distance_m', 'end_xy'}
+    assert bag['truth']['distance_m'] == pytest.approx(556.0, rel=1e-3)
+    assert {'trapezoidal', 'triangles', 'kalman', 'kalman_thesis'} <= set(bag['methods'])
+    for m in bag['methods'].values():
+        assert set(m) == METHOD_KEYS
+        assert len(m['end_xy']) == 2
+    # the baselines reproduce this smooth straight case within a few per cent
+    assert abs(bag['methods']['trapezoidal']['distance_error_pct']) < 3.0
+    folder = tmp_path / CASE2.name
+    for name in ('path.png', 'speed.png', 'signals.png', 'samples.csv'):
+        assert (folder / name).stat().st_size > 1000
+    report = (tmp_path / 'report.md').read_text()
+    assert f'({CASE2.name}/path.png)' in report
+    header = (folder / 'samples.csv').read_text().splitlines()[0]
+    assert 'kalman_x' in header and 'trapezoidal_speed' in header
+    assert not list(tmp_path.rglob('*.partial*'))
+
+
+def test_truth_distance_option(tmp_path):
+    assert main(['compare', str(CASE2), '--out', str(tmp_path), '--truth-distance', '600', '--no-figures']) == 0
+    bag = json.loads((tmp_path / 'summary.json').read_text())['bags'][0]
+    assert bag['truth'] == {'distance_m': 600.0, 'end_xy': None}
+    assert bag['methods']['kalman']['end_error_m'] is None
+
+
+def test_bad_input_fails_cleanly_and_keeps_good_results(tmp_path, capsys):
+    junk = tmp_path / 'junk.mcap'
+    junk.write_bytes(b'garbage')
+    out = tmp_path / 'out'
+    code = main(['compare', str(CASE2), str(junk), '--out', str(out), '--no-figures'])
+    assert code != 0
+    err = capsys.readouterr().err
+    assert 'junk.mcap: cannot read bag' in err
+    assert not (out / 'summary.json').exists()
+    kept = json.loads((out / 'summary.incomplete.json').read_text())
+    assert [b['bag'] for b in kept['bags']] == [CASE2.name]
+
+
+@pytest.mark.parametrize('problem', ['missing_topic', 'empty', 'non_monotonic'])
+def test_bad_bags_exit_nonzero_with_one_line(tmp_path, problem):
+    bag = tmp_path / 'bag'
+    t = 1.0 + np.arange(20) * 0.01
+    if problem == 'non_monotonic':
+        t[5], t[6] = t[6], t[5]
+    s = ImuSeries(t, np.zeros((20, 3)), np.zeros((20, 3)))
+    if problem in ('empty', 'non_monotonic'):
+        with BagWriter(bag) as w:  # bag times in order; header stamps as given
+            w.add_topic('/imu/data_raw', IMU_TYPE)
+            if problem == 'non_monotonic':
+                for i, stamp in enumerate(t):
+                    w.write('/imu/data_raw', 1.0 + i * 0.01, imu_message(stamp, (0, 0, 9.8), (0, 0, 0), 'imu_link'))
+    else:
+        write_bag(bag, s)
+    args = [sys.executable, '-m', 'imu_velocity.cli', 'compare', str(bag), '--out', str(tmp_path / 'o')]
+    if problem == 'missing_topic':
+        args += ['--imu-topic', '/other']
+    proc = subprocess.run(args, capture_output=True, text=True, cwd=REPO)
+    assert proc.returncode != 0
+    lines = [line for line in proc.stderr.splitlines() if line.startswith('error:')]
+    assert len(lines) == 1
+    expected = {'missing_topic': 'no topic /other; topics in the bag: /imu/data_raw',
+                'empty': 'no messages', 'non_monotonic': 'non-monotonic timestamp at sample 6'}[problem]
+    assert expected in lines[0]
+    assert not (tmp_path / 'o' / 'summary.json').exists()
+
+
+def test_config_file_is_read(tmp_path):
+    cfg = tmp_path / 'p.yaml'
+    cfg.write_text('integration_comparison:\n  ros__parameters:\n    triangle_area: unsigned\n'
+                   'velocity_estimator:\n  ros__parameters:\n    zupt:\n      enabled: false\n')
+    assert main(['compare', str(CASE2), '--out', str(tmp_path / 'o'), '--config', str(cfg), '--no-figures']) == 0
+    cfg.write_text('velocity_estimator:\n  ros__parameters:\n    zupt:\n      velocity_sigma: -1.0\n')
+    assert main(['compare', str(CASE2), '--out', str(tmp_path / 'o2'), '--config', str(cfg)]) == 1
