@@ -17,7 +17,84 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
-@pytest.fixture(autouse=True, scope='session')
-def _localhost_dds():
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    yield
+# DDS discovery only works on this machine's loopback, and each run gets its own domain so that
+# parallel runs never see each other's topics. Set before any rclpy context exists.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 200))
+
+
+class RosHarness:
+    """A private rclpy context; every node spins on its own executor in its own thread.
+
+    That is how separate processes behave: a busy node (a fast timer, a
+    blocked reliable publisher) never starves the node that receives from it.
+    Tests wait on predicates.
+    """
+
+    def __init__(self) -> None:
+        import rclpy
+
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.nodes = []
+        self.executors = []
+        self.threads = []
+
+    def add(self, node):
+        import threading
+
+        from rclpy.executors import SingleThreadedExecutor
+
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(node)
+        thread = threading.Thread(target=self._spin, args=(executor,), daemon=True)
+        self.nodes.append(node)
+        self.executors.append(executor)
+        self.threads.append(thread)
+        thread.start()
+        return node
+
+    @staticmethod
+    def _spin(executor) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            executor.spin()
+        except (ExternalShutdownException, RuntimeError):
+            pass
+
+    def node(self, name: str):
+        return self.add(self.rclpy.create_node(name, context=self.context))
+
+    def spin_until(self, predicate, timeout: float = 10.0) -> bool:
+        import time
+
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            time.sleep(0.005)
+        return bool(predicate())
+
+    def call(self, client, request, timeout: float = 5.0):
+        assert client.wait_for_service(timeout_sec=timeout)
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout)
+        return future.result()
+
+    def close(self) -> None:
+        for executor in self.executors:
+            executor.shutdown(timeout_sec=2.0)
+        for node in self.nodes:
+            node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+        for thread in self.threads:
+            thread.join(timeout=2.0)
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()

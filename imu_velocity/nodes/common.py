@@ -17,14 +17,14 @@ __all__ = ['diagnostic_array', 'imu_qos', 'spin_nodes']
 
 
 def imu_qos(reliable: bool, depth: int) -> QoSProfile:
-    """Sensor-data QoS (best effort) by default; reliable with a deep queue for lossless replays."""
+    """Sensor-data QoS (best effort, keep last) by default; reliable keep-all for lossless replays."""
     if not reliable:
         profile = QoSProfile(depth=depth)
         profile.reliability = qos_profile_sensor_data.reliability
         profile.durability = qos_profile_sensor_data.durability
         profile.history = HistoryPolicy.KEEP_LAST
         return profile
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
 
 
 def diagnostic_array(node: Node, name: str, level: bytes, message: str, values: dict[str, object]) -> DiagnosticArray:

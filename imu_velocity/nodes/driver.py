@@ -22,7 +22,7 @@ from .params import ConfigParameters
 
 __all__ = ['ImuDriverNode', 'main']
 
-REPLAY_TICK_S = 0.002
+REPLAY_TICK_S = 0.005
 
 
 def smbus_factory(bus: int) -> Callable[[], object]:

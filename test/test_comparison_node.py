@@ -1,0 +1,40 @@
+from __future__ import annotations
+
+import json
+
+from nav_msgs.msg import Odometry
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu
+from std_srvs.srv import Trigger
+
+from imu_velocity.conversions import imu_to_msg
+from imu_velocity.nodes.common import imu_qos
+from imu_velocity.nodes.comparison import IntegrationComparisonNode
+from imu_velocity.simulator import simulate
+
+
+def test_publishes_baselines_and_writes_the_cli_report(ros, tmp_path):
+    node = ros.add(IntegrationComparisonNode(context=ros.context, parameter_overrides=[
+        Parameter('reliable', value=True), Parameter('report_dir', value=str(tmp_path)),
+        Parameter('truth_distance', value=556.0)]))
+    helper = ros.node('helper')
+    trap, tri = [], []
+    helper.create_subscription(Odometry, 'compare/trapezoidal', trap.append, imu_qos(True, 10))
+    helper.create_subscription(Odometry, 'compare/triangles', tri.append, imu_qos(True, 10))
+    pub = helper.create_publisher(Imu, 'imu/data_raw', imu_qos(True, 10))
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    imu, truth = simulate(2, rate_hz=50.0)
+    for i in range(len(imu)):
+        pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0.0, 0.0))
+    assert ros.spin_until(lambda: len(trap) == len(imu) and len(tri) == len(imu), timeout=60)
+    live_x = trap[-1].pose.pose.position.x
+    assert abs(live_x - truth.xy[-1, 0]) / truth.xy[-1, 0] < 0.05
+    client = helper.create_client(Trigger, '/integration_comparison/write_report')
+    response = ros.call(client, Trigger.Request(), timeout=60)
+    assert response.success, response.message
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    bag = summary['bags'][0]
+    assert bag['samples'] == len(imu)
+    assert bag['truth']['distance_m'] == 556.0
+    assert {'trapezoidal', 'triangles', 'kalman', 'kalman_thesis'} <= set(bag['methods'])
+    assert (tmp_path / 'report.md').exists() and (tmp_path / 'live' / 'path.png').exists()

@@ -1,0 +1,116 @@
+from __future__ import annotations
+
+import errno
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu
+
+from imu_velocity.calibration import StillCalibration
+from imu_velocity.emulator import EmulatedMpu6050
+from imu_velocity.nodes.common import imu_qos
+from imu_velocity.nodes.driver import ImuDriverNode
+from imu_velocity.types import GRAVITY
+
+from conftest import BAGS
+
+
+def collect(ros, topic='imu/data_raw', reliable=False):
+    got = []
+    helper = ros.node('collector')
+    helper.create_subscription(Imu, topic, got.append, imu_qos(reliable, 1000))
+    return got
+
+
+def params(**values):
+    return [Parameter(k.replace('__', '.'), value=v) for k, v in values.items()]
+
+
+def still_tilted(_t):
+    return np.array([0.3, -0.2, GRAVITY + 0.1]), np.radians([0.5, -0.4, 0.2]), 28.0
+
+
+def test_i2c_publishes_si_values_with_covariances(ros):
+    emu = EmulatedMpu6050(still_tilted)
+    got = collect(ros)
+    driver = ros.add(ImuDriverNode(lambda: emu, context=ros.context, parameter_overrides=params(
+        source='i2c', i2c__accel_range_code=1, i2c__gyro_range_code=2, i2c__sample_rate_hz=200.0,
+        frame_id='imu_link')))
+    assert ros.spin_until(lambda: len(got) >= 20)
+    msg = got[-1]
+    assert msg.header.frame_id == 'imu_link'
+    assert msg.orientation_covariance[0] == -1.0
+    np.testing.assert_allclose([msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z],
+                               [0.3, -0.2, GRAVITY + 0.1], atol=GRAVITY / 8192)
+    np.testing.assert_allclose([msg.angular_velocity.z], np.radians([0.2]), atol=np.radians(1 / 32.8))
+    assert msg.linear_acceleration_covariance[0] > 0 and msg.angular_velocity_covariance[8] > 0
+    assert msg.linear_acceleration_covariance[1] == 0.0
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got]
+    assert np.all(np.diff(stamps) > 0)
+    assert driver.i2c.status.errors == 0
+
+
+def test_i2c_faults_are_survived_and_reported(ros):
+    emu = EmulatedMpu6050(still_tilted)
+    got = collect(ros)
+    diags = []
+    ros.node('diag').create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    driver = ros.add(ImuDriverNode(lambda: emu, context=ros.context, parameter_overrides=params(
+        source='i2c', i2c__sample_rate_hz=200.0, i2c__retry_initial_s=0.02, i2c__retry_max_s=0.1)))
+    assert ros.spin_until(lambda: len(got) >= 5)
+    emu.fail_next(3, errno.EIO)
+    emu.unplug()
+    ros.spin_until(lambda: driver.i2c.status.errors >= 4, timeout=5)
+    assert driver.i2c.status.errors >= 4
+    n = len(got)
+    emu.plug()
+    assert ros.spin_until(lambda: len(got) >= n + 20, timeout=10), 'publishing did not resume'
+    assert ros.spin_until(lambda: any(kv.key == 'i2c_errors' and int(kv.value) >= 4
+                                      for d in diags for kv in d.status[0].values), timeout=3)
+
+
+def test_still_start_calibration_is_saved_and_loaded(ros, tmp_path):
+    emu = EmulatedMpu6050(still_tilted)
+    cal_file = tmp_path / 'cal.yaml'
+    got = collect(ros)
+    ros.add(ImuDriverNode(lambda: emu, context=ros.context, parameter_overrides=params(
+        source='i2c', i2c__sample_rate_hz=200.0, i2c__calibrate_on_start=True, i2c__calibration_seconds=0.2,
+        i2c__calibration_file=str(cal_file))))
+    assert ros.spin_until(lambda: len(got) >= 5)
+    a = got[-1].linear_acceleration
+    np.testing.assert_allclose([a.x, a.y, a.z], [0.0, 0.0, GRAVITY], atol=0.01)
+    cal = StillCalibration.load(cal_file)
+    np.testing.assert_allclose(cal.gyro_bias, np.radians([0.5, -0.4, 0.2]), atol=np.radians(0.01))
+
+
+def test_bag_replay_is_fast_and_keeps_recorded_stamps(ros):
+    got = collect(ros, reliable=True)
+    driver = ros.add(ImuDriverNode(context=ros.context, parameter_overrides=params(
+        source='bag', bag__path=str(BAGS / 'case02_straight_asphalt_fast_low'), bag__rate=0.0, reliable=True,
+        queue_depth=10000)))
+    assert ros.spin_until(lambda: driver.finished and len(got) >= 6043, timeout=30)
+    assert len(got) == 6043
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got])
+    assert stamps[0] == pytest.approx(driver.replay.series.t[0])
+    assert np.all(np.diff(stamps) > 0)
+
+
+def test_sim_source_and_invalid_parameter_is_refused(ros):
+    got = collect(ros)
+    driver = ros.add(ImuDriverNode(context=ros.context, parameter_overrides=params(
+        source='sim', sim__case=4, bag__rate=50.0)))
+    assert ros.spin_until(lambda: len(got) >= 50)
+    result = driver.set_parameters([Parameter('i2c.accel_range_code', value=7)])[0]
+    assert not result.successful and 'out of range' in result.reason
+    result = driver.set_parameters([Parameter('source', value='i2c')])[0]
+    assert not result.successful  # read-only once running
+    assert driver.set_parameters([Parameter('bag.rate', value=2.0)])[0].successful
+
+
+def test_missing_bag_path_is_a_clear_error(ros):
+    from imu_velocity.errors import ConfigError
+
+    with pytest.raises(ConfigError, match='bag.path is required'):
+        ImuDriverNode(context=ros.context, parameter_overrides=params(source='bag'))

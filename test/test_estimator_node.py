@@ -1,0 +1,105 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu
+from std_srvs.srv import Trigger
+
+from imu_velocity.config import EstimatorConfig
+from imu_velocity.conversions import imu_to_msg
+from imu_velocity.deadreckoning import planar_strapdown
+from imu_velocity.nodes.common import imu_qos
+from imu_velocity.nodes.estimator import VelocityEstimatorNode
+from imu_velocity.simulator import simulate
+
+
+@pytest.fixture
+def rig(ros):
+    est = ros.add(VelocityEstimatorNode(context=ros.context, parameter_overrides=[
+        Parameter('reliable', value=True), Parameter('queue_depth', value=100)]))
+    helper = ros.node('helper')
+    odom, twist, diags = [], [], []
+    helper.create_subscription(Odometry, 'odom', odom.append, imu_qos(True, 100))
+    helper.create_subscription(TwistWithCovarianceStamped, 'velocity', twist.append, imu_qos(True, 100))
+    helper.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    pub = helper.create_publisher(Imu, 'imu/data_raw', imu_qos(True, 100))
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    return est, helper, pub, odom, twist, diags
+
+
+def send(pub, series, start=0, stop=None):
+    for i in range(start, stop if stop is not None else len(series)):
+        pub.publish(imu_to_msg(series.t[i], series.accel[i], series.gyro[i], 'imu_link', 1e-4, 1e-6))
+
+
+def test_odometry_matches_the_offline_estimator(ros, rig):
+    est, _, pub, odom, twist, _ = rig
+    imu, _ = simulate(4, rate_hz=50.0)
+    send(pub, imu)
+    assert ros.spin_until(lambda: len(odom) == len(imu) and len(twist) == len(imu), timeout=60)
+    offline, _ = planar_strapdown(imu, EstimatorConfig())
+    last = odom[-1]
+    assert last.header.frame_id == 'odom' and last.child_frame_id == 'base_link'
+    assert (last.pose.pose.position.x, last.pose.pose.position.y) == pytest.approx(tuple(offline.xy[-1]), abs=1e-6)
+    yaw = 2 * math.atan2(last.pose.pose.orientation.z, last.pose.pose.orientation.w)
+    assert yaw == pytest.approx(offline.heading[-1], abs=1e-6)
+    cov = np.array(last.pose.covariance).reshape(6, 6)
+    assert cov[0, 0] > 0 and cov[5, 5] > 0 and np.allclose(cov, cov.T)
+    tcov = np.array(twist[-1].twist.covariance).reshape(6, 6)
+    assert tcov[0, 0] > 0 and tcov[5, 5] > 0
+
+
+def test_bad_samples_are_counted_and_never_published(ros, rig):
+    est, _, pub, odom, _, _ = rig
+    imu, _ = simulate(1, rate_hz=50.0)
+    send(pub, imu, 0, 200)
+    assert ros.spin_until(lambda: len(odom) == 200)
+    bad = imu_to_msg(imu.t[200], [math.nan, 0, 9.8], [0, 0, 0], 'imu_link', 0, 0)
+    pub.publish(bad)
+    pub.publish(imu_to_msg(imu.t[150], imu.accel[150], imu.gyro[150], 'imu_link', 0, 0))  # slightly back in time
+    send(pub, imu, 201, 260)
+    assert ros.spin_until(lambda: len(odom) == 259)
+    counters = est.estimator.counters
+    assert counters.bad_values == 1 and counters.nonpositive_dt == 1
+    assert all(np.isfinite(m.pose.pose.position.x) for m in odom)
+    assert est.resets == 0
+
+
+def test_reset_service_and_backward_time_jump(ros, rig):
+    est, helper, pub, odom, _, _ = rig
+    imu, _ = simulate(2, rate_hz=50.0)
+    send(pub, imu, 0, 600)
+    assert ros.spin_until(lambda: len(odom) == 600)
+    assert est.estimator.initialised
+    client = helper.create_client(Trigger, '/velocity_estimator/reset')
+    response = ros.call(client, Trigger.Request())
+    assert response.success and not est.estimator.initialised
+    send(pub, imu, 600, 700)
+    assert ros.spin_until(lambda: len(odom) == 700)
+    send(pub, imu, 0, 10)  # a bag that loops: the stamps jump back 12 s
+    assert ros.spin_until(lambda: est.resets == 2)
+
+
+def test_parameters_validated_on_set(ros, rig):
+    est = rig[0]
+    bad = est.set_parameters([Parameter('zupt.velocity_sigma', value=-1.0)])[0]
+    assert not bad.successful and 'out of range' in bad.reason
+    wrong_type = est.set_parameters([Parameter('nhc.enabled', value=3)])[0]
+    assert not wrong_type.successful
+    assert not est.set_parameters([Parameter('method', value='thesis')])[0].successful  # read-only
+    assert est.set_parameters([Parameter('still.accel_std', value=0.3)])[0].successful
+    assert est.estimator.still_detector.accel_std == 0.3
+    assert est.config.still.accel_std == 0.3
+
+
+def test_diagnostics_report_counters(ros, rig):
+    diags = rig[5]
+    assert ros.spin_until(lambda: len(diags) > 0, timeout=3)
+    keys = {kv.key for kv in diags[-1].status[0].values}
+    assert {'samples', 'gaps', 'bad_values', 'zupt_updates', 'gated_nhc', 'spikes_clipped', 'saturated'} <= keys
