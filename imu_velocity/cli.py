@@ -167,49 +167,19 @@ def _ros_args(args: argparse.Namespace) -> list[str]:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Driver + estimator (+ comparison, + recorder) in one process on one executor."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
+    from .nodes.common import spin_nodes
     from .nodes.comparison import IntegrationComparisonNode
     from .nodes.driver import ImuDriverNode
     from .nodes.estimator import VelocityEstimatorNode
     from .nodes.recorder import RecorderNode
 
-    rclpy.init(args=_ros_args(args))
-    nodes = []
-    code = 0
-    try:
-        driver = ImuDriverNode()
-        nodes = [driver, VelocityEstimatorNode()]
-        if args.compare:
-            nodes.append(IntegrationComparisonNode())
-        if args.record:
-            nodes.append(RecorderNode(Path(args.record)))
-        executor = SingleThreadedExecutor()
-        for node in nodes:
-            executor.add_node(node)
-        finished_at = None
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-            if args.until_done and driver.finished:
-                finished_at = finished_at or time.monotonic()
-                if time.monotonic() - finished_at > args.linger:
-                    break
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ImuVelocityError as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        code = 1
-    finally:
-        for node in reversed(nodes):
-            close = getattr(node, 'close', None)
-            if close is not None:
-                result = close()
-                if result is not None:
-                    print(f'wrote {result}', file=sys.stderr)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    factories = [ImuDriverNode, VelocityEstimatorNode]
+    if args.compare:
+        factories.append(IntegrationComparisonNode)
+    if args.record:
+        factories.append(lambda: RecorderNode(Path(args.record)))
+    stop_when = (lambda nodes: nodes[0].finished) if args.until_done else None
+    return spin_nodes(factories, _ros_args(args), stop_when, args.linger)
 
 
 def cmd_record(args: argparse.Namespace) -> int:

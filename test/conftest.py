@@ -20,7 +20,8 @@ def shared_data() -> Path:
 # DDS discovery only works on this machine's loopback, and each run gets its own domain so that
 # parallel runs never see each other's topics. Set before any rclpy context exists.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 200))
+# Domains 0..101 keep DDS ports below Linux's ephemeral range (ROS 2 docs); 0 is left to people.
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 
 
 class RosHarness:
@@ -31,12 +32,12 @@ class RosHarness:
     Tests wait on predicates.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, domain_id: int | None = None) -> None:
         import rclpy
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        rclpy.init(context=self.context, domain_id=domain_id)
         self.nodes = []
         self.executors = []
         self.threads = []
@@ -96,5 +97,21 @@ class RosHarness:
 @pytest.fixture
 def ros():
     harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+@pytest.fixture
+def isolated_ros(monkeypatch):
+    """A harness on a domain of its own, set in the environment for child processes too.
+
+    Nodes left over by earlier tests in this process (a constructor that
+    raised, say) can keep reliable readers alive in the shared domain; a
+    reliable keep-all writer then waits on them. Multi-process tests start
+    clean.
+    """
+    domain = 1 + (int(os.environ['ROS_DOMAIN_ID']) + 49) % 100
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    harness = RosHarness(domain)
     yield harness
     harness.close()

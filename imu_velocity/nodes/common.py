@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, qos_profile_sensor_data
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from ..errors import ImuVelocityError
 
@@ -37,8 +38,13 @@ def diagnostic_array(node: Node, name: str, level: bytes, message: str, values: 
 
 
 def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
-               on_shutdown: Callable[[Sequence[Node]], None] | None = None) -> int:
-    """Init rclpy, build the nodes, spin them on one executor until Ctrl-C / SIGTERM, then clean up."""
+               stop_when: Callable[[Sequence[Node]], bool] | None = None, linger_s: float = 1.0) -> int:
+    """Init rclpy, build the nodes, spin them on one executor until Ctrl-C / SIGTERM (or ``stop_when``).
+
+    One single-threaded executor (rclpy's multi-threaded one costs far more
+    per callback than it gains here). On the way out every node's ``close()`` runs (a recorder finishes its bag,
+    the comparison writes its report), then the nodes are destroyed.
+    """
     rclpy.init(args=args)
     nodes: list[Node] = []
     code = 0
@@ -47,19 +53,28 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         executor = SingleThreadedExecutor()
         for n in nodes:
             executor.add_node(n)
-        executor.spin()
+        stop_at = None
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+            if stop_when is not None and stop_when(nodes):
+                stop_at = stop_at or time.monotonic()
+                if time.monotonic() - stop_at >= linger_s:
+                    break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ImuVelocityError as exc:
         print(f'error: {exc}', file=sys.stderr)
         code = 1
+    except Exception:
+        if rclpy.ok():  # a callback failing after SIGTERM invalidated the context is part of shutting down
+            raise
     finally:
-        if on_shutdown is not None:
-            on_shutdown(nodes)
-        for n in nodes:
+        for n in reversed(nodes):
             close = getattr(n, 'close', None)
             if close is not None:
-                close()
+                result = close()
+                if result is not None:
+                    print(f'wrote {result}', file=sys.stderr)
             n.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -1,0 +1,98 @@
+"""Separate processes over real DDS (loopback discovery, this run's own domain)."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imu_velocity.bagio import list_topics, read_imu
+from imu_velocity.config import EstimatorConfig
+from imu_velocity.deadreckoning import planar_strapdown
+from imu_velocity.types import path_length
+
+from conftest import BAGS
+
+BIN = Path(sys.executable).parent
+CASE = BAGS / 'case04_curve_asphalt_fast_low'
+
+
+def start(args, log):
+    env = dict(os.environ)
+    return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env)
+
+
+def stop(proc, sig=signal.SIGINT, timeout=10.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def wait_for(path: Path, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if path.exists():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_replay_parity_over_dds(isolated_ros, tmp_path):
+    """driver (bag replay) -> estimator -> collector: three processes, the odometry equals the offline result."""
+    imu = read_imu(CASE)
+    result = tmp_path / 'odom.npz'
+    log = open(tmp_path / 'nodes.log', 'w')
+    collector = start([sys.executable, str(Path(__file__).with_name('dds_collector.py')), str(result),
+                       str(len(imu)), '120'], log)
+    estimator = start([str(BIN / 'velocity_estimator'), '--ros-args', '-p', 'reliable:=true'], log)
+    driver = None
+    try:
+        # the whole chain must be matched before the replay starts, or the first samples are lost
+        assert wait_for(Path(str(result) + '.ready'), 30), 'estimator not discovered by the collector'
+        time.sleep(1.0)
+        driver = start([str(BIN / 'imu_driver'), '--ros-args', '-p', 'source:=bag', '-p', f'bag.path:={CASE}',
+                        '-p', 'bag.rate:=10.0', '-p', 'reliable:=true'], log)
+        collector.wait(timeout=150)
+    finally:
+        for proc in (driver, estimator, collector):
+            if proc is not None:
+                stop(proc)
+        log.close()
+    rows = np.load(result)['rows']
+    assert len(rows) == len(imu), f'{len(rows)} of {len(imu)} odometry messages arrived'
+    xy = rows[:, 1:3]
+    offline, _ = planar_strapdown(imu, EstimatorConfig())
+    assert path_length(xy) == pytest.approx(offline.distance, rel=1e-3)
+    np.testing.assert_allclose(xy[-1], offline.xy[-1], atol=1e-3 * offline.distance)
+    np.testing.assert_allclose(rows[:, 0], imu.t, atol=1e-6)
+
+
+def test_run_records_and_sigterm_closes_the_bag(isolated_ros, tmp_path):
+    out = tmp_path / 'live'
+    log = open(tmp_path / 'run.log', 'w')
+    proc = start([str(BIN / 'imu-velocity'), 'run', '--record', str(out), '-p', 'imu_driver:source:=sim',
+                  '-p', 'imu_driver:sim.case:=2', '-p', 'imu_driver:bag.rate:=5.0'], log)
+    try:
+        deadline = time.monotonic() + 30
+        partial = tmp_path / 'live.partial'
+        while time.monotonic() < deadline and not partial.exists():
+            time.sleep(0.1)
+        time.sleep(3.0)
+    finally:
+        code = stop(proc, signal.SIGTERM)
+        log.close()
+    assert code == 0, (tmp_path / 'run.log').read_text()
+    assert out.exists() and not (tmp_path / 'live.partial').exists()
+    topics = {t.name: t.count for t in list_topics(out)}
+    assert topics['/imu/data_raw'] > 100 and topics['/odom'] > 100
+    assert len(read_imu(out)) == topics['/imu/data_raw']
