@@ -10,16 +10,26 @@ __all__ = ['exp_so3', 'rot_z', 'skew', 'tilt_from_gravity', 'yaw_of']
 
 
 def skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 def exp_so3(phi: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``phi`` (Rodrigues)."""
-    angle = math.sqrt(float(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]))
-    k = skew(phi)
-    if angle < 1e-8:
-        return np.eye(3) + k + 0.5 * (k @ k)
-    return np.eye(3) + (math.sin(angle) / angle) * k + ((1.0 - math.cos(angle)) / (angle * angle)) * (k @ k)
+    """Rotation matrix of the rotation vector ``phi`` (Rodrigues), written out for speed."""
+    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    angle2 = x * x + y * y + z * z
+    if angle2 < 1e-16:
+        a, b = 1.0, 0.5
+    else:
+        angle = math.sqrt(angle2)
+        a = math.sin(angle) / angle
+        b = (1.0 - math.cos(angle)) / angle2
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return np.array([
+        [1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y],
+        [b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x],
+        [b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)],
+    ])
 
 
 def rot_z(yaw: float) -> np.ndarray:

@@ -38,6 +38,8 @@ _P, _V, _TH, _BA, _BG, _M = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
                               slice(15, 18))
 N_ERR = 18
 GRAVITY_WORLD = np.array([0.0, 0.0, -GRAVITY])
+_I3 = np.eye(3)
+_I_ERR = np.eye(N_ERR)
 
 
 @dataclass
@@ -370,12 +372,12 @@ class StrapdownEstimator:
         self.R = r @ d_rot
         self._last_rate = float(omega[2])
         self._last_accel_body = self.vehicle_from_sensor @ (f + r.T @ GRAVITY_WORLD)
-        F = np.eye(N_ERR)
-        F[_P, _V] = np.eye(3) * dt
+        F = _I_ERR.copy()
+        F[_P, _V] = _I3 * dt
         F[_V, _TH] = -(r @ skew(f)) * dt
         F[_V, _BA] = -r * dt
         F[_TH, _TH] = d_rot.T
-        F[_TH, _BG] = -np.eye(3) * dt
+        F[_TH, _BG] = _I3 * -dt
         q = self._noise_q(dt)
         q[_V] *= inflate
         self.P = F @ self.P @ F.T
@@ -402,7 +404,7 @@ class StrapdownEstimator:
         self._rejections[name] = 0
         k = p_ht @ s_inv
         dx = k @ innovation
-        i_kh = np.eye(N_ERR) - k @ h
+        i_kh = _I_ERR - k @ h
         self.P = i_kh @ self.P @ i_kh.T + k @ r @ k.T
         self.p = self.p + dx[_P]
         self.v = self.v + dx[_V]
@@ -415,11 +417,11 @@ class StrapdownEstimator:
     def _zupt(self, gyro: np.ndarray) -> None:
         c = self.config
         h = np.zeros((3, N_ERR))
-        h[:, _V] = np.eye(3)
-        if self._correct('zupt', -self.v, h, np.eye(3) * c.zupt.velocity_sigma**2):
+        h[:, _V] = _I3
+        if self._correct('zupt', -self.v, h, _I3 * c.zupt.velocity_sigma**2):
             self.counters.zupt_updates += 1
         h = np.zeros((3, N_ERR))
-        h[:, _BG] = np.eye(3)
+        h[:, _BG] = _I3
         self._correct('zaru', gyro - self.bg, h, np.diag(self.gyro_sample_var))
 
     def _nhc(self, rate: np.ndarray) -> None:

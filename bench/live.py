@@ -1,0 +1,175 @@
+"""Keeping up at the MPU-6050's 1 kHz: the estimator node beside a bare rclpy echo node.
+
+Three processes per run over DDS (loopback, a domain of this run's own):
+a publisher sending sensor_msgs/Imu at 1 kHz (a simulated drive, stamped at
+publish time), the node under test, and a collector timing each Odometry
+against the stamp of the Imu it answers. The estimator and the echo node
+(subscribe Imu -> publish Odometry, nothing else) are measured the same way
+in the same run. Prints a table and, last, one JSON line:
+{"rate_hz", "messages", "estimator_drops", "estimator_p50_ms", "estimator_p99_ms",
+ "echo_drops", "echo_p50_ms", "echo_p99_ms", "p99_ratio"}
+Targets (issue 3): 0 drops, estimator p99 <= 2 ms, p99 no worse than 1.2 x the echo node's.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROLE_ENV = 'IMU_VELOCITY_BENCH_ROLE'
+
+
+def qos():
+    from imu_velocity.nodes.common import imu_qos
+
+    return imu_qos(False, 1000)
+
+
+def run_publisher(rate: float, seconds: float, warmup: float) -> None:
+    import rclpy
+    from sensor_msgs.msg import Imu
+
+    from imu_velocity.conversions import imu_to_msg
+    from imu_velocity.simulator import simulate
+
+    imu, _ = simulate(4, rate_hz=rate, seed=3)
+    rclpy.init()
+    node = rclpy.create_node('bench_publisher')
+    pub = node.create_publisher(Imu, 'imu/data_raw', qos())
+    time.sleep(warmup)
+    period = 1.0 / rate
+    n = int(seconds * rate)
+    start = time.perf_counter()
+    for i in range(n):
+        target = start + i * period
+        while True:
+            left = target - time.perf_counter()
+            if left <= 0:
+                break
+            if left > 0.0005:
+                time.sleep(left - 0.0004)
+        k = i % len(imu)
+        pub.publish(imu_to_msg(time.time(), imu.accel[k], imu.gyro[k], 'imu_link', 1e-4, 1e-6))
+    print(json.dumps({'sent': n}), flush=True)
+    time.sleep(1.0)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def run_echo() -> None:
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import ExternalShutdownException
+    from sensor_msgs.msg import Imu
+
+    rclpy.init()
+    node = rclpy.create_node('bench_echo')
+    pub = node.create_publisher(Odometry, 'odom', qos())
+
+    def on_imu(msg: Imu) -> None:
+        out = Odometry()
+        out.header.stamp = msg.header.stamp
+        out.header.frame_id = 'odom'
+        out.child_frame_id = 'base_link'
+        pub.publish(out)
+
+    node.create_subscription(Imu, 'imu/data_raw', on_imu, qos())
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    rclpy.try_shutdown()
+
+
+def run_collector(out: Path, seconds: float) -> None:
+    import rclpy
+    from nav_msgs.msg import Odometry
+
+    rclpy.init()
+    node = rclpy.create_node('bench_collector')
+    latencies: list[float] = []
+
+    def on_odom(msg: Odometry) -> None:
+        sent = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        latencies.append(time.time() - sent)
+
+    node.create_subscription(Odometry, 'odom', on_odom, qos())
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    np.save(out, np.array(latencies))
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def spawn(role: str, *args: str, env=None) -> subprocess.Popen:
+    e = dict(os.environ if env is None else env)
+    e[ROLE_ENV] = role
+    return subprocess.Popen([sys.executable, __file__, *args], env=e, stdout=subprocess.PIPE, text=True)
+
+
+def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
+    env = dict(os.environ)
+    if subject == 'estimator':
+        node = subprocess.Popen([str(Path(sys.executable).with_name('velocity_estimator'))], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    else:
+        node = spawn('echo', env=env)
+    out = tmp / f'{subject}.npy'
+    total = args.warmup + args.seconds + 3.0
+    collector = spawn('collector', str(out), str(total), env=env)
+    publisher = spawn('publisher', str(args.rate), str(args.seconds), str(args.warmup), env=env)
+    sent = json.loads(publisher.communicate(timeout=total + 30)[0].strip().splitlines()[-1])['sent']
+    collector.wait(timeout=total + 30)
+    node.terminate()
+    node.wait(timeout=10)
+    lat = np.load(out) * 1e3
+    return {'sent': sent, 'received': int(lat.size), 'drops': int(sent - lat.size),
+            'p50_ms': float(np.percentile(lat, 50)) if lat.size else float('nan'),
+            'p99_ms': float(np.percentile(lat, 99)) if lat.size else float('nan')}
+
+
+def main() -> int:
+    role = os.environ.get(ROLE_ENV)
+    if role == 'publisher':
+        run_publisher(float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]))
+        return 0
+    if role == 'echo':
+        run_echo()
+        return 0
+    if role == 'collector':
+        run_collector(Path(sys.argv[1]), float(sys.argv[2]))
+        return 0
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--rate', type=float, default=1000.0)
+    parser.add_argument('--seconds', type=float, default=10.0)
+    parser.add_argument('--warmup', type=float, default=3.0, help='discovery time before publishing')
+    parser.add_argument('--domain', type=int, default=90 + os.getpid() % 10)
+    args = parser.parse_args()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_DOMAIN_ID'] = str(args.domain)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        results = {s: measure(s, args, Path(tmp)) for s in ('echo', 'estimator')}
+    print(f'{"node":<10} {"sent":>7} {"received":>9} {"drops":>6} {"p50 ms":>8} {"p99 ms":>8}')
+    for name, r in results.items():
+        print(f'{name:<10} {r["sent"]:>7} {r["received"]:>9} {r["drops"]:>6} {r["p50_ms"]:>8.3f} {r["p99_ms"]:>8.3f}')
+    est, echo = results['estimator'], results['echo']
+    summary = {'rate_hz': args.rate, 'messages': est['sent'],
+               'estimator_drops': est['drops'], 'estimator_p50_ms': round(est['p50_ms'], 4),
+               'estimator_p99_ms': round(est['p99_ms'], 4), 'echo_drops': echo['drops'],
+               'echo_p50_ms': round(echo['p50_ms'], 4), 'echo_p99_ms': round(echo['p99_ms'], 4),
+               'p99_ratio': round(est['p99_ms'] / echo['p99_ms'], 3) if echo['p99_ms'] > 0 else None}
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
