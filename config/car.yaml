@@ -1,7 +1,13 @@
-# Estimator settings for cars (every car drive uses these; chosen once, not per recording).
+# Estimator settings for every car drive (one config, not tuned per recording).
+# Chosen by the rule stated in the README: of the settings tried, the one that misses the fewest
+# issue-4 targets on the three-drive IMU-only accuracy set (rtklib_drive0708, wid_trial02,
+# wid_trial04), ties broken by the worst distance error. These are also the built-in defaults.
 velocity_estimator:
   ros__parameters:
     method: strapdown
+    noise:
+      accel_noise_density: 0.005
+      gyro_noise_density: 0.0003
     still:
       window_s: 0.3
       accel_std: 0.17
@@ -14,4 +20,5 @@ velocity_estimator:
       enabled: true
       lateral_sigma: 0.1
       vertical_sigma: 0.1
+      period_s: 0.25
       lever_arm_m: 1.0

@@ -16,7 +16,7 @@ import numpy as np
 from .config import CompareConfig, EstimatorConfig
 from .deadreckoning import BASELINE_METHODS, baseline_inputs, planar_by_integral, planar_kalman_thesis, planar_strapdown
 from .kalman import ThesisKalmanConfig
-from .types import GroundTruth, ImuSeries, PlanarPath, path_length
+from .types import GroundTruth, ImuSeries, PlanarPath
 
 __all__ = ['BagResult', 'MethodScore', 'align_to_truth', 'compare_recording', 'score_path']
 
@@ -94,7 +94,7 @@ def align_to_truth(xy: np.ndarray, truth: GroundTruth, distance: float) -> np.nd
 
 def score_path(path: PlanarPath, truth: GroundTruth | None, align_distance: float) -> tuple[MethodScore, np.ndarray]:
     xy = path.xy - path.xy[0]
-    distance = path_length(xy)
+    distance = path.distance
     speed = path.speed
     final_speed = float(speed[-1]) if speed.size else 0.0
     if truth is None:

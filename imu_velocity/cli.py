@@ -156,6 +156,35 @@ def cmd_convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_noise(args: argparse.Namespace) -> int:
+    """Allan deviation of a still recording, written as an estimator parameter file."""
+    import yaml
+
+    from .bagio import read_recording_imu
+    from .noise import estimate_noise
+
+    series = read_recording_imu(Path(args.bag), args.imu_topic)
+    est = estimate_noise(series)
+    print(f'{args.bag}: {len(series)} samples, {series.duration:.1f} s at {series.rate_hz:.1f} Hz')
+    print(f'{"axis":<8} {"density":>12} {"bias instab.":>13} {"bias RW":>11} {"mean":>10}')
+    for name, axes, unit in (('accel', est.accel, 'm/s^2'), ('gyro', est.gyro, 'rad/s')):
+        for k, a in zip('xyz', axes):
+            print(f'{name} {k:<2} {a.density:>12.3g} {a.bias_instability:>13.3g} {a.bias_random_walk:>11.3g} '
+                  f'{a.mean:>10.4g}  ({unit})')
+    params = est.estimator_parameters(args.inflate)
+    nested: dict = {}
+    for key, value in params.items():
+        group, name = key.split('.')
+        nested.setdefault(group, {})[name] = float(f'{value:.4g}')
+    text = yaml.safe_dump({ESTIMATOR_NODE: {'ros__parameters': nested}}, sort_keys=False)
+    if args.out:
+        Path(args.out).write_text(f'# imu-velocity noise {args.bag} (inflate {args.inflate:g})\n' + text)
+        print(f'wrote {args.out}')
+    else:
+        print(text)
+    return 0
+
+
 def _ros_args(args: argparse.Namespace) -> list[str]:
     ros = ['imu-velocity', '--ros-args']
     if args.config:
@@ -222,6 +251,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--topic', default='/imu/data_raw', help='IMU topic in the output bag')
     p.add_argument('--storage', default='mcap', choices=('mcap', 'sqlite3'))
     p.set_defaults(func=cmd_convert)
+
+    p = sub.add_parser('noise', help='sensor noise (Allan deviation) of a still recording, as estimator config')
+    p.add_argument('bag')
+    p.add_argument('--imu-topic')
+    p.add_argument('--out', help='parameter YAML to write (default: print it)')
+    p.add_argument('--inflate', type=float, default=1.0,
+                   help='multiply the white-noise densities (a still bench has no road vibration)')
+    p.set_defaults(func=cmd_noise)
 
     p = sub.add_parser('run', help='driver + estimator (+ comparison) in one process')
     p.add_argument('--config', help='ROS 2 parameter YAML (sections imu_driver, velocity_estimator, ...)')

@@ -63,9 +63,9 @@ def _sub(cls: type) -> Any:
 @dataclass
 class NoiseConfig:
     accel_noise_density: float = param(
-        0.02, 'accelerometer white noise, m/s^2/sqrt(Hz) (road vibration included)', low=1e-6, high=10.0)
+        0.005, 'accelerometer white noise, m/s^2/sqrt(Hz) (road vibration included)', low=1e-6, high=10.0)
     gyro_noise_density: float = param(
-        0.002, 'gyro white noise, rad/s/sqrt(Hz)', low=1e-7, high=1.0)
+        0.0003, 'gyro white noise, rad/s/sqrt(Hz)', low=1e-7, high=1.0)
     accel_bias_random_walk: float = param(
         0.002, 'accelerometer bias random walk, m/s^3/sqrt(Hz)', low=0.0, high=1.0)
     gyro_bias_random_walk: float = param(
@@ -113,7 +113,7 @@ class NhcConfig:
         low=0.0, high=20.0)
     min_speed: float = param(0.5, 'apply only above this speed, m/s', low=0.0, high=100.0)
     period_s: float = param(
-        0.1, 'apply at most this often: the constraint errors are correlated, not white per sample, s',
+        0.25, 'apply at most this often: the constraint errors are correlated, not white per sample, s',
         low=0.0, high=10.0)
     estimate_mount_yaw: bool = param(True, 'estimate the sensor yaw in the vehicle as a filter state')
 
@@ -181,6 +181,8 @@ class BagSourceConfig:
     rate: float = param(1.0, 'replay speed factor (0 = as fast as possible)', low=0.0, high=1000.0)
     loop: bool = param(False, 'start again at the end')
     restamp: bool = param(False, 'stamp messages with the current time instead of the recorded one')
+    wait_for_subscribers: int = param(
+        0, 'start the replay only once this many subscribers are matched (lossless replays)', low=0, high=100)
 
 
 @dataclass

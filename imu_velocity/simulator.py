@@ -118,14 +118,19 @@ def _curvature(s: np.ndarray, sc: Scenario) -> np.ndarray:
     return kappa
 
 
-def _band_noise(rng: np.random.Generator, n: int, rate: float, low: float, high: float) -> np.ndarray:
-    sos = butter(2, [low, min(high, 0.45 * rate)], btype='band', fs=rate, output='sos')
+def _band_noise(rng: np.random.Generator, n: int, rate: float, low: float, high: float,
+                order: int = 2) -> np.ndarray:
+    sos = butter(order, [low, min(high, 0.45 * rate)], btype='band', fs=rate, output='sos')
     x = sosfilt(sos, rng.standard_normal((n, 3)), axis=0)
     return x / max(np.std(x), 1e-12)
 
 
-def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1) -> tuple[ImuSeries, GroundTruth]:
-    """The IMU recording and ground truth of one case; the same (case, rate, seed) gives the same data."""
+def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1,
+             ideal: bool = False) -> tuple[ImuSeries, GroundTruth]:
+    """The IMU recording and ground truth of one case; the same (case, rate, seed) gives the same data.
+
+    ``ideal`` leaves out vibration, potholes and every sensor error: the exact kinematics.
+    """
     if isinstance(sc, int):
         sc = scenario(sc)
     rng = np.random.default_rng([seed, sc.case])
@@ -152,13 +157,30 @@ def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1) -> tuple
                       np.full(n, GRAVITY)], axis=1)
     gyro = np.stack([np.zeros(n), np.zeros(n), np.interp(t, t_f, yaw_rate_f)], axis=1)
 
-    # road and engine vibration: larger when moving, much larger on dirt
+    # road and engine vibration, larger when moving and much larger on dirt. The body rocks
+    # (small roll/pitch/yaw oscillations): the gyro sees their rates and the accelerometer the
+    # gravity they tilt in, as a real sensor would; the mount also bounces (zero-mean linear
+    # vibration, mostly vertical).
+    if ideal:
+        return _series(sc, t, accel, gyro, t_f, x_f, y_f, v_f, yaw_f)
     dirt = sc.surface == 'dirt'
-    vib_a = np.array([0.15, 0.12, 0.35]) * (2.5 if dirt else 1.0)
-    vib_g = np.radians([0.6, 0.8, 0.3]) * (2.5 if dirt else 1.0)
+    rock = np.radians([0.15, 0.2, 0.05]) * (3.0 if dirt else 1.0)  # body roll/pitch/yaw at 0.5-3 Hz
+    bounce = np.array([0.10, 0.08, 0.30]) * (2.5 if dirt else 1.0)
     engine = 0.05
-    accel += _band_noise(rng, n, rate_hz, 2.0, 30.0) * (vib_a * moving[:, None] + engine)
-    gyro += _band_noise(rng, n, rate_hz, 2.0, 30.0) * (vib_g * moving[:, None])
+    # rocking made on the fine grid, so the rate the gyro samples is the true derivative
+    moving_f = np.clip(v_f / 2.0, 0.0, 1.0)
+    angles_f = _band_noise(rng, t_f.size, _FINE_HZ, 0.5, 3.0, order=4) * (rock * moving_f[:, None])
+    # the sensor's DLPF (44 Hz) before sampling: no rate content above it aliases into the samples
+    dlpf = butter(4, 44.0, fs=_FINE_HZ, output='sos')
+    rates_f = sosfilt(dlpf, np.gradient(angles_f, t_f, axis=0), axis=0)
+    angles = np.stack([np.interp(t, t_f, angles_f[:, k]) for k in range(3)], axis=1)
+    gyro += np.stack([np.interp(t, t_f, rates_f[:, k]) for k in range(3)], axis=1)
+    roll, pitch = angles[:, 0], angles[:, 1]
+    ax, ay, az = accel[:, 0].copy(), accel[:, 1].copy(), accel[:, 2].copy()
+    accel[:, 0] = ax - pitch * az
+    accel[:, 1] = ay + roll * az
+    accel[:, 2] = az + pitch * ax - roll * ay
+    accel += _band_noise(rng, n, rate_hz, 2.0, 30.0) * (bounce * moving[:, None] + engine)
     if dirt:  # potholes and bumps: short, mostly vertical, symmetric kicks every 30–90 m
         s = np.interp(t, t_f, s_f)
         marks = np.cumsum(rng.uniform(30.0, 90.0, 40))
@@ -171,6 +193,7 @@ def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1) -> tuple
             amp = rng.uniform(1.0, 2.5) * GRAVITY
             accel[k:k + 2 * width, 2] += amp * shape
             accel[k:k + 2 * width, 0] += 0.3 * amp * shape
+            # the pitch kick: a rate pulse whose angle returns to zero
             gyro[k:k + 2 * width, 1] += np.radians(rng.uniform(10.0, 30.0)) * shape
 
     # the sensor: bias, white noise over the DLPF bandwidth, quantisation, saturation
@@ -184,6 +207,11 @@ def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1) -> tuple
     accel = np.clip(np.round(accel / a_step), -32768, 32767) * a_step
     gyro = np.clip(np.round(gyro / g_step), -32768, 32767) * g_step
 
+    return _series(sc, t, accel, gyro, t_f, x_f, y_f, v_f, yaw_f)
+
+
+def _series(sc: Scenario, t, accel, gyro, t_f, x_f, y_f, v_f, yaw_f) -> tuple[ImuSeries, GroundTruth]:
+    g_code, a_code = sc.range_codes
     imu = ImuSeries(t, accel, gyro, frame_id='imu_link', source=sc.name,
                     accel_range=accel_range(a_code), gyro_range=gyro_range(g_code))
     tt = np.arange(0.0, t[-1], 0.1)

@@ -113,14 +113,15 @@ class StillDetector:
 class SpikeGate:
     """Clips accelerometer samples far outside a running mean ± k running std.
 
-    The test is a per-axis Mahalanobis distance of the sample against a fast
-    running mean, with the spread learnt slowly, so a pothole's single-sample
+    The test is a per-axis distance of the sample from a fast running mean,
+    in units of a slowly learnt spread plus a floor (m/s^2), so a pothole's
     kick is cut while vibration and braking, which build up, pass.
     """
 
-    def __init__(self, k_sigma: float, mean_tau_s: float = 0.1, var_tau_s: float = 5.0,
+    def __init__(self, k_sigma: float, floor: float = 1.5, mean_tau_s: float = 0.1, var_tau_s: float = 5.0,
                  warmup_s: float = 1.0) -> None:
         self.k = k_sigma
+        self.floor = floor
         self.mean_tau = mean_tau_s
         self.var_tau = var_tau_s
         self.warmup = warmup_s
@@ -139,7 +140,7 @@ class SpikeGate:
         clipped = False
         out = accel
         if self.k > 0 and self.elapsed >= self.warmup:
-            bound = self.k * np.sqrt(self.var) + 1e-3
+            bound = self.k * np.sqrt(self.var) + self.floor
             if np.any(np.abs(dev) > bound):
                 clipped = True
                 dev = np.clip(dev, -bound, bound)
@@ -161,6 +162,7 @@ class _Counters:
     saturated: int = 0
     still: int = 0
     zupt_updates: int = 0
+    zupt_rollbacks: int = 0
     nhc_updates: int = 0
     speed_updates: int = 0
     gated: dict[str, int] = field(default_factory=lambda: {'zupt': 0, 'zaru': 0, 'nhc': 0, 'speed': 0})
@@ -205,6 +207,8 @@ class StrapdownEstimator:
         self._rejections: dict[str, int] = {}
         self._last_still = False
         self._last_nhc = -math.inf
+        self._history: deque[tuple[float, np.ndarray, np.ndarray, tuple]] = deque()
+        self._replaying = False
         self._last_rate = 0.0
         self._last_accel_body = np.zeros(3)
         self.still_detector.reset()
@@ -216,7 +220,7 @@ class StrapdownEstimator:
 
     @property
     def mount_yaw(self) -> float:
-        """Yaw of the vehicle's forward axis seen from the levelled sensor, rad."""
+        """Yaw of the sensor x axis in the vehicle frame (REP-103, counter-clockwise positive), rad."""
         return yaw_of(self.mount @ self.level.T)
 
     def _initialise(self, t: float, accel_mean: np.ndarray, gyro_mean: np.ndarray, still: bool,
@@ -283,12 +287,25 @@ class StrapdownEstimator:
         accel, clipped = self.spike_gate.apply(accel, dt)
         if clipped:
             self.counters.spikes_clipped += 1
+        self._remember(t, accel, gyro)
+        self._step(t, accel, gyro, dt, saturated)
+        return self._estimate(gyro)
+
+    def _step(self, t: float, accel: np.ndarray, gyro: np.ndarray, dt: float, saturated: bool = False) -> None:
+        c = self.config
         self._predict(accel, gyro, dt, inflate=100.0 if saturated else 1.0)
         rate = gyro - self.bg
         speed = float(np.linalg.norm(self.v))
-        linear = accel - self.ba + self.R.T @ GRAVITY_WORLD
-        still = self.still_detector.push(t, float(np.linalg.norm(accel)), float(np.linalg.norm(rate)), linear)
-        still = still and speed < c.still.max_speed
+        if self._replaying:
+            still = False
+        else:
+            linear = accel - self.ba + self.R.T @ GRAVITY_WORLD
+            still = self.still_detector.push(t, float(np.linalg.norm(accel)), float(np.linalg.norm(rate)), linear)
+            still = still and speed < c.still.max_speed
+            if self._last_still and not still and c.zupt.enabled:
+                self._last_still = False
+                self._undo_late_zupts()
+                return
         self._last_still = still
         if still:
             self.counters.still += 1
@@ -297,7 +314,41 @@ class StrapdownEstimator:
         elif c.nhc.enabled and speed > c.nhc.min_speed and t - self._last_nhc >= c.nhc.period_s:
             self._last_nhc = t
             self._nhc(rate)
-        return self._estimate(gyro)
+
+    # ------------------------------------------------------------ late zero-velocity updates
+
+    def _snapshot(self) -> tuple:
+        return (self.p.copy(), self.v.copy(), self.R.copy(), self.ba.copy(), self.bg.copy(), self.mount.copy(),
+                self.P.copy(), self._last_nhc)
+
+    def _restore(self, snap: tuple) -> None:
+        self.p, self.v, self.R, self.ba, self.bg, self.mount, self.P, self._last_nhc = (
+            snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(), snap[4].copy(), snap[5].copy(),
+            snap[6].copy(), snap[7])
+
+    def _remember(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+        """Keep the last window of samples with the filter state before each, for :meth:`_undo_late_zupts`."""
+        self._history.append((t, accel, gyro, self._snapshot()))
+        while self._history and t - self._history[0][0] > self.config.still.window_s:
+            self._history.popleft()
+
+    def _undo_late_zupts(self) -> None:
+        """The detector looks back a whole window, so it leaves 'still' late: the car was already
+        moving during the last window's zero-velocity updates. Go back to the state before that window
+        and run its samples again without them."""
+        if len(self._history) < 2:
+            return
+        self.counters.zupt_rollbacks += 1
+        history = list(self._history)
+        self._restore(history[0][3])
+        self._replaying = True
+        try:
+            prev_t = history[0][0] - (history[1][0] - history[0][0])
+            for t, accel, gyro, _ in history:
+                self._step(t, accel, gyro, t - prev_t if prev_t < t else 1e-3)
+                prev_t = t
+        finally:
+            self._replaying = False
 
     def update_speed(self, speed: float, sigma: float | None = None) -> bool:
         """Aiding: a measured forward speed of the vehicle (wheel speed, GNSS). Returns whether it was used."""

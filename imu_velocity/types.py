@@ -142,7 +142,14 @@ class PlanarPath:
 
     @property
     def distance(self) -> float:
-        return path_length(self.xy)
+        """Distance travelled as an odometer counts it: the time integral of the horizontal speed.
+
+        (The summed length of the position samples would also count the
+        sample-to-sample jitter a filter's corrections put into its positions.)
+        """
+        if self.t.size < 2:
+            return 0.0
+        return float(np.trapezoid(self.speed, self.t))
 
     @property
     def speed(self) -> np.ndarray:

@@ -61,7 +61,7 @@ def test_replay_parity_over_dds(isolated_ros, tmp_path):
         assert wait_for(Path(str(result) + '.ready'), 30), 'estimator not discovered by the collector'
         time.sleep(1.0)
         driver = start([str(BIN / 'imu_driver'), '--ros-args', '-p', 'source:=bag', '-p', f'bag.path:={CASE}',
-                        '-p', 'bag.rate:=10.0', '-p', 'reliable:=true'], log)
+                        '-p', 'bag.rate:=10.0', '-p', 'reliable:=true', '-p', 'bag.wait_for_subscribers:=1'], log)
         collector.wait(timeout=150)
     finally:
         for proc in (driver, estimator, collector):
@@ -72,7 +72,7 @@ def test_replay_parity_over_dds(isolated_ros, tmp_path):
     assert len(rows) == len(imu), f'{len(rows)} of {len(imu)} odometry messages arrived'
     xy = rows[:, 1:3]
     offline, _ = planar_strapdown(imu, EstimatorConfig())
-    assert path_length(xy) == pytest.approx(offline.distance, rel=1e-3)
+    assert path_length(xy) == pytest.approx(path_length(offline.xy), rel=1e-3)
     np.testing.assert_allclose(xy[-1], offline.xy[-1], atol=1e-3 * offline.distance)
     np.testing.assert_allclose(rows[:, 0], imu.t, atol=1e-6)
 

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 129438349091
     message_count: 14240
-    path: case01_straight_asphalt_slow_low.partial.mcap
+    path: case01_straight_asphalt_slow_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 14240
   relative_file_paths:
-  - case01_straight_asphalt_slow_low.partial.mcap
+  - case01_straight_asphalt_slow_low.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 60419609363
     message_count: 6648
-    path: case02_straight_asphalt_fast_low.partial.mcap
+    path: case02_straight_asphalt_fast_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 6648
   relative_file_paths:
-  - case02_straight_asphalt_fast_low.partial.mcap
+  - case02_straight_asphalt_fast_low.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 126271887814
     message_count: 13891
-    path: case03_curve_asphalt_slow_low.partial.mcap
+    path: case03_curve_asphalt_slow_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 13891
   relative_file_paths:
-  - case03_curve_asphalt_slow_low.partial.mcap
+  - case03_curve_asphalt_slow_low.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

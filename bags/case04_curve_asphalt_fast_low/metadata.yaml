@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 63421541531
     message_count: 6978
-    path: case04_curve_asphalt_fast_low.partial.mcap
+    path: case04_curve_asphalt_fast_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 6978
   relative_file_paths:
-  - case04_curve_asphalt_fast_low.partial.mcap
+  - case04_curve_asphalt_fast_low.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 109469364833
     message_count: 12043
-    path: case05_straight_dirt_slow_low.partial.mcap
+    path: case05_straight_dirt_slow_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 12043
   relative_file_paths:
-  - case05_straight_dirt_slow_low.partial.mcap
+  - case05_straight_dirt_slow_low.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 56181452673
     message_count: 6181
-    path: case06_straight_dirt_fast_low.partial.mcap
+    path: case06_straight_dirt_fast_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 6181
   relative_file_paths:
-  - case06_straight_dirt_fast_low.partial.mcap
+  - case06_straight_dirt_fast_low.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 119370020577
     message_count: 13132
-    path: case07_curve_dirt_slow_low.partial.mcap
+    path: case07_curve_dirt_slow_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 13132
   relative_file_paths:
-  - case07_curve_dirt_slow_low.partial.mcap
+  - case07_curve_dirt_slow_low.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 56290726827
     message_count: 6193
-    path: case08_curve_dirt_fast_low.partial.mcap
+    path: case08_curve_dirt_fast_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 6193
   relative_file_paths:
-  - case08_curve_dirt_fast_low.partial.mcap
+  - case08_curve_dirt_fast_low.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 129000419980
     message_count: 14192
-    path: case09_straight_asphalt_slow_high.partial.mcap
+    path: case09_straight_asphalt_slow_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 14192
   relative_file_paths:
-  - case09_straight_asphalt_slow_high.partial.mcap
+  - case09_straight_asphalt_slow_high.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 60461160397
     message_count: 6652
-    path: case10_straight_asphalt_fast_high.partial.mcap
+    path: case10_straight_asphalt_fast_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 6652
   relative_file_paths:
-  - case10_straight_asphalt_fast_high.partial.mcap
+  - case10_straight_asphalt_fast_high.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 126308174997
     message_count: 13896
-    path: case11_curve_asphalt_slow_high.partial.mcap
+    path: case11_curve_asphalt_slow_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 13896
   relative_file_paths:
-  - case11_curve_asphalt_slow_high.partial.mcap
+  - case11_curve_asphalt_slow_high.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 63361869695
     message_count: 6971
-    path: case12_curve_asphalt_fast_high.partial.mcap
+    path: case12_curve_asphalt_fast_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 6971
   relative_file_paths:
-  - case12_curve_asphalt_fast_high.partial.mcap
+  - case12_curve_asphalt_fast_high.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 108921978404
     message_count: 11983
-    path: case13_straight_dirt_slow_high.partial.mcap
+    path: case13_straight_dirt_slow_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 11983
   relative_file_paths:
-  - case13_straight_dirt_slow_high.partial.mcap
+  - case13_straight_dirt_slow_high.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

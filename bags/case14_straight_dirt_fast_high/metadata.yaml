@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 55878936652
     message_count: 6148
-    path: case14_straight_dirt_fast_high.partial.mcap
+    path: case14_straight_dirt_fast_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 6148
   relative_file_paths:
-  - case14_straight_dirt_fast_high.partial.mcap
+  - case14_straight_dirt_fast_high.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

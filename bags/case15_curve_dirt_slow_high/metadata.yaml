@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 119418320532
     message_count: 13138
-    path: case15_curve_dirt_slow_high.partial.mcap
+    path: case15_curve_dirt_slow_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 13138
   relative_file_paths:
-  - case15_curve_dirt_slow_high.partial.mcap
+  - case15_curve_dirt_slow_high.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

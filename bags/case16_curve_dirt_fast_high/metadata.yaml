@@ -8,12 +8,12 @@ rosbag2_bagfile_information:
   - duration:
       nanoseconds: 56581318489
     message_count: 6225
-    path: case16_curve_dirt_fast_high.partial.mcap
+    path: case16_curve_dirt_fast_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   message_count: 6225
   relative_file_paths:
-  - case16_curve_dirt_fast_high.partial.mcap
+  - case16_curve_dirt_fast_high.mcap
   ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0

@@ -108,6 +108,9 @@ class ImuDriverNode(Node):
         self._publish(samples)
 
     def _tick_replay(self) -> None:
+        waiting = self.config.bag.wait_for_subscribers
+        if self.replay.start is None and self.publisher.get_subscription_count() < waiting:
+            return
         self._publish(self.replay.due(self._now()))
 
     def _publish(self, samples: list[ImuSample]) -> None:

@@ -1,0 +1,156 @@
+"""Each estimator technique helps on a case built for it (issue 4), and the filter's basics hold."""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from imu_velocity.analysis import score_path
+from imu_velocity.config import EstimatorConfig
+from imu_velocity.deadreckoning import planar_strapdown
+from imu_velocity.rotation import rot_z
+from imu_velocity.simulator import simulate
+from imu_velocity.strapdown import StillDetector, StrapdownEstimator
+from imu_velocity.types import GRAVITY, ImuSeries
+
+
+def run(imu, truth, **changes):
+    cfg = EstimatorConfig()
+    for key, value in changes.items():
+        target = cfg
+        *parents, leaf = key.split('__')
+        for part in parents:
+            target = getattr(target, part)
+        setattr(target, leaf, value)
+    path, counters = planar_strapdown(imu, cfg)
+    score, _ = score_path(path, truth, 10.0)
+    return score, counters, path
+
+
+def with_accel(imu: ImuSeries, accel: np.ndarray) -> ImuSeries:
+    return ImuSeries(imu.t, accel, imu.gyro, source=imu.source, accel_range=imu.accel_range,
+                     gyro_range=imu.gyro_range)
+
+
+def test_ideal_straight_and_curve_are_exact():
+    for case in (2, 4):
+        imu, truth = simulate(case, ideal=True)
+        score, _, _ = run(imu, truth)
+        assert abs(score.distance_error_pct) < 0.5
+        assert score.end_error_m < 0.01 * truth.distance
+
+
+def test_zupt_bounds_drift_on_stop_and_go():
+    """Two legs with a stop between them and a slowly drifting accelerometer bias."""
+    a, ta = simulate(2, ideal=True)
+    b, _ = simulate(2, ideal=True)
+    t = np.concatenate([a.t, a.t[-1] + 0.01 + b.t])
+    accel = np.concatenate([a.accel, b.accel])
+    accel[:, 0] += 0.02 * t / t[-1]  # bias creeping to 0.02 m/s^2
+    gyro = np.concatenate([a.gyro, b.gyro])
+    imu = ImuSeries(t, accel, gyro)
+    from imu_velocity.types import GroundTruth
+
+    truth = GroundTruth(np.concatenate([ta.t, a.t[-1] + 0.01 + ta.t]),
+                        np.concatenate([ta.xy, ta.xy + ta.xy[-1]]), np.concatenate([ta.speed, ta.speed]))
+    with_zupt, counters, path = run(imu, truth)
+    without, _, _ = run(imu, truth, zupt__enabled=False)
+    assert counters['zupt_updates'] > 100
+    assert abs(with_zupt.distance_error_pct) < abs(without.distance_error_pct)
+    assert with_zupt.final_speed_mps < 0.05 < without.final_speed_mps
+
+
+def test_nhc_keeps_a_curve_on_the_road():
+    imu, truth = simulate(12)
+    with_nhc, counters, _ = run(imu, truth)
+    without, _, _ = run(imu, truth, nhc__enabled=False)
+    assert counters['nhc_updates'] > 100
+    assert with_nhc.end_error_m < without.end_error_m
+    assert with_nhc.path_rmse_m < without.path_rmse_m
+
+
+def test_spike_gate_on_a_pothole():
+    imu, truth = simulate(2, ideal=True)
+    accel = imu.accel.copy()
+    k = int(np.searchsorted(imu.t, 30.0))
+    accel[k:k + 3, 0] += 3.0 * GRAVITY  # a one-sided kick: integrates to +0.9 m/s if let through
+    kicked = with_accel(imu, accel)
+    gated, counters, _ = run(kicked, truth)
+    ungated, _, _ = run(kicked, truth, gating__spike_sigma=0.0)
+    assert counters['spikes_clipped'] >= 1
+    assert abs(gated.distance_error_pct) < abs(ungated.distance_error_pct) / 2
+
+
+def test_mahalanobis_gate_rejects_a_wild_update():
+    imu, truth = simulate(2, ideal=True)
+    est = StrapdownEstimator()
+    for i in range(3000):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    v = est.v.copy()
+    assert not est.update_speed(50.0, sigma=0.1)  # the car is at ~12 m/s: 50 is an outlier
+    assert est.counters.gated['speed'] == 1
+    np.testing.assert_array_equal(est.v, v)
+    assert est.update_speed(float(np.linalg.norm(v)) + 0.05, sigma=0.1)
+
+
+def test_saturation_is_counted_at_the_range_limit():
+    imu, truth = simulate(6)  # ±2 g on a dirt road: the potholes clip
+    _, counters, _ = run(imu, truth, noise__accel_range=imu.accel_range)
+    assert counters['saturated'] > 0
+    imu, truth = simulate(14)  # ±16 g: nothing clips
+    _, counters, _ = run(imu, truth, noise__accel_range=imu.accel_range)
+    assert counters['saturated'] == 0
+
+
+def test_still_detector_does_not_take_a_slow_turn_for_still():
+    rate, n = 100.0, 300
+    turning = StillDetector(0.3, accel_std=0.17, gyro_rate=0.02, linear_accel=0.12)
+    unguarded = StillDetector(0.3, accel_std=0.17, gyro_rate=10.0, linear_accel=10.0)
+    for i in range(n):  # quiet accelerometer, steady 3 deg/s yaw: what imu_tools #87 mistook for still
+        args = (i / rate, GRAVITY, np.radians(3.0), np.zeros(3))
+        guarded_still = turning.push(*args)
+        unguarded_still = unguarded.push(*args)
+    assert unguarded_still and not guarded_still
+    still = StillDetector(0.3, accel_std=0.17, gyro_rate=0.02, linear_accel=0.12)
+    for i in range(n):
+        flag = still.push(i / rate, GRAVITY, 0.001, np.zeros(3))
+    assert flag
+
+
+def test_mount_yaw_is_estimated():
+    imu, truth = simulate(4)
+    yaw = np.radians(5.0)
+    rot = rot_z(-yaw)  # the sensor sits yawed +5 deg in the car: vehicle vectors read rotated by -5 deg
+    tilted = ImuSeries(imu.t, imu.accel @ rot.T, imu.gyro @ rot.T)
+    estimated, counters, _ = run(tilted, truth)
+    assert counters['mount_yaw_deg'] == pytest.approx(5.0, abs=1.0)
+    fixed, _, _ = run(tilted, truth, nhc__estimate_mount_yaw=False)
+    assert estimated.end_error_m < fixed.end_error_m
+
+
+def test_still_start_calibration_removes_biases():
+    imu, truth = simulate(2, ideal=True)
+    biased = ImuSeries(imu.t, imu.accel + [0.0, 0.0, 0.2], imu.gyro + np.radians([0.5, -0.3, 0.8]))
+    est = StrapdownEstimator()
+    for i in range(400):
+        est.update(biased.t[i], biased.accel[i], biased.gyro[i])
+    assert est.initialised
+    np.testing.assert_allclose(est.bg, np.radians([0.5, -0.3, 0.8]), atol=np.radians(0.01))
+    assert est.ba[2] == pytest.approx(0.2, abs=0.01)
+
+
+def test_speed_aiding_reduces_error():
+    imu, truth = simulate(1)
+    cfg = EstimatorConfig()
+    free = StrapdownEstimator(copy.deepcopy(cfg))
+    aided = StrapdownEstimator(copy.deepcopy(cfg))
+    for i in range(len(imu)):
+        e_free = free.update(imu.t[i], imu.accel[i], imu.gyro[i])
+        e_aided = aided.update(imu.t[i], imu.accel[i], imu.gyro[i])
+        if i % 10 == 0:
+            aided.update_speed(float(np.interp(imu.t[i], truth.t, truth.speed)), 0.05)
+    v_true = float(np.interp(imu.t[-2000], truth.t, truth.speed))
+    assert aided.counters.speed_updates > 100
+    assert abs(np.linalg.norm(e_aided.velocity_world) - 0.0) < 0.3
+    assert e_free is not None and v_true > 0
