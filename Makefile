@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test colcon bags bench-live bench-estimator real clean
+.PHONY: venv demo test colcon bags bench-live results clean
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,16 +29,20 @@ colcon: venv
 bags: venv
 	$(BIN)/imu-velocity simulate --out bags --cases 1-16 --rate 100 --seed 1 --readme --force
 
-real: venv
-	$(BIN)/imu-velocity compare ../shared/data/rtklib_drive0708 ../shared/data/wid_trial02 \
-	  ../shared/data/wid_trial04 ../shared/data/wid_trial06 ../shared/data/rl_jackal_test2 \
-	  ../shared/data/thesis_format/G0A0R1.txt --out out/real
+DATA := ../shared/data
+# The README's results table: every bundled case, every real recording, then the table itself.
+results: venv
+	$(BIN)/imu-velocity compare bags/case*/ --out out/results/sim --no-figures
+	$(BIN)/imu-velocity compare $(DATA)/rtklib_drive0708 $(DATA)/wid_trial02 $(DATA)/wid_trial04 \
+	  $(DATA)/wid_trial06 $(DATA)/thesis_format/G0A0R1.txt --out out/results/car --config config/car.yaml
+	$(BIN)/imu-velocity compare $(DATA)/rl_jackal_test2 --out out/results/robot --config config/robot.yaml
+	# KITTI starts at 13.17 m/s (its first truth sample); not IMU-only, kept out of the headline figures
+	$(BIN)/imu-velocity compare $(DATA)/kitti_0001 --initial-speed 13.17 --out out/results/kitti
+	$(BIN)/imu-velocity table out/results/car/summary.json out/results/sim/summary.json \
+	  out/results/robot/summary.json out/results/kitti/summary.json --readme README.md
 
 bench-live: venv
 	$(BIN)/python bench/live.py
-
-bench-estimator: venv
-	$(BIN)/python bench/estimator.py
 
 clean:
 	rm -rf out build install log *.egg-info

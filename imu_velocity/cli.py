@@ -185,6 +185,61 @@ def cmd_noise(args: argparse.Namespace) -> int:
     return 0
 
 
+RESULTS_START = '<!-- results:start -->'
+RESULTS_END = '<!-- results:end -->'
+
+
+def results_table(summaries: Sequence[dict]) -> str:
+    """Markdown table of distance error per method, and the Kalman path end error, per recording."""
+    methods = ('trapezoidal', 'triangles', 'kalman_thesis', 'kalman')
+    head = ('| recording | truth m | ' + ' | '.join(f'{m} dist err %' for m in methods)
+            + ' | kalman end err m (% of dist) | kalman RMSE m | trap/kalman |')
+    lines = [head, '|' + '---|' * (len(methods) + 5)]
+    for summary in summaries:
+        for bag in summary['bags']:
+            truth = bag['truth']
+            if truth is None:
+                continue
+            dist = truth['distance_m']
+            ms = bag['methods']
+            errs = [ms.get(m, {}).get('distance_error_pct') for m in methods]
+            k = ms.get('kalman', {})
+            end = k.get('end_error_m')
+            end_text = '—' if end is None else f'{end:.1f} ({100 * end / dist:.1f} %)'
+            rmse = k.get('path_rmse_m')
+            ratio = '—'
+            if errs[0] is not None and errs[-1] not in (None, 0):
+                ratio = f'{abs(errs[0]) / abs(errs[-1]):.0f}x'
+            cells = ['—' if e is None else f'{e:+.1f}' for e in errs]
+            lines.append(f'| {bag["bag"]} | {dist:.0f} | ' + ' | '.join(cells)
+                         + f' | {end_text} | {"—" if rmse is None else f"{rmse:.1f}"} | {ratio} |')
+    return '\n'.join(lines)
+
+
+def cmd_table(args: argparse.Namespace) -> int:
+    import json
+
+    summaries = []
+    for path in args.summaries:
+        try:
+            summaries.append(json.loads(Path(path).read_text()))
+        except (OSError, ValueError) as exc:
+            raise ImuVelocityError(f'{path}: cannot read a summary.json: {exc}') from exc
+    table = results_table(summaries)
+    if not args.readme:
+        print(table)
+        return 0
+    readme = Path(args.readme)
+    text = readme.read_text()
+    if RESULTS_START not in text or RESULTS_END not in text:
+        raise ImuVelocityError(f'{readme}: no {RESULTS_START} ... {RESULTS_END} block to fill')
+    before, rest = text.split(RESULTS_START, 1)
+    _, after = rest.split(RESULTS_END, 1)
+    readme.write_text(f'{before}{RESULTS_START}\n{table}\n{RESULTS_END}{after}')
+    print(f'{readme}: results table updated ({len(table.splitlines()) - 2} rows)')
+    return 0
+
+
 def _ros_args(args: argparse.Namespace) -> list[str]:
     ros = ['imu-velocity', '--ros-args']
     if args.config:
@@ -259,6 +314,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--inflate', type=float, default=1.0,
                    help='multiply the white-noise densities (a still bench has no road vibration)')
     p.set_defaults(func=cmd_noise)
+
+    p = sub.add_parser('table', help='markdown results table from summary.json files (optionally into README)')
+    p.add_argument('summaries', nargs='+')
+    p.add_argument('--readme', help='replace the results block of this README')
+    p.set_defaults(func=cmd_table)
 
     p = sub.add_parser('run', help='driver + estimator (+ comparison) in one process')
     p.add_argument('--config', help='ROS 2 parameter YAML (sections imu_driver, velocity_estimator, ...)')

@@ -393,7 +393,8 @@ class StrapdownEstimator:
         if span >= c.calibration.duration_s or waited >= c.calibration.max_wait_s:
             still = span >= c.calibration.duration_s
             self._initialise(t, accels.mean(axis=0), gyros.mean(axis=0), still=still,
-                             gyro_var=np.maximum(gyros.var(axis=0), 1e-10), samples=len(gyros))
+                             gyro_var=np.maximum(gyros.var(axis=0), c.noise.gyro_noise_density**2 * 100.0),
+                             samples=len(gyros))
             self._calib.clear()
         return self._estimate(gyro, calibrating=True)
 
