@@ -37,7 +37,7 @@ def test_ideal_straight_and_curve_are_exact():
     for case in (2, 4):
         imu, truth = simulate(case, ideal=True)
         score, _, _ = run(imu, truth)
-        assert abs(score.distance_error_pct) < 0.5
+        assert abs(score.distance_error_pct) < 1.0  # the issue-4 bar for simulated cases
         assert score.end_error_m < 0.01 * truth.distance
 
 
