@@ -94,12 +94,7 @@ def _figure_path(result: BagResult, path: Path) -> None:
         xy = p.extras.get('xy_aligned', p.xy)
         ax.plot(xy[:, 0], xy[:, 1], lw=1.0, color=color, label=label)
     ax.set_aspect('equal', adjustable='datalim')
-    ax.set_xlabel('x m')
-    ax.set_ylabel('y m')
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f'{result.bag}: 2-D path of each method')
-    _save(fig, path)
+    _finish(fig, ax, 'x m', 'y m', f'{result.bag}: 2-D path of each method', path)
 
 
 def _figure_speed(result: BagResult, path: Path) -> None:
@@ -111,11 +106,15 @@ def _figure_speed(result: BagResult, path: Path) -> None:
     for name, p in result.paths.items():
         color, label = METHOD_STYLE.get(name, (None, name))
         ax.plot(p.t - t0, p.speed, lw=0.8, color=color, label=label)
-    ax.set_xlabel('time s')
-    ax.set_ylabel('speed m/s')
+    _finish(fig, ax, 'time s', 'speed m/s', f'{result.bag}: speed', path)
+
+
+def _finish(fig, ax, xlabel: str, ylabel: str, title: str, path: Path) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f'{result.bag}: speed')
+    ax.set_title(title)
     _save(fig, path)
 
 
