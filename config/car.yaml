@@ -4,7 +4,6 @@
 # wid_trial04), ties broken by the worst distance error. These are also the built-in defaults.
 velocity_estimator:
   ros__parameters:
-    method: strapdown
     noise:
       accel_noise_density: 0.005
       gyro_noise_density: 0.0003

@@ -29,7 +29,6 @@ imu_driver:
 
 velocity_estimator:
   ros__parameters:
-    method: strapdown
     frame_id: odom
     child_frame_id: base_link
 

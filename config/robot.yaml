@@ -1,7 +1,6 @@
 # Estimator settings for slow wheeled robots (skid steer: more sideways slip, lower speeds).
 velocity_estimator:
   ros__parameters:
-    method: strapdown
     still:
       max_speed: 0.5
     nhc:

@@ -131,14 +131,13 @@ class GatingConfig:
 
 @dataclass
 class AidingConfig:
-    speed_topic: str = param('', 'optional forward-speed topic (wheel speed / GNSS), empty = IMU only')
+    speed_topic: str = param('', 'optional nav_msgs/Odometry whose twist.linear.x is the forward speed '
+                             '(wheel odometry, GNSS velocity); empty = IMU only', read_only=True)
     speed_sigma: float = param(0.1, 'std of an aiding speed, m/s', low=1e-4, high=100.0)
 
 
 @dataclass
 class EstimatorConfig:
-    method: str = param('strapdown', 'estimator: strapdown EKF or the thesis per-axis filter',
-                        choices=('strapdown', 'thesis'), read_only=True)
     frame_id: str = param('odom', 'odometry frame (REP-105)', read_only=True)
     child_frame_id: str = param('base_link', 'vehicle body frame (REP-105)', read_only=True)
     initial_speed: float = param(0.0, 'forward speed at the first sample (recordings that start moving), m/s',

@@ -43,6 +43,7 @@ class OnlineDeadReckoning:
     def _step(self, t0: float, t1: float, y0: np.ndarray, y1: np.ndarray) -> np.ndarray:
         if self.method == 'trapezoidal':
             return 0.5 * (y0 + y1) * (t1 - t0)
+        # the thesis routine wants 3 samples: pad with a repeat and keep the first interval's area
         return interval_triangle_areas(np.array([t0, t1, t1 + (t1 - t0)]), np.stack([y0, y1, y1]),
                                        self.n, self.area)[0]
 

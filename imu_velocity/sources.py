@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -103,7 +103,6 @@ class I2cStatus:
     last_error: str = ''
     temperature_c: float | None = None
     calibration: StillCalibration | None = None
-    calibrating: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
 
 class I2cSource:

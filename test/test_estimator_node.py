@@ -92,7 +92,7 @@ def test_parameters_validated_on_set(ros, rig):
     assert not bad.successful and 'out of range' in bad.reason
     wrong_type = est.set_parameters([Parameter('nhc.enabled', value=3)])[0]
     assert not wrong_type.successful
-    assert not est.set_parameters([Parameter('method', value='thesis')])[0].successful  # read-only
+    assert not est.set_parameters([Parameter('frame_id', value='map')])[0].successful  # read-only
     assert est.set_parameters([Parameter('still.accel_std', value=0.3)])[0].successful
     assert est.estimator.still_detector.accel_std == 0.3
     assert est.config.still.accel_std == 0.3
@@ -103,3 +103,21 @@ def test_diagnostics_report_counters(ros, rig):
     assert ros.spin_until(lambda: len(diags) > 0, timeout=3)
     keys = {kv.key for kv in diags[-1].status[0].values}
     assert {'samples', 'gaps', 'bad_values', 'zupt_updates', 'gated_nhc', 'spikes_clipped', 'saturated'} <= keys
+
+
+def test_speed_aiding_topic(ros):
+    est = ros.add(VelocityEstimatorNode(context=ros.context, parameter_overrides=[
+        Parameter('reliable', value=True), Parameter('aiding.speed_topic', value='wheel/odom')]))
+    helper = ros.node('aider')
+    imu_pub = helper.create_publisher(Imu, 'imu/data_raw', imu_qos(True, 100))
+    speed_pub = helper.create_publisher(Odometry, 'wheel/odom', 10)
+    assert ros.spin_until(lambda: imu_pub.get_subscription_count() > 0 and speed_pub.get_subscription_count() > 0)
+    imu, truth = simulate(2, rate_hz=50.0)
+    for i in range(len(imu)):
+        imu_pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 1e-4, 1e-6))
+        if i % 5 == 0 and i > 200:  # a wheel reading every 0.1 s, once the IMU before it is in
+            assert ros.spin_until(lambda: est.estimator.counters.samples >= i + 1, timeout=10)
+            wheel = Odometry()
+            wheel.twist.twist.linear.x = float(np.interp(imu.t[i], truth.t, truth.speed))
+            speed_pub.publish(wheel)
+    assert ros.spin_until(lambda: est.estimator.counters.speed_updates > 100, timeout=60)

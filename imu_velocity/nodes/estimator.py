@@ -41,6 +41,8 @@ class VelocityEstimatorNode(Node):
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.subscription = self.create_subscription(Imu, self.get_parameter('imu_topic').value,
                                                      self._on_imu, qos)
+        if self.config.aiding.speed_topic:
+            self.create_subscription(Odometry, self.config.aiding.speed_topic, self._on_speed, 10)
         self.reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self.resets = 0
@@ -68,6 +70,11 @@ class VelocityEstimatorNode(Node):
         if estimate.still != self.last_still:
             self.still_pub.publish(Bool(data=estimate.still))
             self.last_still = estimate.still
+
+    def _on_speed(self, msg: Odometry) -> None:
+        variance = msg.twist.covariance[0]
+        sigma = variance**0.5 if variance > 0 else None
+        self.estimator.update_speed(float(msg.twist.twist.linear.x), sigma)
 
     def _reset(self) -> None:
         self.estimator.reset()
