@@ -70,6 +70,8 @@ class NoiseConfig:
         0.002, 'accelerometer bias random walk, m/s^3/sqrt(Hz)', low=0.0, high=1.0)
     gyro_bias_random_walk: float = param(
         2e-5, 'gyro bias random walk, rad/s^2/sqrt(Hz)', low=0.0, high=1.0)
+    adapt_from_still_start: bool = param(
+        True, 'raise the accelerometer noise to what the still start shows, if higher')
     accel_range: float = param(
         0.0, 'accelerometer full scale, m/s^2, for saturation detection (0 = unknown)', low=0.0, high=2000.0)
     gyro_range: float = param(
@@ -111,6 +113,8 @@ class NhcConfig:
     lever_arm_m: float = param(
         1.0, 'sensor distance from the rear axle (adds |yaw rate| x this to the sideways std), m',
         low=0.0, high=20.0)
+    level_tilt_sigma_deg: float = param(
+        0.0, 'std of a prior that the vehicle stays as level as at the start (0 = off), deg', low=0.0, high=90.0)
     min_speed: float = param(0.5, 'apply only above this speed, m/s', low=0.0, high=100.0)
     period_s: float = param(
         0.25, 'apply at most this often: the constraint errors are correlated, not white per sample, s',

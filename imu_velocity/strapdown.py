@@ -199,6 +199,7 @@ class StrapdownEstimator:
         """vehicle-from-sensor rotation"""
         self.level = np.eye(3)
         self.gyro_sample_var = np.zeros(3)
+        self.accel_density = 0.0
         self.P = np.zeros((N_ERR, N_ERR))
         self.t: float | None = None
         self.counters = _Counters()
@@ -207,6 +208,8 @@ class StrapdownEstimator:
         self._rejections: dict[str, int] = {}
         self._last_still = False
         self._last_nhc = -math.inf
+        self._nhc_sum = np.zeros(2)
+        self._nhc_count = 0
         self._history: deque[tuple[float, np.ndarray, np.ndarray, tuple]] = deque()
         self._replaying = False
         self._last_rate = 0.0
@@ -311,9 +314,16 @@ class StrapdownEstimator:
             self.counters.still += 1
             if c.zupt.enabled:
                 self._zupt(gyro)
-        elif c.nhc.enabled and speed > c.nhc.min_speed and t - self._last_nhc >= c.nhc.period_s:
-            self._last_nhc = t
-            self._nhc(rate)
+        elif c.nhc.enabled and speed > c.nhc.min_speed:
+            # the body rocks on its suspension: constrain the mean body velocity over the period,
+            # not the instantaneous one
+            self._nhc_sum += (self.vehicle_from_sensor @ (self.R.T @ self.v))[1:3]
+            self._nhc_count += 1
+            if t - self._last_nhc >= c.nhc.period_s:
+                self._last_nhc = t
+                self._nhc(rate, self._nhc_sum / self._nhc_count)
+                self._nhc_sum = np.zeros(2)
+                self._nhc_count = 0
 
     # ------------------------------------------------------------ late zero-velocity updates
 
@@ -322,6 +332,8 @@ class StrapdownEstimator:
                 self.P.copy(), self._last_nhc)
 
     def _restore(self, snap: tuple) -> None:
+        self._nhc_sum = np.zeros(2)
+        self._nhc_count = 0
         self.p, self.v, self.R, self.ba, self.bg, self.mount, self.P, self._last_nhc = (
             snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(), snap[4].copy(), snap[5].copy(),
             snap[6].copy(), snap[7])
@@ -392,6 +404,11 @@ class StrapdownEstimator:
         waited = t - self._calib_started
         if span >= c.calibration.duration_s or waited >= c.calibration.max_wait_s:
             still = span >= c.calibration.duration_s
+            if still and c.noise.adapt_from_still_start and span > 0:
+                # white noise sampled at fs spreads N^2 * fs / 2 over each sample
+                fs = (len(times) - 1) / span
+                self.accel_density = max(c.noise.accel_noise_density,
+                                         math.sqrt(float(np.mean(accels.var(axis=0))) * 2.0 / fs))
             self._initialise(t, accels.mean(axis=0), gyros.mean(axis=0), still=still,
                              gyro_var=np.maximum(gyros.var(axis=0), c.noise.gyro_noise_density**2 * 100.0),
                              samples=len(gyros))
@@ -403,7 +420,7 @@ class StrapdownEstimator:
     def _noise_q(self, dt: float) -> np.ndarray:
         n = self.config.noise
         q = np.zeros(N_ERR)
-        q[_V] = n.accel_noise_density**2 * dt
+        q[_V] = max(n.accel_noise_density, self.accel_density) ** 2 * dt
         q[_TH] = n.gyro_noise_density**2 * dt
         q[_BA] = n.accel_bias_random_walk**2 * dt
         q[_BG] = n.gyro_bias_random_walk**2 * dt
@@ -476,7 +493,7 @@ class StrapdownEstimator:
         h[:, _BG] = _I3
         self._correct('zaru', gyro - self.bg, h, np.diag(self.gyro_sample_var))
 
-    def _nhc(self, rate: np.ndarray) -> None:
+    def _nhc(self, rate: np.ndarray, mean_body_velocity: np.ndarray) -> None:
         c = self.config.nhc
         c_m = self.vehicle_from_sensor
         u = self.R.T @ self.v
@@ -487,7 +504,18 @@ class StrapdownEstimator:
         h[:, _M] = -skew(w)[1:3]
         lateral = c.lateral_sigma**2 + (c.lever_arm_m * rate[2]) ** 2
         r = np.diag([lateral, c.vertical_sigma**2])
-        if self._correct('nhc', -w[1:3], h, r):
+        innovation = -mean_body_velocity
+        if c.level_tilt_sigma_deg > 0:
+            # a loose prior that the car stays as level as it stood at the start: it keeps the
+            # gyro's slow tilt drift from turning into forward acceleration
+            u = c_m.T[:, 2]
+            z_vehicle = self.R @ u
+            h = np.vstack([h, np.zeros((2, N_ERR))])
+            h[2:4, _TH] = -(self.R @ skew(u))[0:2]
+            sigma = math.radians(c.level_tilt_sigma_deg)
+            r = np.diag([lateral, c.vertical_sigma**2, sigma**2, sigma**2])
+            innovation = np.concatenate([innovation, -z_vehicle[0:2]])
+        if self._correct('nhc', innovation, h, r):
             self.counters.nhc_updates += 1
 
     # ------------------------------------------------------------ output

@@ -154,3 +154,14 @@ def test_speed_aiding_reduces_error():
     assert aided.counters.speed_updates > 100
     assert abs(np.linalg.norm(e_aided.velocity_world) - 0.0) < 0.3
     assert e_free is not None and v_true > 0
+
+
+def test_level_prior_bounds_tilt_drift():
+    """A gyro bias that appears after the still start tilts a free INS; the level prior holds it."""
+    imu, truth = simulate(1, ideal=True)
+    gyro = imu.gyro.copy()
+    gyro[imu.t > 6.0, 1] += np.radians(0.01)
+    drifting = ImuSeries(imu.t, imu.accel, gyro)
+    free, _, _ = run(drifting, truth)
+    held, _, _ = run(drifting, truth, nhc__level_tilt_sigma_deg=2.0)
+    assert abs(held.distance_error_pct) < abs(free.distance_error_pct) / 2
