@@ -128,7 +128,11 @@ def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
     sent = json.loads(publisher.communicate(timeout=total + 30)[0].strip().splitlines()[-1])['sent']
     collector.wait(timeout=total + 30)
     node.terminate()
-    node.wait(timeout=10)
+    try:
+        node.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        node.kill()
+        node.wait()
     lat = np.load(out) * 1e3
     return {'sent': sent, 'received': int(lat.size), 'drops': int(sent - lat.size),
             'p50_ms': float(np.percentile(lat, 50)) if lat.size else float('nan'),

@@ -62,9 +62,12 @@ def _yaw_quaternion(msg_orientation, yaw: float) -> None:
     msg_orientation.w = math.cos(yaw / 2.0)
 
 
-def estimate_to_odometry(e: Estimate, frame_id: str, child_frame_id: str) -> Odometry:
-    """REP-105 odometry: pose (x, y, heading) in ``frame_id``, twist in ``child_frame_id``."""
-    msg = Odometry()
+def estimate_to_odometry(e: Estimate, frame_id: str, child_frame_id: str, msg: Odometry | None = None) -> Odometry:
+    """REP-105 odometry: pose (x, y, heading) in ``frame_id``, twist in ``child_frame_id``.
+
+    Pass ``msg`` to refill a message the caller keeps (building nested messages is the slow part).
+    """
+    msg = msg if msg is not None else Odometry()
     msg.header.stamp = seconds_to_stamp(e.t)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
@@ -75,30 +78,29 @@ def estimate_to_odometry(e: Estimate, frame_id: str, child_frame_id: str) -> Odo
     pose[0:2, 5] = pose[5, 0:2] = e.pose_covariance[0:2, 2]
     pose[5, 5] = e.pose_covariance[2, 2]
     pose[2, 2] = pose[3, 3] = pose[4, 4] = 1e6  # z, roll, pitch: not estimated for a planar output
-    msg.pose.covariance = pose.ravel().tolist()
-    v = e.velocity_body
-    msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.linear.z = (float(x) for x in v)
-    msg.twist.twist.angular.z = float(e.yaw_rate)
-    msg.twist.covariance = _twist_covariance(e).ravel().tolist()
+    msg.pose.covariance = pose.ravel()
+    _fill_twist(msg.twist, e)
     return msg
 
 
-def _twist_covariance(e: Estimate) -> np.ndarray:
+def _fill_twist(twist_with_covariance, e: Estimate) -> None:
+    v = e.velocity_body
+    linear = twist_with_covariance.twist.linear
+    linear.x, linear.y, linear.z = float(v[0]), float(v[1]), float(v[2])
+    twist_with_covariance.twist.angular.z = float(e.yaw_rate)
     twist = np.zeros((6, 6))
     twist[0:3, 0:3] = e.twist_covariance[0:3, 0:3]
     twist[3, 3] = twist[4, 4] = 1e6
     twist[5, 5] = e.twist_covariance[3, 3]
-    return twist
+    twist_with_covariance.covariance = twist.ravel()
 
 
-def estimate_to_twist(e: Estimate, child_frame_id: str) -> TwistWithCovarianceStamped:
-    msg = TwistWithCovarianceStamped()
+def estimate_to_twist(e: Estimate, child_frame_id: str,
+                      msg: TwistWithCovarianceStamped | None = None) -> TwistWithCovarianceStamped:
+    msg = msg if msg is not None else TwistWithCovarianceStamped()
     msg.header.stamp = seconds_to_stamp(e.t)
     msg.header.frame_id = child_frame_id
-    v = e.velocity_body
-    msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.linear.z = (float(x) for x in v)
-    msg.twist.twist.angular.z = float(e.yaw_rate)
-    msg.twist.covariance = _twist_covariance(e).ravel().tolist()
+    _fill_twist(msg.twist, e)
     return msg
 
 

@@ -151,6 +151,39 @@ class SpikeGate:
         return out, clipped
 
 
+class _RunningMoments:
+    """Running mean and variance of [accel xyz, gyro xyz, |accel|] (the still-start calibration)."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.n = 0
+        self.t0 = 0.0
+        self._sum = np.zeros(7)
+        self._sq = np.zeros(7)
+
+    def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+        if self.n == 0:
+            self.t0 = t
+        row = np.empty(7)
+        row[0:3] = accel
+        row[3:6] = gyro
+        row[6] = math.sqrt(float(accel @ accel))
+        self.n += 1
+        self._sum += row
+        self._sq += row * row
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self._sum / max(self.n, 1)
+
+    @property
+    def var(self) -> np.ndarray:
+        m = self.mean
+        return np.maximum(self._sq / max(self.n, 1) - m * m, 0.0)
+
+
 @dataclass
 class _Counters:
     samples: int = 0
@@ -203,7 +236,7 @@ class StrapdownEstimator:
         self.P = np.zeros((N_ERR, N_ERR))
         self.t: float | None = None
         self.counters = _Counters()
-        self._calib: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
+        self._calib_stats = _RunningMoments()
         self._calib_started: float | None = None
         self._rejections: dict[str, int] = {}
         self._last_still = False
@@ -386,33 +419,31 @@ class StrapdownEstimator:
         self.counters.calibrating += 1
         if self._calib_started is None:
             self._calib_started = t
-        self._calib.append((t, accel, gyro))
         self.t = t
         if c.initial_speed > 0 or not c.calibration.enabled:
             self._initialise(t, accel, gyro, still=False)
             return self._estimate(gyro, calibrating=True)
-        times = np.array([s[0] for s in self._calib])
-        accels = np.array([s[1] for s in self._calib])
-        gyros = np.array([s[2] for s in self._calib])
-        moving = (np.std(np.linalg.norm(accels, axis=1)) > c.still.accel_std
-                  or np.linalg.norm(np.std(gyros, axis=0)) > c.still.gyro_rate)
-        if moving and len(self._calib) > 1:
-            self._calib.clear()
-            self._calib.append((t, accel, gyro))
-            times, accels, gyros = times[-1:], accels[-1:], gyros[-1:]
-        span = times[-1] - times[0]
+        stats = self._calib_stats
+        stats.add(t, accel, gyro)
+        accel_std = math.sqrt(stats.var[6])
+        gyro_std = math.sqrt(float(np.sum(stats.var[3:6])))
+        if stats.n > 1 and (accel_std > c.still.accel_std or gyro_std > c.still.gyro_rate):
+            stats.reset()  # moving: wait for a still stretch
+            stats.add(t, accel, gyro)
+        span = t - stats.t0
         waited = t - self._calib_started
         if span >= c.calibration.duration_s or waited >= c.calibration.max_wait_s:
             still = span >= c.calibration.duration_s
+            mean, var = stats.mean, stats.var
             if still and c.noise.adapt_from_still_start and span > 0:
                 # white noise sampled at fs spreads N^2 * fs / 2 over each sample
-                fs = (len(times) - 1) / span
+                fs = (stats.n - 1) / span
                 self.accel_density = max(c.noise.accel_noise_density,
-                                         math.sqrt(float(np.mean(accels.var(axis=0))) * 2.0 / fs))
-            self._initialise(t, accels.mean(axis=0), gyros.mean(axis=0), still=still,
-                             gyro_var=np.maximum(gyros.var(axis=0), c.noise.gyro_noise_density**2 * 100.0),
-                             samples=len(gyros))
-            self._calib.clear()
+                                         math.sqrt(float(np.mean(var[0:3])) * 2.0 / fs))
+            self._initialise(t, mean[0:3], mean[3:6], still=still,
+                             gyro_var=np.maximum(var[3:6], c.noise.gyro_noise_density**2 * 100.0),
+                             samples=stats.n)
+            stats.reset()
         return self._estimate(gyro, calibrating=True)
 
     # ------------------------------------------------------------ filter

@@ -28,7 +28,8 @@ class VelocityEstimatorNode(Node):
         ro = ParameterDescriptor(read_only=True)
         self.declare_parameter('imu_topic', 'imu/data_raw', ro)
         self.declare_parameter('reliable', False, ro)
-        self.declare_parameter('queue_depth', 10, ro)
+        self.declare_parameter('queue_depth', 100, ParameterDescriptor(
+            read_only=True, description='IMU subscription depth: 100 ms of samples at 1 kHz'))
         self.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
             description='a stamp this far behind the last one resets the filter (bag loop, clock jump)'))
         self.config = EstimatorConfig()
@@ -45,6 +46,8 @@ class VelocityEstimatorNode(Node):
             self.create_subscription(Odometry, self.config.aiding.speed_topic, self._on_speed, 10)
         self.reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._odom_msg = Odometry()
+        self._twist_msg = TwistWithCovarianceStamped()
         self.resets = 0
         self.rejected = 0
         self.last_still: bool | None = None
@@ -65,8 +68,8 @@ class VelocityEstimatorNode(Node):
             self.rejected += 1
             return
         c = self.config
-        self.odom_pub.publish(estimate_to_odometry(estimate, c.frame_id, c.child_frame_id))
-        self.velocity_pub.publish(estimate_to_twist(estimate, c.child_frame_id))
+        self.odom_pub.publish(estimate_to_odometry(estimate, c.frame_id, c.child_frame_id, self._odom_msg))
+        self.velocity_pub.publish(estimate_to_twist(estimate, c.child_frame_id, self._twist_msg))
         if estimate.still != self.last_still:
             self.still_pub.publish(Bool(data=estimate.still))
             self.last_still = estimate.still
