@@ -47,13 +47,9 @@ def run_publisher(rate: float, seconds: float, warmup: float) -> None:
     n = int(seconds * rate)
     start = time.perf_counter()
     for i in range(n):
-        target = start + i * period
-        while True:
-            left = target - time.perf_counter()
-            if left <= 0:
-                break
-            if left > 0.0005:
-                time.sleep(left - 0.0004)
+        left = start + i * period - time.perf_counter()
+        if left > 0:
+            time.sleep(left)  # no busy-wait: the cores are for the nodes being measured
         k = i % len(imu)
         pub.publish(imu_to_msg(time.time(), imu.accel[k], imu.gyro[k], 'imu_link', 1e-4, 1e-6))
     print(json.dumps({'sent': n}), flush=True)
