@@ -245,7 +245,6 @@ class StrapdownEstimator:
         self._nhc_count = 0
         self._history: deque[tuple[float, np.ndarray, np.ndarray, tuple]] = deque()
         self._replaying = False
-        self._last_rate = 0.0
         self._last_accel_body = np.zeros(3)
         self.still_detector.reset()
         self.spike_gate.reset()
@@ -312,14 +311,11 @@ class StrapdownEstimator:
             self.spike_gate.reset()
             self.still_detector.reset()
             return self._estimate(gyro)
-        if c.noise.accel_range > 0 and np.any(np.abs(accel) >= 0.995 * c.noise.accel_range):
+        n = c.noise
+        saturated = bool((n.accel_range > 0 and np.any(np.abs(accel) >= 0.995 * n.accel_range))
+                         or (n.gyro_range > 0 and np.any(np.abs(gyro) >= 0.995 * n.gyro_range)))
+        if saturated:
             self.counters.saturated += 1
-            saturated = True
-        elif c.noise.gyro_range > 0 and np.any(np.abs(gyro) >= 0.995 * c.noise.gyro_range):
-            self.counters.saturated += 1
-            saturated = True
-        else:
-            saturated = False
         accel, clipped = self.spike_gate.apply(accel, dt)
         if clipped:
             self.counters.spikes_clipped += 1
@@ -470,7 +466,6 @@ class StrapdownEstimator:
         self.v = self.v + a_world * dt
         d_rot = exp_so3(omega * dt)
         self.R = r @ d_rot
-        self._last_rate = float(omega[2])
         self._last_accel_body = self.vehicle_from_sensor @ (f + r.T @ GRAVITY_WORLD)
         F = _I_ERR.copy()
         F[_P, _V] = _I3 * dt
