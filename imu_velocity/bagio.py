@@ -19,7 +19,8 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlu
 from rosbags.typesys import Stores, get_typestore
 
 from .errors import BagError
-from .types import GroundTruth, ImuSeries, check_timestamps
+from .rotation import yaw_from_quaternion
+from .types import GroundTruth, ImuSeries, check_timestamps, split_stamp
 
 __all__ = [
     'IMU_TYPE',
@@ -154,7 +155,7 @@ def read_truth(path: Path, topic: str | None = None) -> GroundTruth | None:
             xy.append((p.x, p.y))
             v = msg.twist.twist.linear
             speed.append(float(np.hypot(v.x, v.y)))
-            yaw.append(float(np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))))
+            yaw.append(yaw_from_quaternion(q.x, q.y, q.z, q.w))
     finally:
         reader.close()
     if not t:
@@ -168,10 +169,7 @@ def read_truth(path: Path, topic: str | None = None) -> GroundTruth | None:
 
 def _header(stamp: float, frame_id: str):
     std = TYPESTORE.types
-    sec = int(np.floor(stamp))
-    nsec = int(round((stamp - sec) * 1e9))
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
+    sec, nsec = split_stamp(stamp)
     return std['std_msgs/msg/Header'](stamp=std['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec),
                                       frame_id=frame_id)
 

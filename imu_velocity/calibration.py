@@ -11,7 +11,7 @@ import yaml
 from .errors import ConfigError
 from .types import GRAVITY
 
-__all__ = ['StillCalibration', 'find_still_start', 'still_calibration']
+__all__ = ['StillCalibration', 'find_still_start', 'is_still_stretch', 'still_calibration']
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,10 @@ def find_still_start(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, duratio
     end = int(np.searchsorted(t, t[0] + duration_s))
     if end < 3:
         return None
-    a_norm = np.linalg.norm(accel[:end], axis=1)
-    if np.std(a_norm) > accel_std or np.linalg.norm(np.std(gyro[:end], axis=0)) > gyro_std:
-        return None
-    return slice(0, end)
+    return slice(0, end) if is_still_stretch(accel[:end], gyro[:end], accel_std, gyro_std) else None
+
+
+def is_still_stretch(accel: np.ndarray, gyro: np.ndarray, accel_std: float, gyro_std: float) -> bool:
+    """Still: |accel| spreads less than ``accel_std`` and the gyro axes' spreads less than ``gyro_std``."""
+    return bool(np.std(np.linalg.norm(accel, axis=1)) <= accel_std
+                and np.linalg.norm(np.std(gyro, axis=0)) <= gyro_std)

@@ -11,6 +11,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from .strapdown import Estimate
+from .types import split_stamp
 
 __all__ = [
     'estimate_to_odometry',
@@ -24,11 +25,8 @@ __all__ = [
 
 
 def seconds_to_stamp(t: float) -> Time:
-    sec = math.floor(t)
-    nsec = int(round((t - sec) * 1e9))
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return Time(sec=int(sec), nanosec=nsec)
+    sec, nsec = split_stamp(t)
+    return Time(sec=sec, nanosec=nsec)
 
 
 def stamp_to_seconds(stamp: Time) -> float:

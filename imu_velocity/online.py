@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .calibration import still_calibration
+from .calibration import is_still_stretch, still_calibration
 from .integration import TriangleArea, interval_triangle_areas
 
 __all__ = ['OnlineDeadReckoning']
@@ -55,8 +55,7 @@ class OnlineDeadReckoning:
                 return self.xy, self.heading, self.velocity
             a = np.array([c[1] for c in self._calib])
             g = np.array([c[2] for c in self._calib])
-            still = (np.std(np.linalg.norm(a, axis=1)) <= self.still_accel_std
-                     and np.linalg.norm(np.std(g, axis=0)) <= self.still_gyro_std)
+            still = is_still_stretch(a, g, self.still_accel_std, self.still_gyro_std)
             cal = still_calibration(a, g) if still else None
             self.offsets = (cal.accel_offset, cal.gyro_bias) if cal else (np.zeros(3), np.zeros(3))
             self._calib = []

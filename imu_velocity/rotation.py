@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-__all__ = ['exp_so3', 'rot_z', 'skew', 'tilt_from_gravity', 'yaw_of']
+__all__ = ['exp_so3', 'rot_z', 'skew', 'tilt_from_gravity', 'yaw_from_quaternion', 'yaw_of']
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -35,6 +35,11 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
 def rot_z(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Heading (rotation about z) of a unit quaternion."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def yaw_of(rotation: np.ndarray) -> float:

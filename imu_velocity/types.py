@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,10 +16,20 @@ __all__ = [
     'ImuSeries',
     'PlanarPath',
     'check_timestamps',
+    'split_stamp',
 ]
 
 GRAVITY = 9.80665
 """Standard gravity, m/s^2 (the scale the MPU-6050 datasheet's 'g' refers to)."""
+
+
+def split_stamp(t: float) -> tuple[int, int]:
+    """Seconds as a ROS time's (sec, nanosec), rounded to the nanosecond."""
+    sec = math.floor(t)
+    nsec = int(round((t - sec) * 1e9))
+    if nsec >= 1_000_000_000:
+        sec, nsec = sec + 1, nsec - 1_000_000_000
+    return int(sec), nsec
 
 
 def check_timestamps(t: np.ndarray, where: str) -> None:

@@ -15,6 +15,7 @@ from std_srvs.srv import Trigger
 from ..config import CompareConfig, EstimatorConfig
 from ..conversions import imu_from_msg, planar_odometry, stamp_to_seconds
 from ..online import OnlineDeadReckoning
+from ..rotation import yaw_from_quaternion
 from ..types import GroundTruth, ImuSeries
 from .common import imu_qos, spin_nodes
 from .params import ConfigParameters
@@ -64,7 +65,7 @@ class IntegrationComparisonNode(Node):
 
     def _on_truth(self, msg: Odometry) -> None:
         p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
-        yaw = float(np.arctan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z)))
+        yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
         self.truth.append((stamp_to_seconds(msg.header.stamp), p.x, p.y, float(np.hypot(v.x, v.y)), yaw))
 
     def _on_odom(self, msg: Odometry) -> None:
