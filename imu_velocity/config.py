@@ -120,6 +120,9 @@ class NhcConfig:
         0.25, 'apply at most this often: the constraint errors are correlated, not white per sample, s',
         low=0.0, high=10.0)
     estimate_mount_yaw: bool = param(True, 'estimate the sensor yaw in the vehicle as a filter state')
+    mount_tilt_sigma_deg: float = param(
+        0.05, 'prior std of the sensor pitch and roll in the vehicle (the start is taken as level), deg',
+        low=0.0, high=30.0)
 
 
 @dataclass

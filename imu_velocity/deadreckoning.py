@@ -8,6 +8,7 @@ same code the estimator node runs.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -24,6 +25,7 @@ __all__ = [
     'planar_by_integral',
     'planar_kalman_thesis',
     'planar_strapdown',
+    'planar_strapdown_smoothed',
 ]
 
 Integral = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -36,7 +38,7 @@ def baseline_inputs(series: ImuSeries, calibrate: bool,
     if not calibrate:
         return series.accel, series.gyro
     still = find_still_start(series.t, series.accel, series.gyro, estimator.calibration.duration_s,
-                             estimator.still.accel_std, estimator.still.gyro_rate)
+                             estimator.still)
     if still is None:
         return series.accel, series.gyro
     return still_calibration(series.accel[still], series.gyro[still]).apply(series.accel, series.gyro)
@@ -73,35 +75,133 @@ def planar_kalman_thesis(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
 
 
 
-def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
-                     progress: Callable[[int], None] | None = None) -> tuple[PlanarPath, dict[str, int]]:
+@dataclass
+class _Run:
+    """One estimator pass, sample by sample; rows of rejected samples stay NaN."""
+
+    t: np.ndarray
+    xy: np.ndarray
+    velocity_world: np.ndarray
+    velocity_body: np.ndarray
+    body_covariance: np.ndarray
+    heading: np.ndarray
+    accel: np.ndarray
+    still: np.ndarray
+    calibrating: np.ndarray
+    counters: dict[str, float]
+    started_still: bool
+    shared: np.ndarray | None = None
+    shared_covariance: np.ndarray | None = None
+
+    @property
+    def kept(self) -> np.ndarray:
+        return np.isfinite(self.t)
+
+
+def _run_estimator(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: EstimatorConfig,
+                   progress: Callable[[int], None] | None = None, shared: bool = False,
+                   known_still: np.ndarray | None = None) -> _Run:
     estimator = StrapdownEstimator(config)
-    n = len(series)
-    t = np.empty(n)
-    xy = np.empty((n, 2))
-    vel = np.empty((n, 2))
-    heading = np.empty(n)
-    accel = np.empty((n, 3))
-    still = np.zeros(n, dtype=bool)
-    k = 0
+    n = t.size
+    run = _Run(np.full(n, np.nan), np.full((n, 2), np.nan), np.full((n, 2), np.nan), np.full((n, 2), np.nan),
+               np.full((n, 2, 2), np.nan), np.full(n, np.nan), np.full((n, 3), np.nan), np.zeros(n, dtype=bool),
+               np.zeros(n, dtype=bool), {}, False)
+    m = StrapdownEstimator.SHARED_SIZE
+    if shared:
+        run.shared = np.full((n, m), np.nan)
+        run.shared_covariance = np.full((n, m, m), np.nan)
     for i in range(n):
-        e = estimator.update(float(series.t[i]), series.accel[i], series.gyro[i])
+        e = estimator.update(float(t[i]), accel[i], gyro[i], known_still is not None and bool(known_still[i]))
         if progress is not None and i % 2000 == 0:
             progress(i)
         if e is None:
             continue
-        t[k] = e.t
-        xy[k] = e.position[:2]
-        vel[k] = e.velocity_world[:2]
-        heading[k] = e.heading
-        accel[k] = e.accel_body
-        still[k] = e.still
-        k += 1
-    path = PlanarPath('kalman', t[:k], xy[:k], vel[:k], heading[:k], accel_filtered=accel[:k],
-                      extras={'still': still[:k]})
-    counters = estimator.counters.as_dict()
-    counters['mount_yaw_deg'] = float(np.degrees(estimator.mount_yaw))
+        if shared and not e.calibrating:
+            run.shared[i], run.shared_covariance[i] = estimator.shared_state()
+        run.t[i] = e.t
+        run.xy[i] = e.position[:2]
+        run.velocity_world[i] = e.velocity_world[:2]
+        run.velocity_body[i] = e.velocity_body[:2]
+        run.body_covariance[i] = e.twist_covariance[:2, :2]
+        run.heading[i] = e.heading
+        run.accel[i] = e.accel_body
+        run.still[i] = e.still
+        run.calibrating[i] = e.calibrating
+    run.counters = estimator.counters.as_dict()
+    run.counters['mount_yaw_deg'] = float(np.degrees(estimator.mount_yaw))
+    run.started_still = estimator.started_still
+    return run
+
+
+def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
+                     progress: Callable[[int], None] | None = None) -> tuple[PlanarPath, dict[str, float]]:
+    """The estimator node's filter, run over a recording: method ``kalman``."""
+    run = _run_estimator(series.t, series.accel, series.gyro, config, progress)
+    k = run.kept
+    path = PlanarPath('kalman', run.t[k], run.xy[k], run.velocity_world[k], run.heading[k],
+                      accel_filtered=run.accel[k], extras={'still': run.still[k]})
+    return path, run.counters
+
+
+def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
+                              progress: Callable[[int], None] | None = None
+                              ) -> tuple[PlanarPath, dict[str, float]]:
+    """Two-filter smoother (offline, IMU only): method ``kalman_smoothed``.
+
+    The same filter runs forward and over the time-reversed recording (time
+    and rates negated, specific force unchanged, so the vehicle drives
+    backwards from its final stop). At each sample the two body-frame
+    velocities, each built from the samples on its side only, are combined
+    by their covariances; heading is the forward filter's, and the path is
+    the integral of the combined velocity.
+    """
+    forward = _run_estimator(series.t, series.accel, series.gyro, config, progress, shared=True)
+    t_back = series.t[0] + (series.t[-1] - series.t[::-1])
+    # the end speed is not known: the backward pass starts from its own still calibration, if any
+    # where the forward pass found the vehicle standing, so does the backward one: a pass that
+    # arrives at a stop with a tilt error would not see it from its own gravity-free acceleration
+    known_still = forward.still & ~forward.calibrating
+    backward = _run_estimator(t_back, series.accel[::-1], -series.gyro[::-1], replace(config, initial_speed=0.0),
+                              shared=True, known_still=known_still[::-1])
+    # time reversed, velocity and rates change sign; gravity and the accelerometer bias do not
+    flip = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
+    q_b = backward.shared[::-1] * flip
+    c_b = backward.shared_covariance[::-1] * np.outer(flip, flip)
+    q_f, c_f = forward.shared, forward.shared_covariance
+    k = forward.kept & backward.kept[::-1]
+    velocity = np.zeros((series.t.size, 2))
+    both = k & np.isfinite(q_f[:, 0]) & np.isfinite(q_b[:, 0])
+    eye = np.eye(q_f.shape[1]) * 1e-12
+    info_f, info_b = np.linalg.inv(c_f[both] + eye), np.linalg.inv(c_b[both] + eye)
+    fused = np.linalg.solve(info_f + info_b, info_f @ q_f[both][:, :, None] + info_b @ q_b[both][:, :, None])
+    velocity[both] = fused[:, 0:2, 0]
+    # where one pass is still calibrating it knows the vehicle stands (if its start was still);
+    # otherwise the other pass is all there is
+    only_f = k & ~both & np.isfinite(q_f[:, 0])
+    only_b = k & ~both & np.isfinite(q_b[:, 0])
+    velocity[only_f] = 0.0 if backward.started_still else q_f[only_f, 0:2]
+    velocity[only_b] = 0.0 if forward.started_still else q_b[only_b, 0:2]
+    heading = forward.heading[k]
+    vel = velocity[k]
+    c, s = np.cos(heading), np.sin(heading)
+    world = np.stack([c * vel[:, 0] - s * vel[:, 1], s * vel[:, 0] + c * vel[:, 1]], axis=1)
+    t = series.t[k]
+    xy = cumulative_trapezoid(t - t[0], world)
+    path = PlanarPath('kalman_smoothed', t, xy, world, heading, accel_filtered=forward.accel[k],
+                      extras={'still': forward.still[k]})
+    counters = dict(forward.counters)
+    counters.update({f'backward_{name}': value for name, value in backward.counters.items()})
     return path, counters
+
+
+def _calibration_covariance(run: _Run, config: EstimatorConfig) -> np.ndarray:
+    """The run's body-velocity covariance, with its still-start calibration samples filled in:
+    known still when the start was still, unknown otherwise."""
+    cov = run.body_covariance.copy()
+    sigma2 = config.zupt.velocity_sigma**2 if run.started_still else 1e6
+    cov[run.calibrating] = np.eye(2) * sigma2
+    cov += np.eye(2) * 1e-9
+    return cov
 
 
 BASELINE_METHODS: dict[str, Callable[[CompareConfig], Integral]] = {

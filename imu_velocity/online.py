@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from .calibration import is_still_stretch, still_calibration
+from .config import StillConfig
 from .integration import TriangleArea, interval_triangle_areas
 
 __all__ = ['OnlineDeadReckoning']
@@ -21,15 +22,14 @@ __all__ = ['OnlineDeadReckoning']
 
 class OnlineDeadReckoning:
     def __init__(self, method: str, calibration_s: float = 2.0, triangle_points: int = 10,
-                 triangle_area: str = 'signed', still_accel_std: float = 0.17, still_gyro_std: float = 0.02) -> None:
+                 triangle_area: str = 'signed', still: StillConfig | None = None) -> None:
         if method not in ('trapezoidal', 'triangles'):
             raise ValueError(f'online method must be trapezoidal or triangles, got {method!r}')
         self.method = method
         self.calibration_s = calibration_s
         self.n = triangle_points
         self.area = TriangleArea(triangle_area)
-        self.still_accel_std = still_accel_std
-        self.still_gyro_std = still_gyro_std
+        self.still = still or StillConfig()
         self.reset()
 
     def reset(self) -> None:
@@ -53,9 +53,10 @@ class OnlineDeadReckoning:
             self._calib.append((t, accel, gyro))
             if t - self._calib[0][0] < self.calibration_s:
                 return self.xy, self.heading, self.velocity
+            t_calib = np.array([c[0] for c in self._calib])
             a = np.array([c[1] for c in self._calib])
             g = np.array([c[2] for c in self._calib])
-            still = is_still_stretch(a, g, self.still_accel_std, self.still_gyro_std)
+            still = is_still_stretch(t_calib, a, g, self.still)
             cal = still_calibration(a, g) if still else None
             self.offsets = (cal.accel_offset, cal.gyro_bias) if cal else (np.zeros(3), np.zeros(3))
             self._calib = []

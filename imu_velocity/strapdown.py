@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
-from .config import EstimatorConfig
+from .calibration import StillStretch
+from .config import EstimatorConfig, GatingConfig, StillConfig
 from .rotation import exp_so3, skew, tilt_from_gravity, yaw_of
 from .types import GRAVITY
 
@@ -69,14 +70,13 @@ class StillDetector:
     bias-corrected rotation rate is small. The acceleration test keeps a
     smooth pull-away from passing as still; the rate test keeps a slow,
     smooth turn (quiet accelerometer, steady gyro) from passing as still
-    (the failure of imu_tools #87).
+    (the failure of imu_tools #87). Both tests take the norm of a window
+    mean, so white noise averages out instead of adding up. The thresholds
+    are read from ``config`` on every test: changing it retunes the detector.
     """
 
-    def __init__(self, window_s: float, accel_std: float, gyro_rate: float, linear_accel: float) -> None:
-        self.window_s = window_s
-        self.accel_std = accel_std
-        self.gyro_rate = gyro_rate
-        self.linear_accel = linear_accel
+    def __init__(self, config: StillConfig) -> None:
+        self.config = config
         self._t: deque[float] = deque()
         self._rows: deque[np.ndarray] = deque()
         self.reset()
@@ -84,30 +84,35 @@ class StillDetector:
     def reset(self) -> None:
         self._t.clear()
         self._rows.clear()
-        self._sum = np.zeros(6)
+        self._sum = np.zeros(8)
 
-    def push(self, t: float, accel_norm: float, rate_norm: float, linear_accel: np.ndarray) -> bool:
-        row = np.array([accel_norm, accel_norm * accel_norm, rate_norm, *linear_accel])
+    def push(self, t: float, accel_norm: float, rate: np.ndarray, linear_accel: np.ndarray) -> bool:
+        row = np.empty(8)
+        row[0] = accel_norm
+        row[1] = accel_norm * accel_norm
+        row[2:5] = rate
+        row[5:8] = linear_accel
         self._t.append(t)
         self._rows.append(row)
         self._sum += row
-        while t - self._t[0] > self.window_s:
+        while t - self._t[0] > self.config.window_s:
             self._t.popleft()
             self._sum -= self._rows.popleft()
         return self.is_still
 
     @property
     def full(self) -> bool:
-        return len(self._t) > 2 and self._t[-1] - self._t[0] >= 0.8 * self.window_s
+        return len(self._t) > 2 and self._t[-1] - self._t[0] >= 0.8 * self.config.window_s
 
     @property
     def is_still(self) -> bool:
         if not self.full:
             return False
+        c = self.config
         mean = self._sum / len(self._t)
         std = math.sqrt(max(mean[1] - mean[0] * mean[0], 0.0))
-        return (std < self.accel_std and mean[2] < self.gyro_rate
-                and float(np.linalg.norm(mean[3:6])) < self.linear_accel)
+        return (std < c.accel_std and float(np.linalg.norm(mean[2:5])) < c.gyro_rate
+                and float(np.linalg.norm(mean[5:8])) < c.linear_accel)
 
 
 class SpikeGate:
@@ -118,9 +123,9 @@ class SpikeGate:
     kick is cut while vibration and braking, which build up, pass.
     """
 
-    def __init__(self, k_sigma: float, floor: float = 1.5, mean_tau_s: float = 0.1, var_tau_s: float = 5.0,
+    def __init__(self, config: GatingConfig, floor: float = 1.5, mean_tau_s: float = 0.1, var_tau_s: float = 5.0,
                  warmup_s: float = 1.0) -> None:
-        self.k = k_sigma
+        self.config = config
         self.floor = floor
         self.mean_tau = mean_tau_s
         self.var_tau = var_tau_s
@@ -132,56 +137,26 @@ class SpikeGate:
         self.var = np.zeros(3)
         self.elapsed = 0.0
 
-    def apply(self, accel: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
+    def apply(self, accel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """The sample, clipped; and what was cut off it per axis (None when nothing was)."""
         if self.mean is None:
             self.mean = accel.copy()
-            return accel, False
+            return accel, None
         dev = accel - self.mean
-        clipped = False
+        removed = None
         out = accel
-        if self.k > 0 and self.elapsed >= self.warmup:
-            bound = self.k * np.sqrt(self.var) + self.floor
+        k = self.config.spike_sigma
+        if k > 0 and self.elapsed >= self.warmup:
+            bound = k * np.sqrt(self.var) + self.floor
             if np.any(np.abs(dev) > bound):
-                clipped = True
-                dev = np.clip(dev, -bound, bound)
+                clipped = np.clip(dev, -bound, bound)
+                removed = dev - clipped
+                dev = clipped
                 out = self.mean + dev
         self.elapsed += dt
         self.mean = self.mean + min(dt / self.mean_tau, 1.0) * dev
         self.var = self.var + min(dt / self.var_tau, 1.0) * (dev * dev - self.var)
-        return out, clipped
-
-
-class _RunningMoments:
-    """Running mean and variance of [accel xyz, gyro xyz, |accel|] (the still-start calibration)."""
-
-    def __init__(self) -> None:
-        self.reset()
-
-    def reset(self) -> None:
-        self.n = 0
-        self.t0 = 0.0
-        self._sum = np.zeros(7)
-        self._sq = np.zeros(7)
-
-    def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
-        if self.n == 0:
-            self.t0 = t
-        row = np.empty(7)
-        row[0:3] = accel
-        row[3:6] = gyro
-        row[6] = math.sqrt(float(accel @ accel))
-        self.n += 1
-        self._sum += row
-        self._sq += row * row
-
-    @property
-    def mean(self) -> np.ndarray:
-        return self._sum / max(self.n, 1)
-
-    @property
-    def var(self) -> np.ndarray:
-        m = self.mean
-        return np.maximum(self._sq / max(self.n, 1) - m * m, 0.0)
+        return out, removed
 
 
 @dataclass
@@ -212,10 +187,9 @@ class StrapdownEstimator:
     def __init__(self, config: EstimatorConfig | None = None) -> None:
         self.config = config or EstimatorConfig()
         c = self.config
-        self.still_detector = StillDetector(c.still.window_s, c.still.accel_std, c.still.gyro_rate,
-                                            c.still.linear_accel)
-        self.spike_gate = SpikeGate(c.gating.spike_sigma)
-        self._gate_cache: dict[int, float] = {}
+        self.still_detector = StillDetector(c.still)
+        self.spike_gate = SpikeGate(c.gating)
+        self._gate_cache: dict[tuple[int, float], float] = {}
         self.reset()
 
     # ------------------------------------------------------------ state
@@ -223,6 +197,8 @@ class StrapdownEstimator:
     def reset(self) -> None:
         """Forget everything: the next samples calibrate again."""
         self.initialised = False
+        self.started_still = False
+        """whether the filter started from a still-start calibration"""
         self.p = np.zeros(3)
         self.v = np.zeros(3)
         self.R = np.eye(3)
@@ -236,14 +212,14 @@ class StrapdownEstimator:
         self.P = np.zeros((N_ERR, N_ERR))
         self.t: float | None = None
         self.counters = _Counters()
-        self._calib_stats = _RunningMoments()
+        self._still_start = StillStretch(self.config.still)
         self._calib_started: float | None = None
         self._rejections: dict[str, int] = {}
         self._last_still = False
         self._last_nhc = -math.inf
         self._nhc_sum = np.zeros(2)
         self._nhc_count = 0
-        self._history: deque[tuple[float, np.ndarray, np.ndarray, tuple]] = deque()
+        self._history: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray, tuple]] = deque()
         self._replaying = False
         self._last_accel_body = np.zeros(3)
         self.still_detector.reset()
@@ -273,7 +249,8 @@ class StrapdownEstimator:
         self.v = np.array([c.initial_speed, 0.0, 0.0])
         p0 = np.zeros(N_ERR)
         p0[_P] = 1e-6
-        p0[_V] = 1e-4 if c.initial_speed == 0 else 0.5**2
+        # a still start knows its speed; a given initial speed is known roughly; otherwise nothing is known
+        p0[_V] = 1e-4 if still else (0.5**2 if c.initial_speed > 0 else 10.0**2)
         p0[6:8] = math.radians(0.5) ** 2 if still else math.radians(3.0) ** 2
         p0[8] = 1e-6
         p0[_BA] = 0.05**2 if still else 0.2**2
@@ -282,15 +259,21 @@ class StrapdownEstimator:
             p0[_BG] = self.gyro_sample_var / max(samples, 1) + math.radians(0.01) ** 2
         else:
             p0[_BG] = math.radians(1.0) ** 2
-        p0[_M] = np.radians([0.05, 0.05, 10.0 if c.nhc.estimate_mount_yaw else 0.0]) ** 2
+        tilt = c.nhc.mount_tilt_sigma_deg
+        p0[_M] = np.radians([tilt, tilt, 10.0 if c.nhc.estimate_mount_yaw else 0.0]) ** 2
         self.P = np.diag(p0)
         self.t = t
         self.initialised = True
+        self.started_still = still and c.calibration.enabled
 
     # ------------------------------------------------------------ input
 
-    def update(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> Estimate | None:
-        """Process one sample; returns its estimate, or None when the sample was rejected."""
+    def update(self, t: float, accel: np.ndarray, gyro: np.ndarray, known_still: bool = False) -> Estimate | None:
+        """Process one sample; returns its estimate, or None when the sample was rejected.
+
+        ``known_still``: the vehicle is known to stand at this sample (say, another pass over the
+        recording detected it), whatever this filter's own detector makes of it.
+        """
         c = self.config
         accel = np.asarray(accel, dtype=float)
         gyro = np.asarray(gyro, dtype=float)
@@ -312,28 +295,33 @@ class StrapdownEstimator:
             self.still_detector.reset()
             return self._estimate(gyro)
         n = c.noise
-        saturated = bool((n.accel_range > 0 and np.any(np.abs(accel) >= 0.995 * n.accel_range))
-                         or (n.gyro_range > 0 and np.any(np.abs(gyro) >= 0.995 * n.gyro_range)))
-        if saturated:
+        # per-axis std of what the sample may be missing: a clipped reading hides up to half the
+        # range again; a spike the gate cut hides what was cut
+        doubt = np.zeros(3)
+        accel_saturated = n.accel_range > 0 and np.abs(accel) >= 0.995 * n.accel_range
+        if np.any(accel_saturated) or (n.gyro_range > 0 and np.any(np.abs(gyro) >= 0.995 * n.gyro_range)):
             self.counters.saturated += 1
-        accel, clipped = self.spike_gate.apply(accel, dt)
-        if clipped:
+            doubt = np.where(accel_saturated, 0.5 * n.accel_range, 0.0)
+        accel, removed = self.spike_gate.apply(accel, dt)
+        if removed is not None:
             self.counters.spikes_clipped += 1
-        self._remember(t, accel, gyro)
-        self._step(t, accel, gyro, dt, saturated)
+            doubt = np.maximum(doubt, np.abs(removed))
+        self._remember(t, accel, gyro, doubt)
+        self._step(t, accel, gyro, dt, doubt, known_still)
         return self._estimate(gyro)
 
-    def _step(self, t: float, accel: np.ndarray, gyro: np.ndarray, dt: float, saturated: bool = False) -> None:
+    def _step(self, t: float, accel: np.ndarray, gyro: np.ndarray, dt: float, doubt: np.ndarray,
+              known_still: bool = False) -> None:
         c = self.config
-        self._predict(accel, gyro, dt, inflate=100.0 if saturated else 1.0)
+        self._predict(accel, gyro, dt, doubt)
         rate = gyro - self.bg
         speed = float(np.linalg.norm(self.v))
         if self._replaying:
             still = False
         else:
             linear = accel - self.ba + self.R.T @ GRAVITY_WORLD
-            still = self.still_detector.push(t, float(np.linalg.norm(accel)), float(np.linalg.norm(rate)), linear)
-            still = still and speed < c.still.max_speed
+            still = self.still_detector.push(t, float(np.linalg.norm(accel)), rate, linear)
+            still = (still and speed < c.still.max_speed) or known_still
             if self._last_still and not still and c.zupt.enabled:
                 self._last_still = False
                 self._undo_late_zupts()
@@ -367,9 +355,9 @@ class StrapdownEstimator:
             snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(), snap[4].copy(), snap[5].copy(),
             snap[6].copy(), snap[7])
 
-    def _remember(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+    def _remember(self, t: float, accel: np.ndarray, gyro: np.ndarray, doubt: np.ndarray) -> None:
         """Keep the last window of samples with the filter state before each, for :meth:`_undo_late_zupts`."""
-        self._history.append((t, accel, gyro, self._snapshot()))
+        self._history.append((t, accel, gyro, doubt, self._snapshot()))
         while self._history and t - self._history[0][0] > self.config.still.window_s:
             self._history.popleft()
 
@@ -381,12 +369,12 @@ class StrapdownEstimator:
             return
         self.counters.zupt_rollbacks += 1
         history = list(self._history)
-        self._restore(history[0][3])
+        self._restore(history[0][4])
         self._replaying = True
         try:
             prev_t = history[0][0] - (history[1][0] - history[0][0])
-            for t, accel, gyro, _ in history:
-                self._step(t, accel, gyro, t - prev_t if prev_t < t else 1e-3)
+            for t, accel, gyro, doubt, _ in history:
+                self._step(t, accel, gyro, t - prev_t if prev_t < t else 1e-3, doubt)
                 prev_t = t
         finally:
             self._replaying = False
@@ -419,27 +407,24 @@ class StrapdownEstimator:
         if c.initial_speed > 0 or not c.calibration.enabled:
             self._initialise(t, accel, gyro, still=False)
             return self._estimate(gyro, calibrating=True)
-        stats = self._calib_stats
-        stats.add(t, accel, gyro)
-        accel_std = math.sqrt(stats.var[6])
-        gyro_std = math.sqrt(float(np.sum(stats.var[3:6])))
-        if stats.n > 1 and (accel_std > c.still.accel_std or gyro_std > c.still.gyro_rate):
-            stats.reset()  # moving: wait for a still stretch
-            stats.add(t, accel, gyro)
-        span = t - stats.t0
+        finder = self._still_start
+        finder.add(t, accel, gyro)
+        stats = finder.stretch
         waited = t - self._calib_started
-        if span >= c.calibration.duration_s or waited >= c.calibration.max_wait_s:
-            still = span >= c.calibration.duration_s
+        if stats.span >= c.calibration.duration_s or waited >= c.calibration.max_wait_s:
+            still = stats.span >= c.calibration.duration_s
+            if stats.n == 0:
+                stats.add(t, accel, gyro)
             mean, var = stats.mean, stats.var
-            if still and c.noise.adapt_from_still_start and span > 0:
+            if still and c.noise.adapt_from_still_start and stats.span > 0:
                 # white noise sampled at fs spreads N^2 * fs / 2 over each sample
-                fs = (stats.n - 1) / span
+                fs = (stats.n - 1) / stats.span
                 self.accel_density = max(c.noise.accel_noise_density,
                                          math.sqrt(float(np.mean(var[0:3])) * 2.0 / fs))
             self._initialise(t, mean[0:3], mean[3:6], still=still,
                              gyro_var=np.maximum(var[3:6], c.noise.gyro_noise_density**2 * 100.0),
                              samples=stats.n)
-            stats.reset()
+            finder.reset()
         return self._estimate(gyro, calibrating=True)
 
     # ------------------------------------------------------------ filter
@@ -457,7 +442,7 @@ class StrapdownEstimator:
     def _inflate(self, dt: float) -> None:
         self.P[np.diag_indices(N_ERR)] += self._noise_q(dt)
 
-    def _predict(self, accel: np.ndarray, gyro: np.ndarray, dt: float, inflate: float = 1.0) -> None:
+    def _predict(self, accel: np.ndarray, gyro: np.ndarray, dt: float, doubt: np.ndarray) -> None:
         f = accel - self.ba
         omega = gyro - self.bg
         r = self.R
@@ -473,15 +458,16 @@ class StrapdownEstimator:
         F[_V, _BA] = -r * dt
         F[_TH, _TH] = d_rot.T
         F[_TH, _BG] = _I3 * -dt
-        q = self._noise_q(dt)
-        q[_V] *= inflate
         self.P = F @ self.P @ F.T
-        self.P[np.diag_indices(N_ERR)] += q
+        self.P[np.diag_indices(N_ERR)] += self._noise_q(dt)
+        if doubt.any():
+            self.P[_V, _V] += (r * (doubt * dt) ** 2) @ r.T
 
     def _gate(self, dof: int) -> float:
-        if dof not in self._gate_cache:
-            self._gate_cache[dof] = float(chi2.ppf(self.config.gating.chi2_probability, dof))
-        return self._gate_cache[dof]
+        key = (dof, self.config.gating.chi2_probability)
+        if key not in self._gate_cache:
+            self._gate_cache[key] = float(chi2.ppf(key[1], dof))
+        return self._gate_cache[key]
 
     def _correct(self, name: str, innovation: np.ndarray, h: np.ndarray, r: np.ndarray) -> bool:
         p_ht = self.P @ h.T
@@ -493,7 +479,7 @@ class StrapdownEstimator:
             if d2 > self._gate(innovation.size):
                 run = self._rejections.get(name, 0) + 1
                 self._rejections[name] = run
-                if run < g.max_consecutive_rejections or name == 'zupt':
+                if run < g.max_consecutive_rejections:
                     self.counters.gated[name] += 1
                     return False
         self._rejections[name] = 0
@@ -543,6 +529,28 @@ class StrapdownEstimator:
             innovation = np.concatenate([innovation, -z_vehicle[0:2]])
         if self._correct('nhc', innovation, h, r):
             self.counters.nhc_updates += 1
+
+    # ------------------------------------------------------------ smoothing
+
+    SHARED_SIZE = 11
+
+    def shared_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """What a forward and a time-reversed pass over one recording can be combined on, with its
+        covariance: vehicle-frame velocity (3), the gravity direction's x and y in the sensor frame,
+        the accelerometer bias (3) and the gyro bias (3). Position and heading are left out: the
+        two passes start from different places."""
+        c_m = self.vehicle_from_sensor
+        u = self.R.T @ self.v
+        g = self.R.T @ np.array([0.0, 0.0, 1.0])
+        q = np.concatenate([c_m @ u, g[0:2], self.ba, self.bg])
+        j = np.zeros((self.SHARED_SIZE, N_ERR))
+        j[0:3, _V] = c_m @ self.R.T
+        j[0:3, _TH] = c_m @ skew(u)
+        j[0:3, _M] = -skew(c_m @ u)
+        j[3:5, _TH] = skew(g)[0:2]
+        j[5:8, _BA] = _I3
+        j[8:11, _BG] = _I3
+        return q, j @ self.P @ j.T
 
     # ------------------------------------------------------------ output
 

@@ -94,7 +94,7 @@ def test_parameters_validated_on_set(ros, rig):
     assert not wrong_type.successful
     assert not est.set_parameters([Parameter('frame_id', value='map')])[0].successful  # read-only
     assert est.set_parameters([Parameter('still.accel_std', value=0.3)])[0].successful
-    assert est.estimator.still_detector.accel_std == 0.3
+    assert est.estimator.still_detector.config.accel_std == 0.3
     assert est.config.still.accel_std == 0.3
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from imu_velocity.analysis import score_path
-from imu_velocity.config import EstimatorConfig
+from imu_velocity.config import EstimatorConfig, StillConfig
 from imu_velocity.deadreckoning import planar_strapdown
 from imu_velocity.rotation import rot_z
 from imu_velocity.simulator import simulate
@@ -105,16 +105,17 @@ def test_saturation_is_counted_at_the_range_limit():
 
 def test_still_detector_does_not_take_a_slow_turn_for_still():
     rate, n = 100.0, 300
-    turning = StillDetector(0.3, accel_std=0.17, gyro_rate=0.02, linear_accel=0.12)
-    unguarded = StillDetector(0.3, accel_std=0.17, gyro_rate=10.0, linear_accel=10.0)
+    turning = StillDetector(StillConfig(window_s=0.3, accel_std=0.17, gyro_rate=0.02, linear_accel=0.12))
+    unguarded = StillDetector(StillConfig(window_s=0.3, accel_std=0.17, gyro_rate=10.0, linear_accel=10.0))
     for i in range(n):  # quiet accelerometer, steady 3 deg/s yaw: what imu_tools #87 mistook for still
-        args = (i / rate, GRAVITY, np.radians(3.0), np.zeros(3))
+        args = (i / rate, GRAVITY, np.array([0.0, 0.0, np.radians(3.0)]), np.zeros(3))
         guarded_still = turning.push(*args)
         unguarded_still = unguarded.push(*args)
     assert unguarded_still and not guarded_still
-    still = StillDetector(0.3, accel_std=0.17, gyro_rate=0.02, linear_accel=0.12)
+    still = StillDetector(StillConfig(window_s=0.3, accel_std=0.17, gyro_rate=0.02, linear_accel=0.12))
+    noise = np.random.default_rng(3).normal(0.0, 0.03, (n, 3))  # an idling engine's gyro noise: 0.05 rad/s rms
     for i in range(n):
-        flag = still.push(i / rate, GRAVITY, 0.001, np.zeros(3))
+        flag = still.push(i / rate, GRAVITY, noise[i], np.zeros(3))
     assert flag
 
 

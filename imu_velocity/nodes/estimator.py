@@ -33,7 +33,7 @@ class VelocityEstimatorNode(Node):
         self.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
             description='a stamp this far behind the last one resets the filter (bag loop, clock jump)'))
         self.config = EstimatorConfig()
-        self.params = ConfigParameters(self, self.config, on_change=self._config_changed)
+        self.params = ConfigParameters(self, self.config)
         self.estimator = StrapdownEstimator(self.config)
         qos = imu_qos(self.get_parameter('reliable').value, self.get_parameter('queue_depth').value)
         self.odom_pub = self.create_publisher(Odometry, 'odom', qos)
@@ -51,11 +51,6 @@ class VelocityEstimatorNode(Node):
         self.resets = 0
         self.rejected = 0
         self.last_still: bool | None = None
-
-    def _config_changed(self, names: list[str]) -> None:
-        d, s = self.estimator.still_detector, self.config.still
-        d.window_s, d.accel_std, d.gyro_rate, d.linear_accel = s.window_s, s.accel_std, s.gyro_rate, s.linear_accel
-        self.estimator.spike_gate.k = self.config.gating.spike_sigma
 
     def _on_imu(self, msg: Imu) -> None:
         t, accel, gyro = imu_from_msg(msg)
