@@ -21,3 +21,7 @@ velocity_estimator:
       vertical_sigma: 0.1
       period_s: 0.25
       lever_arm_m: 1.0
+      mount_tilt_sigma_deg: 2.0
+    smoothing:
+      nhc_lateral_sigma: 0.2
+      nhc_vertical_sigma: 1.0

@@ -9,3 +9,5 @@ velocity_estimator:
       vertical_sigma: 0.2
       lever_arm_m: 0.3
       min_speed: 0.1
+    smoothing:
+      nhc_lateral_sigma: 0.3

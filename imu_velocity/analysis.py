@@ -14,13 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import CompareConfig, EstimatorConfig
-from .deadreckoning import BASELINE_METHODS, baseline_inputs, planar_by_integral, planar_kalman_thesis, planar_strapdown
+from .deadreckoning import (BASELINE_METHODS, baseline_inputs, planar_by_integral, planar_kalman_thesis,
+                            planar_strapdown, planar_strapdown_smoothed)
 from .kalman import ThesisKalmanConfig
 from .types import GroundTruth, ImuSeries, PlanarPath
 
 __all__ = ['BagResult', 'MethodScore', 'align_to_truth', 'compare_recording', 'score_path']
 
-METHOD_ORDER = ('trapezoidal', 'triangles', 'triangles_pchip', 'kalman_thesis', 'kalman')
+METHOD_ORDER = ('trapezoidal', 'triangles', 'triangles_pchip', 'kalman_thesis', 'kalman', 'kalman_smoothed')
 
 
 @dataclass
@@ -131,12 +132,15 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
         elif method == 'kalman_thesis':
             paths[method] = planar_kalman_thesis(
                 series.t, accel, gyro, ThesisKalmanConfig(thesis_noise=config.thesis_noise, seed=config.seed), v0)
-        elif method == 'kalman':
+        elif method in ('kalman', 'kalman_smoothed'):
             cfg = estimator
             if series.accel_range and not cfg.noise.accel_range:
                 cfg = _with_ranges(cfg, series)
             n = max(len(series), 1)
-            paths[method], counters = planar_strapdown(series, cfg, lambda i: report(method, i / n))
+            run = planar_strapdown if method == 'kalman' else planar_strapdown_smoothed
+            paths[method], method_counters = run(series, cfg, lambda i: report(method, i / n))
+            counters.update(method_counters if method == 'kalman'
+                            else {f'smoothed_{k}': v for k, v in method_counters.items()})
         else:
             raise ValueError(f'unknown method {method!r}; known: {", ".join(METHOD_ORDER)}')
         report(method, 1.0)

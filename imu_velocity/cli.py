@@ -190,11 +190,12 @@ RESULTS_END = '<!-- results:end -->'
 
 
 def results_table(summaries: Sequence[dict]) -> str:
-    """Markdown table of distance error per method, and the Kalman path end error, per recording."""
-    methods = ('trapezoidal', 'triangles', 'kalman_thesis', 'kalman')
-    head = ('| recording | truth m | ' + ' | '.join(f'{m} dist err %' for m in methods)
-            + ' | kalman end err m (% of dist) | kalman RMSE m | trap/kalman |')
-    lines = [head, '|' + '---|' * (len(methods) + 5)]
+    """Markdown table per recording: distance error per method, and the two Kalman paths' end errors."""
+    methods = ('trapezoidal', 'triangles', 'kalman_thesis', 'kalman', 'kalman_smoothed')
+    filters = ('kalman', 'kalman_smoothed')
+    head = ('| recording | truth m | ' + ' | '.join(f'{m} dist err %' for m in methods) + ' | '
+            + ' | '.join(f'{m} end err m (% of dist)' for m in filters) + ' | trapezoidal / kalman_smoothed |')
+    lines = [head, '|' + '---|' * (len(methods) + len(filters) + 3)]
     for summary in summaries:
         for bag in summary['bags']:
             truth = bag['truth']
@@ -203,16 +204,16 @@ def results_table(summaries: Sequence[dict]) -> str:
             dist = truth['distance_m']
             ms = bag['methods']
             errs = [ms.get(m, {}).get('distance_error_pct') for m in methods]
-            k = ms.get('kalman', {})
-            end = k.get('end_error_m')
-            end_text = '—' if end is None else f'{end:.1f} ({100 * end / dist:.1f} %)'
-            rmse = k.get('path_rmse_m')
+            ends = []
+            for m in filters:
+                end = ms.get(m, {}).get('end_error_m')
+                ends.append('—' if end is None else f'{end:.1f} ({100 * end / dist:.1f} %)')
             ratio = '—'
             if errs[0] is not None and errs[-1] not in (None, 0):
                 ratio = f'{abs(errs[0]) / abs(errs[-1]):.0f}x'
             cells = ['—' if e is None else f'{e:+.1f}' for e in errs]
-            lines.append(f'| {bag["bag"]} | {dist:.0f} | ' + ' | '.join(cells)
-                         + f' | {end_text} | {"—" if rmse is None else f"{rmse:.1f}"} | {ratio} |')
+            lines.append(f'| {bag["bag"]} | {dist:.0f} | ' + ' | '.join(cells) + ' | ' + ' | '.join(ends)
+                         + f' | {ratio} |')
     return '\n'.join(lines)
 
 

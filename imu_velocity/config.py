@@ -121,7 +121,7 @@ class NhcConfig:
         low=0.0, high=10.0)
     estimate_mount_yaw: bool = param(True, 'estimate the sensor yaw in the vehicle as a filter state')
     mount_tilt_sigma_deg: float = param(
-        0.05, 'prior std of the sensor pitch and roll in the vehicle (the start is taken as level), deg',
+        2.0, 'prior std of the sensor pitch and roll in the vehicle (the start is taken as level), deg',
         low=0.0, high=30.0)
 
 
@@ -144,6 +144,16 @@ class AidingConfig:
 
 
 @dataclass
+class SmoothingConfig:
+    nhc_lateral_sigma: float = param(
+        0.2, 'sideways velocity std in both passes of the offline smoother, m/s', low=1e-4, high=10.0)
+    nhc_vertical_sigma: float = param(
+        1.0, 'vertical velocity std in both passes of the offline smoother, m/s: with both ends of the '
+        'drive known still the passes need little of the vertical constraint, which body rocking and '
+        'potholes corrupt', low=1e-4, high=10.0)
+
+
+@dataclass
 class EstimatorConfig:
     frame_id: str = param('odom', 'odometry frame (REP-105)', read_only=True)
     child_frame_id: str = param('base_link', 'vehicle body frame (REP-105)', read_only=True)
@@ -158,6 +168,7 @@ class EstimatorConfig:
     nhc: NhcConfig = _sub(NhcConfig)
     gating: GatingConfig = _sub(GatingConfig)
     aiding: AidingConfig = _sub(AidingConfig)
+    smoothing: SmoothingConfig = _sub(SmoothingConfig)
 
 
 # ---------------------------------------------------------------- driver

@@ -7,6 +7,7 @@ same code the estimator node runs.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -148,13 +149,18 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
                               ) -> tuple[PlanarPath, dict[str, float]]:
     """Two-filter smoother (offline, IMU only): method ``kalman_smoothed``.
 
-    The same filter runs forward and over the time-reversed recording (time
-    and rates negated, specific force unchanged, so the vehicle drives
-    backwards from its final stop). At each sample the two body-frame
-    velocities, each built from the samples on its side only, are combined
-    by their covariances; heading is the forward filter's, and the path is
-    the integral of the combined velocity.
+    The same filter (with the constraint stds of ``config.smoothing``) runs
+    forward and over the time-reversed recording (time and rates negated,
+    specific force unchanged, so the vehicle drives backwards from its final
+    stop). At each sample the two passes' estimates of what they share
+    (vehicle-frame velocity, tilt, biases: :meth:`StrapdownEstimator.shared_state`),
+    each built from the samples on its side only, are combined by their
+    covariances; heading is the forward pass's, and the path is the integral
+    of the combined velocity.
     """
+    config = copy.deepcopy(config)
+    config.nhc.lateral_sigma = config.smoothing.nhc_lateral_sigma
+    config.nhc.vertical_sigma = config.smoothing.nhc_vertical_sigma
     forward = _run_estimator(series.t, series.accel, series.gyro, config, progress, shared=True)
     t_back = series.t[0] + (series.t[-1] - series.t[::-1])
     # the end speed is not known: the backward pass starts from its own still calibration, if any

@@ -28,7 +28,8 @@ METHOD_STYLE = {
     'triangles': ('tab:orange', 'repeated triangles'),
     'triangles_pchip': ('tab:olive', 'triangles (pchip variant)'),
     'kalman_thesis': ('tab:purple', 'Kalman (thesis, per axis)'),
-    'kalman': ('tab:red', 'Kalman (strapdown EKF)'),
+    'kalman': ('tab:red', 'Kalman (strapdown EKF, causal: what the node publishes)'),
+    'kalman_smoothed': ('tab:brown', 'Kalman smoothed (forward + time-reversed pass, offline)'),
 }
 
 
@@ -171,9 +172,10 @@ def write_report(results: Sequence[BagResult], files: dict[str, dict[str, str]],
                  errors: Sequence[str] = ()) -> Path:
     lines = ['# imu_velocity comparison', '',
              'Methods: trapezoidal (cumtrapz), repeated triangles (thesis IntTriang), the pchip variant of the',
-             'triangles, the thesis per-axis Kalman filter, and the strapdown EKF (`kalman`). Paths are rotated',
-             'about their start so their direction after the first metres matches the truth (IMU-only odometry',
-             'has no absolute heading).', '']
+             'triangles, the thesis per-axis Kalman filter, the strapdown EKF (`kalman`: causal, what the',
+             'velocity_estimator node publishes) and the same EKF smoothed offline by a second, time-reversed',
+             'pass (`kalman_smoothed`). Paths are rotated about their start so their direction after the first',
+             'metres matches the truth (IMU-only odometry has no absolute heading).', '']
     if errors:
         lines += ['## Failed recordings', '', *[f'- {e}' for e in errors], '']
     for r in results:

@@ -37,3 +37,7 @@ def test_compare_on_a_real_drive(shared_data, tmp_path):
     methods = bag['methods']
     # the strapdown filter with stops and constraints beats plain double integration by far
     assert abs(methods['kalman']['distance_error_pct']) < abs(methods['trapezoidal']['distance_error_pct']) / 3
+    # the issue-4 bar, met by the offline smoother on this drive (the causal filter's figure is in the README)
+    smoothed = methods['kalman_smoothed']
+    assert abs(smoothed['distance_error_pct']) <= 3.0
+    assert smoothed['end_error_m'] <= 0.05 * bag['truth']['distance_m']

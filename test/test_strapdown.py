@@ -166,3 +166,58 @@ def test_level_prior_bounds_tilt_drift():
     free, _, _ = run(drifting, truth)
     held, _, _ = run(drifting, truth, nhc__level_tilt_sigma_deg=2.0)
     assert abs(held.distance_error_pct) < abs(free.distance_error_pct) / 2
+
+
+def test_still_start_found_on_an_idling_engine():
+    """Engine shake makes single gyro samples noisy (0.05 rad/s rms, as on rtklib_drive0708); the block
+    means still agree, so the start calibrates instead of waiting out max_wait_s."""
+    imu, truth = simulate(2, ideal=True)
+    shake = np.random.default_rng(7).normal(0.0, 0.03, imu.gyro.shape) * (imu.t < 5.0)[:, None]
+    idling = ImuSeries(imu.t, imu.accel, imu.gyro + shake)
+    est = StrapdownEstimator()
+    for i in range(400):
+        est.update(idling.t[i], idling.accel[i], idling.gyro[i])
+    assert est.initialised and est.started_still
+    np.testing.assert_allclose(est.bg, 0.0, atol=np.radians(0.2))
+
+
+def test_still_stretch_breaks_on_a_gentle_pull_away():
+    from imu_velocity.calibration import StillStretch
+
+    finder = StillStretch(StillConfig())
+    rate = 100.0
+    for i in range(300):  # 3 s: still for 1 s, then 0.5 m/s^2 forward, a quiet accelerometer throughout
+        t = i / rate
+        finder.add(t, np.array([0.5 if t > 1.0 else 0.0, 0.0, GRAVITY]), np.zeros(3))
+    assert finder.broken >= 1
+    assert finder.stretch.span < 2.0
+
+
+def test_a_clipped_sample_widens_the_velocity_covariance():
+    imu, _ = simulate(2, ideal=True)
+    cfg = EstimatorConfig()
+    cfg.noise.accel_range = 2.0 * GRAVITY
+    plain, clipped = StrapdownEstimator(copy.deepcopy(cfg)), StrapdownEstimator(copy.deepcopy(cfg))
+    for i in range(600):
+        plain.update(imu.t[i], imu.accel[i], imu.gyro[i])
+        clipped.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    top = imu.accel[600] + [0.0, 0.0, 2.0 * GRAVITY - imu.accel[600, 2]]  # z at the range limit
+    plain.update(imu.t[600], imu.accel[600], imu.gyro[600])
+    clipped.update(imu.t[600], top, imu.gyro[600])
+    assert clipped.counters.saturated == 1
+    assert clipped.P[5, 5] > 10 * plain.P[5, 5]
+
+
+def test_smoother_removes_the_drift_the_causal_filter_cannot_see():
+    """Slow straight drive: a residual gyro bias tilts the causal filter a little more every second,
+    and nothing but the final stop shows it. The time-reversed pass starts from that stop."""
+    from imu_velocity.deadreckoning import planar_strapdown_smoothed
+
+    imu, truth = simulate(1)
+    causal, _, _ = run(imu, truth)
+    path, counters = planar_strapdown_smoothed(imu, EstimatorConfig())
+    smoothed, _ = score_path(path, truth, 10.0)
+    assert counters['backward_zupt_updates'] > 0
+    assert abs(smoothed.distance_error_pct) <= 1.0  # the issue-4 bar for simulated cases
+    assert abs(smoothed.distance_error_pct) < abs(causal.distance_error_pct) / 5
+    assert smoothed.end_error_m < causal.end_error_m
