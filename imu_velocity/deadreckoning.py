@@ -30,6 +30,7 @@ __all__ = [
 ]
 
 Integral = Callable[[np.ndarray, np.ndarray], np.ndarray]
+_SHARED_POINTS = 60000
 
 
 def baseline_inputs(series: ImuSeries, calibrate: bool,
@@ -84,7 +85,6 @@ class _Run:
     xy: np.ndarray
     velocity_world: np.ndarray
     velocity_body: np.ndarray
-    body_covariance: np.ndarray
     heading: np.ndarray
     accel: np.ndarray
     still: np.ndarray
@@ -100,30 +100,32 @@ class _Run:
 
 
 def _run_estimator(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: EstimatorConfig,
-                   progress: Callable[[int], None] | None = None, shared: bool = False,
+                   progress: Callable[[int], None] | None = None, shared_at: np.ndarray | None = None,
                    known_still: np.ndarray | None = None) -> _Run:
+    """``shared_at``: the sample indices (ascending) to record the smoother's shared state at."""
     estimator = StrapdownEstimator(config)
     n = t.size
     run = _Run(np.full(n, np.nan), np.full((n, 2), np.nan), np.full((n, 2), np.nan), np.full((n, 2), np.nan),
-               np.full((n, 2, 2), np.nan), np.full(n, np.nan), np.full((n, 3), np.nan), np.zeros(n, dtype=bool),
-               np.zeros(n, dtype=bool), {}, False)
+               np.full(n, np.nan), np.full((n, 3), np.nan), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), {},
+               False)
     m = StrapdownEstimator.SHARED_SIZE
-    if shared:
-        run.shared = np.full((n, m), np.nan)
-        run.shared_covariance = np.full((n, m, m), np.nan)
+    slot = np.full(n, -1)
+    if shared_at is not None:
+        slot[shared_at] = np.arange(shared_at.size)
+        run.shared = np.full((shared_at.size, m), np.nan)
+        run.shared_covariance = np.full((shared_at.size, m, m), np.nan)
     for i in range(n):
         e = estimator.update(float(t[i]), accel[i], gyro[i], known_still is not None and bool(known_still[i]))
         if progress is not None and i % 2000 == 0:
             progress(i)
         if e is None:
             continue
-        if shared and not e.calibrating:
-            run.shared[i], run.shared_covariance[i] = estimator.shared_state()
+        if slot[i] >= 0 and not e.calibrating:
+            run.shared[slot[i]], run.shared_covariance[slot[i]] = estimator.shared_state()
         run.t[i] = e.t
         run.xy[i] = e.position[:2]
         run.velocity_world[i] = e.velocity_world[:2]
         run.velocity_body[i] = e.velocity_body[:2]
-        run.body_covariance[i] = e.twist_covariance[:2, :2]
         run.heading[i] = e.heading
         run.accel[i] = e.accel_body
         run.still[i] = e.still
@@ -161,53 +163,51 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
     config = copy.deepcopy(config)
     config.nhc.lateral_sigma = config.smoothing.nhc_lateral_sigma
     config.nhc.vertical_sigma = config.smoothing.nhc_vertical_sigma
-    forward = _run_estimator(series.t, series.accel, series.gyro, config, progress, shared=True)
+    n = series.t.size
+    # the shared state is 11 numbers and their covariance: kept at most every ``stride`` samples,
+    # so a long 1 kHz recording does not need gigabytes; the correction is interpolated between
+    stride = max(1, -(-n // _SHARED_POINTS))
+    at = np.unique(np.concatenate([np.arange(0, n, stride), [n - 1]]))
+    forward = _run_estimator(series.t, series.accel, series.gyro, config, progress, shared_at=at)
     t_back = series.t[0] + (series.t[-1] - series.t[::-1])
-    # the end speed is not known: the backward pass starts from its own still calibration, if any
-    # where the forward pass found the vehicle standing, so does the backward one: a pass that
-    # arrives at a stop with a tilt error would not see it from its own gravity-free acceleration
+    # the end speed is not known: the backward pass starts from its own still calibration, if any;
+    # where the forward pass found the vehicle standing, so does the backward one (a pass that
+    # arrives at a stop with a tilt error would not see it from its own gravity-free acceleration)
     known_still = forward.still & ~forward.calibrating
     backward = _run_estimator(t_back, series.accel[::-1], -series.gyro[::-1], replace(config, initial_speed=0.0),
-                              shared=True, known_still=known_still[::-1])
+                              shared_at=(n - 1 - at)[::-1], known_still=known_still[::-1])
     # time reversed, velocity and rates change sign; gravity and the accelerometer bias do not
     flip = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
     q_b = backward.shared[::-1] * flip
     c_b = backward.shared_covariance[::-1] * np.outer(flip, flip)
     q_f, c_f = forward.shared, forward.shared_covariance
-    k = forward.kept & backward.kept[::-1]
-    velocity = np.zeros((series.t.size, 2))
-    both = k & np.isfinite(q_f[:, 0]) & np.isfinite(q_b[:, 0])
+    fused = np.full((at.size, 2), np.nan)
+    both = np.isfinite(q_f[:, 0]) & np.isfinite(q_b[:, 0])
     eye = np.eye(q_f.shape[1]) * 1e-12
     info_f, info_b = np.linalg.inv(c_f[both] + eye), np.linalg.inv(c_b[both] + eye)
-    fused = np.linalg.solve(info_f + info_b, info_f @ q_f[both][:, :, None] + info_b @ q_b[both][:, :, None])
-    velocity[both] = fused[:, 0:2, 0]
+    combined = np.linalg.solve(info_f + info_b, info_f @ q_f[both][:, :, None] + info_b @ q_b[both][:, :, None])
+    fused[both] = combined[:, 0:2, 0]
     # where one pass is still calibrating it knows the vehicle stands (if its start was still);
     # otherwise the other pass is all there is
-    only_f = k & ~both & np.isfinite(q_f[:, 0])
-    only_b = k & ~both & np.isfinite(q_b[:, 0])
-    velocity[only_f] = 0.0 if backward.started_still else q_f[only_f, 0:2]
-    velocity[only_b] = 0.0 if forward.started_still else q_b[only_b, 0:2]
+    only_f = ~both & np.isfinite(q_f[:, 0])
+    only_b = ~both & np.isfinite(q_b[:, 0])
+    fused[only_f] = 0.0 if backward.started_still else q_f[only_f, 0:2]
+    fused[only_b] = 0.0 if forward.started_still else q_b[only_b, 0:2]
+    k = forward.kept & backward.kept[::-1]
+    known = np.isfinite(fused[:, 0]) & k[at]
+    correction = fused[known] - np.nan_to_num(forward.velocity_body[at][known])
+    t = series.t[k]
+    vel = np.nan_to_num(forward.velocity_body[k]) + np.stack(
+        [np.interp(t, series.t[at][known], correction[:, j]) for j in range(2)], axis=1)
     heading = forward.heading[k]
-    vel = velocity[k]
     c, s = np.cos(heading), np.sin(heading)
     world = np.stack([c * vel[:, 0] - s * vel[:, 1], s * vel[:, 0] + c * vel[:, 1]], axis=1)
-    t = series.t[k]
     xy = cumulative_trapezoid(t - t[0], world)
     path = PlanarPath('kalman_smoothed', t, xy, world, heading, accel_filtered=forward.accel[k],
                       extras={'still': forward.still[k]})
     counters = dict(forward.counters)
     counters.update({f'backward_{name}': value for name, value in backward.counters.items()})
     return path, counters
-
-
-def _calibration_covariance(run: _Run, config: EstimatorConfig) -> np.ndarray:
-    """The run's body-velocity covariance, with its still-start calibration samples filled in:
-    known still when the start was still, unknown otherwise."""
-    cov = run.body_covariance.copy()
-    sigma2 = config.zupt.velocity_sigma**2 if run.started_still else 1e6
-    cov[run.calibrating] = np.eye(2) * sigma2
-    cov += np.eye(2) * 1e-9
-    return cov
 
 
 BASELINE_METHODS: dict[str, Callable[[CompareConfig], Integral]] = {

@@ -469,14 +469,24 @@ class StrapdownEstimator:
             self._gate_cache[key] = float(chi2.ppf(key[1], dof))
         return self._gate_cache[key]
 
-    def _correct(self, name: str, innovation: np.ndarray, h: np.ndarray, r: np.ndarray) -> bool:
+    def _correct(self, name: str, innovation: np.ndarray, h: np.ndarray, r: np.ndarray,
+                 deweight: bool = False) -> bool:
+        """One EKF update, gated on its Mahalanobis distance. Beyond the gate a measurement is
+        rejected (and accepted again after ``max_consecutive_rejections`` in a row), or with
+        ``deweight`` applied with its covariance scaled up to put it on the gate."""
         p_ht = self.P @ h.T
         s = h @ p_ht + r
         s_inv = np.linalg.inv(s)
         g = self.config.gating
         if g.enabled:
             d2 = float(innovation @ s_inv @ innovation)
-            if d2 > self._gate(innovation.size):
+            gate = self._gate(innovation.size)
+            if d2 > gate and deweight:
+                self.counters.gated[name] += 1
+                r = r * (d2 / gate)
+                s = h @ p_ht + r
+                s_inv = np.linalg.inv(s)
+            elif d2 > gate:
                 run = self._rejections.get(name, 0) + 1
                 self._rejections[name] = run
                 if run < g.max_consecutive_rejections:
@@ -527,7 +537,9 @@ class StrapdownEstimator:
             sigma = math.radians(c.level_tilt_sigma_deg)
             r = np.diag([lateral, c.vertical_sigma**2, sigma**2, sigma**2])
             innovation = np.concatenate([innovation, -z_vehicle[0:2]])
-        if self._correct('nhc', innovation, h, r):
+        # a car cannot slide sideways or fly: an innovation past the gate means the filter is off,
+        # and dropping the constraint would let it drift further, so it is weakened, not dropped
+        if self._correct('nhc', innovation, h, r, deweight=True):
             self.counters.nhc_updates += 1
 
     # ------------------------------------------------------------ smoothing
