@@ -173,7 +173,7 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
     # the end speed is not known: the backward pass starts from its own still calibration, if any;
     # where the forward pass found the vehicle standing, so does the backward one (a pass that
     # arrives at a stop with a tilt error would not see it from its own gravity-free acceleration)
-    known_still = forward.still & ~forward.calibrating
+    known_still = _without_late_ends(forward.still & ~forward.calibrating, series.t, config.still.window_s)
     backward = _run_estimator(t_back, series.accel[::-1], -series.gyro[::-1], replace(config, initial_speed=0.0),
                               shared_at=(n - 1 - at)[::-1], known_still=known_still[::-1])
     # time reversed, velocity and rates change sign; gravity and the accelerometer bias do not
@@ -208,6 +208,19 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
     counters = dict(forward.counters)
     counters.update({f'backward_{name}': value for name, value in backward.counters.items()})
     return path, counters
+
+
+def _without_late_ends(still: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:
+    """The still flags without the last window of each still stretch: the windowed detector says
+    'moving' up to a window late (the filter undoes those updates; its flags do not show it)."""
+    out = still.copy()
+    ends = np.flatnonzero(still[:-1] & ~still[1:])
+    for end in ends:
+        start = end
+        while start > 0 and still[start - 1] and t[end] - t[start - 1] <= window_s:
+            start -= 1
+        out[start:end + 1] = False
+    return out
 
 
 BASELINE_METHODS: dict[str, Callable[[CompareConfig], Integral]] = {
