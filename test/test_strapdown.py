@@ -221,3 +221,21 @@ def test_smoother_removes_the_drift_the_causal_filter_cannot_see():
     assert abs(smoothed.distance_error_pct) <= 1.0  # the issue-4 bar for simulated cases
     assert abs(smoothed.distance_error_pct) < abs(causal.distance_error_pct) / 5
     assert smoothed.end_error_m < causal.end_error_m
+
+
+def test_nhc_past_the_gate_pulls_an_upset_filter_back():
+    """Knock the filter's velocity 2 m/s sideways mid-drive and make it sure of itself (as a filter that
+    has drifted off is): the constraint, far past its gate, is de-weighted instead of dropped, so the
+    sideways velocity comes back (dropping it, the error grew past 6 m/s in the same time)."""
+    imu, _ = simulate(4, ideal=True)
+    est = StrapdownEstimator()
+    k = int(np.searchsorted(imu.t, 30.0))
+    for i in range(k):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    est.v = est.v + est.R @ est.vehicle_from_sensor.T @ np.array([0.0, 2.0, 0.0])
+    est.P[3:9, 3:9] *= 1e-4
+    end = int(np.searchsorted(imu.t, 55.0))
+    for i in range(k, end):
+        e = est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    assert est.counters.gated['nhc'] > 0
+    assert abs(e.velocity_body[1]) < 0.3
