@@ -197,8 +197,9 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
     known = np.isfinite(fused[:, 0]) & k[at]
     correction = fused[known] - np.nan_to_num(forward.velocity_body[at][known])
     t = series.t[k]
-    vel = np.nan_to_num(forward.velocity_body[k]) + np.stack(
-        [np.interp(t, series.t[at][known], correction[:, j]) for j in range(2)], axis=1)
+    vel = np.nan_to_num(forward.velocity_body[k])
+    if known.any():  # a recording shorter than the still-start calibration has nothing to combine
+        vel = vel + np.stack([np.interp(t, series.t[at][known], correction[:, j]) for j in range(2)], axis=1)
     heading = forward.heading[k]
     c, s = np.cos(heading), np.sin(heading)
     world = np.stack([c * vel[:, 0] - s * vel[:, 1], s * vel[:, 0] + c * vel[:, 1]], axis=1)

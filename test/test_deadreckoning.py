@@ -3,10 +3,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imu_velocity.deadreckoning import BASELINE_METHODS, planar_by_integral, planar_kalman_thesis
-from imu_velocity.config import CompareConfig
+from imu_velocity.config import CompareConfig, EstimatorConfig
+from imu_velocity.deadreckoning import (BASELINE_METHODS, planar_by_integral, planar_kalman_thesis,
+                                        planar_strapdown_smoothed)
 from imu_velocity.kalman import ThesisKalmanConfig
-from imu_velocity.types import GRAVITY
+from imu_velocity.simulator import simulate
+from imu_velocity.types import GRAVITY, ImuSeries
 
 
 def turn(rate_hz=100.0, speed=5.0, yaw_rate=0.25, seconds=30.0):
@@ -47,3 +49,11 @@ def test_straight_constant_acceleration():
     np.testing.assert_allclose(path.velocity[:, 0], t, atol=1e-9)
     np.testing.assert_allclose(path.xy[:, 0], t**2 / 2, atol=1e-3)
     np.testing.assert_allclose(path.xy[:, 1], 0.0)
+
+
+def test_smoother_on_a_recording_shorter_than_its_still_start():
+    imu, _ = simulate(2)
+    for n in (1, 2, 50):
+        short = ImuSeries(imu.t[:n], imu.accel[:n], imu.gyro[:n])
+        path, _ = planar_strapdown_smoothed(short, EstimatorConfig())
+        assert path.t.size == n and path.distance == 0.0
