@@ -36,3 +36,8 @@ integration_comparison:
   ros__parameters:
     triangle_points: 10
     triangle_area: signed
+    # the offline kalman of its report runs with these estimator settings (same keys as
+    # velocity_estimator's, under estimator.), e.g.
+    # estimator:
+    #   nhc:
+    #     lateral_sigma: 0.3

@@ -19,7 +19,7 @@ from .deadreckoning import (BASELINE_METHODS, baseline_inputs, planar_by_integra
 from .kalman import ThesisKalmanConfig
 from .types import GroundTruth, ImuSeries, PlanarPath
 
-__all__ = ['BagResult', 'MethodScore', 'align_to_truth', 'compare_recording', 'score_path']
+__all__ = ['BagResult', 'MethodScore', 'add_path', 'align_to_truth', 'compare_recording', 'score_path']
 
 METHOD_ORDER = ('trapezoidal', 'triangles', 'triangles_pchip', 'kalman_thesis', 'kalman', 'kalman_smoothed')
 
@@ -144,11 +144,17 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
         else:
             raise ValueError(f'unknown method {method!r}; known: {", ".join(METHOD_ORDER)}')
         report(method, 1.0)
-    scores: dict[str, MethodScore] = {}
-    for method, path in paths.items():
-        scores[method], aligned = score_path(path, truth, config.align_distance_m)
-        path.extras['xy_aligned'] = aligned
-    return BagResult(name, series, truth, paths, scores, counters)
+    result = BagResult(name, series, truth, {}, {}, counters)
+    for path in paths.values():
+        add_path(result, path, config.align_distance_m)
+    return result
+
+
+def add_path(result: BagResult, path: PlanarPath, align_distance: float) -> None:
+    """Score one more method's path (say, odometry recorded live) into ``result``."""
+    result.scores[path.method], aligned = score_path(path, result.truth, align_distance)
+    path.extras['xy_aligned'] = aligned
+    result.paths[path.method] = path
 
 
 def _with_ranges(cfg: EstimatorConfig, series: ImuSeries) -> EstimatorConfig:

@@ -30,6 +30,7 @@ METHOD_STYLE = {
     'kalman_thesis': ('tab:purple', 'Kalman (thesis, per axis)'),
     'kalman': ('tab:red', 'Kalman (strapdown EKF, causal: what the node publishes)'),
     'kalman_smoothed': ('tab:brown', 'Kalman smoothed (forward + time-reversed pass, offline)'),
+    'kalman_live': ('tab:pink', 'Kalman as the estimator node published it'),
 }
 
 

@@ -38,3 +38,30 @@ def test_publishes_baselines_and_writes_the_cli_report(ros, tmp_path):
     assert bag['truth']['distance_m'] == 556.0
     assert {'trapezoidal', 'triangles', 'kalman', 'kalman_thesis'} <= set(bag['methods'])
     assert (tmp_path / 'report.md').exists() and (tmp_path / 'live' / 'path.png').exists()
+
+
+def test_report_holds_what_the_estimator_node_published(ros, tmp_path):
+    """Estimator and comparison node on one bus: the report scores the live odometry too, and the
+    offline kalman runs with the estimator settings given under ``estimator.``."""
+    from imu_velocity.nodes.estimator import VelocityEstimatorNode
+
+    ros.add(VelocityEstimatorNode(context=ros.context, parameter_overrides=[Parameter('reliable', value=True)]))
+    node = ros.add(IntegrationComparisonNode(context=ros.context, parameter_overrides=[
+        Parameter('reliable', value=True), Parameter('report_dir', value=str(tmp_path)),
+        Parameter('estimator.nhc.lateral_sigma', value=0.15)]))
+    assert node.estimator_config.nhc.lateral_sigma == 0.15
+    helper = ros.node('helper_live')
+    odom = []
+    helper.create_subscription(Odometry, 'odom', odom.append, imu_qos(True, 10))
+    pub = helper.create_publisher(Imu, 'imu/data_raw', imu_qos(True, 10))
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 2)
+    imu, truth = simulate(2, rate_hz=50.0)
+    for i in range(len(imu)):
+        pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0.0, 0.0))
+        if i % 200 == 0:
+            ros.spin_until(lambda: len(odom) >= i - 50, timeout=10)
+    assert ros.spin_until(lambda: len(node.kalman_live) == len(imu), timeout=60)
+    node.write_report()
+    methods = json.loads((tmp_path / 'summary.json').read_text())['bags'][0]['methods']
+    live, offline = methods['kalman_live'], methods['kalman']
+    assert abs(live['distance_m'] - offline['distance_m']) < 0.01 * offline['distance_m']

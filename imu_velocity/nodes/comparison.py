@@ -16,7 +16,7 @@ from ..config import CompareConfig, EstimatorConfig
 from ..conversions import imu_from_msg, planar_odometry, stamp_to_seconds
 from ..online import OnlineDeadReckoning
 from ..rotation import yaw_from_quaternion
-from ..types import GroundTruth, ImuSeries
+from ..types import GroundTruth, ImuSeries, PlanarPath
 from .common import imu_qos, spin_nodes
 from .params import ConfigParameters
 
@@ -39,14 +39,18 @@ class IntegrationComparisonNode(Node):
         self.declare_parameter('queue_depth', 10, ro)
         self.config = CompareConfig()
         self.params = ConfigParameters(self, self.config)
+        # the offline kalman runs with the estimator's settings: give the estimator node's section
+        # here under ``estimator.`` (or load one YAML file for both nodes)
         self.estimator_config = EstimatorConfig()
+        self.estimator_params = ConfigParameters(self, self.estimator_config, prefix='estimator.')
         qos = imu_qos(self.get_parameter('reliable').value, self.get_parameter('queue_depth').value)
         self.online = {m: OnlineDeadReckoning(m, triangle_points=self.config.triangle_points,
-                                              triangle_area=self.config.triangle_area) for m in ONLINE_METHODS}
+                                              triangle_area=self.config.triangle_area,
+                                              still=self.estimator_config.still) for m in ONLINE_METHODS}
         self.pubs = {m: self.create_publisher(Odometry, f'compare/{m}', qos) for m in ONLINE_METHODS}
         self.samples: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.truth: list[tuple[float, float, float, float, float]] = []
-        self.kalman_live: list[tuple[float, float, float]] = []
+        self.kalman_live: list[tuple[float, float, float, float, float, float]] = []
         self.create_subscription(Imu, self.get_parameter('input_topic').value, self._on_imu, qos)
         truth_topic = self.get_parameter('ground_truth_topic').value
         if truth_topic:
@@ -69,8 +73,9 @@ class IntegrationComparisonNode(Node):
         self.truth.append((stamp_to_seconds(msg.header.stamp), p.x, p.y, float(np.hypot(v.x, v.y)), yaw))
 
     def _on_odom(self, msg: Odometry) -> None:
-        p = msg.pose.pose.position
-        self.kalman_live.append((stamp_to_seconds(msg.header.stamp), p.x, p.y))
+        p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
+        self.kalman_live.append((stamp_to_seconds(msg.header.stamp), p.x, p.y,
+                                 yaw_from_quaternion(q.x, q.y, q.z, q.w), v.x, v.y))
 
     def _on_write_report(self, _request, response):
         try:
@@ -84,7 +89,7 @@ class IntegrationComparisonNode(Node):
 
     def write_report(self) -> Path | None:
         """The offline comparison on everything received so far; returns the report folder."""
-        from ..analysis import compare_recording
+        from ..analysis import add_path, compare_recording
         from ..report import write_bag_outputs, write_report, write_summary
 
         out = self.get_parameter('report_dir').value
@@ -100,6 +105,8 @@ class IntegrationComparisonNode(Node):
         elif self.config.truth_distance > 0:
             truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=self.config.truth_distance)
         result = compare_recording('live', series, truth, self.config, self.estimator_config)
+        if len(self.kalman_live) > 1:
+            add_path(result, self._live_path(), self.config.align_distance_m)
         out_dir = Path(out)
         out_dir.mkdir(parents=True, exist_ok=True)
         files = {'live': write_bag_outputs(result, out_dir)}
@@ -107,6 +114,14 @@ class IntegrationComparisonNode(Node):
         write_summary([result], out_dir, complete=True)
         self.get_logger().info(f'report written to {out_dir}')
         return out_dir
+
+    def _live_path(self) -> PlanarPath:
+        """What the estimator node published on ``odom_topic``: method ``kalman_live``."""
+        arr = np.array(sorted(self.kalman_live))
+        heading = arr[:, 3]
+        c, s = np.cos(heading), np.sin(heading)
+        world = np.stack([c * arr[:, 4] - s * arr[:, 5], s * arr[:, 4] + c * arr[:, 5]], axis=1)
+        return PlanarPath('kalman_live', arr[:, 0], arr[:, 1:3], world, heading)
 
     def close(self) -> None:
         if self.get_parameter('report_dir').value:
