@@ -176,12 +176,35 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
     known_still = _without_late_ends(forward.still & ~forward.calibrating, series.t, config.still.window_s)
     backward = _run_estimator(t_back, series.accel[::-1], -series.gyro[::-1], replace(config, initial_speed=0.0),
                               shared_at=(n - 1 - at)[::-1], known_still=known_still[::-1])
-    # time reversed, velocity and rates change sign; gravity and the accelerometer bias do not
-    flip = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
-    q_b = backward.shared[::-1] * flip
-    c_b = backward.shared_covariance[::-1] * np.outer(flip, flip)
+    fused = _combine(forward, backward)
+    k = forward.kept & backward.kept[::-1]
+    known = np.isfinite(fused[:, 0]) & k[at]
+    correction = fused[known] - np.nan_to_num(forward.velocity_body[at][known])
+    t = series.t[k]
+    vel = np.nan_to_num(forward.velocity_body[k])
+    if known.any():  # a recording shorter than the still-start calibration has nothing to combine
+        vel = vel + np.stack([np.interp(t, series.t[at][known], correction[:, j]) for j in range(2)], axis=1)
+    heading = forward.heading[k]
+    world = _ground_plane(heading, vel)
+    xy = cumulative_trapezoid(t - t[0], world)
+    path = PlanarPath('kalman_smoothed', t, xy, world, heading, accel_filtered=forward.accel[k],
+                      extras={'still': forward.still[k]})
+    counters = dict(forward.counters)
+    counters.update({f'backward_{name}': value for name, value in backward.counters.items()})
+    return path, counters
+
+
+# time reversed, velocity and rates change sign; gravity and the accelerometer bias do not
+_REVERSED = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
+
+
+def _combine(forward: _Run, backward: _Run) -> np.ndarray:
+    """Vehicle-frame (forward, lateral) velocity at the shared-state instants: the two passes'
+    shared states combined by their covariances (NaN where neither pass has one)."""
+    q_b = backward.shared[::-1] * _REVERSED
+    c_b = backward.shared_covariance[::-1] * np.outer(_REVERSED, _REVERSED)
     q_f, c_f = forward.shared, forward.shared_covariance
-    fused = np.full((at.size, 2), np.nan)
+    fused = np.full((q_f.shape[0], 2), np.nan)
     both = np.isfinite(q_f[:, 0]) & np.isfinite(q_b[:, 0])
     eye = np.eye(q_f.shape[1]) * 1e-12
     info_f, info_b = np.linalg.inv(c_f[both] + eye), np.linalg.inv(c_b[both] + eye)
@@ -193,22 +216,7 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
     only_b = ~both & np.isfinite(q_b[:, 0])
     fused[only_f] = 0.0 if backward.started_still else q_f[only_f, 0:2]
     fused[only_b] = 0.0 if forward.started_still else q_b[only_b, 0:2]
-    k = forward.kept & backward.kept[::-1]
-    known = np.isfinite(fused[:, 0]) & k[at]
-    correction = fused[known] - np.nan_to_num(forward.velocity_body[at][known])
-    t = series.t[k]
-    vel = np.nan_to_num(forward.velocity_body[k])
-    if known.any():  # a recording shorter than the still-start calibration has nothing to combine
-        vel = vel + np.stack([np.interp(t, series.t[at][known], correction[:, j]) for j in range(2)], axis=1)
-    heading = forward.heading[k]
-    c, s = np.cos(heading), np.sin(heading)
-    world = np.stack([c * vel[:, 0] - s * vel[:, 1], s * vel[:, 0] + c * vel[:, 1]], axis=1)
-    xy = cumulative_trapezoid(t - t[0], world)
-    path = PlanarPath('kalman_smoothed', t, xy, world, heading, accel_filtered=forward.accel[k],
-                      extras={'still': forward.still[k]})
-    counters = dict(forward.counters)
-    counters.update({f'backward_{name}': value for name, value in backward.counters.items()})
-    return path, counters
+    return fused
 
 
 def _without_late_ends(still: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:

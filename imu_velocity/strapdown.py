@@ -11,8 +11,13 @@ and RINS-W, minus the learned parts):
 - still-start calibration: gyro bias, accel bias along gravity, tilt;
 - gravity removed through the tracked attitude (tilt and road slope);
 - zero-velocity and zero-rate updates while a windowed detector says still;
-- the non-holonomic constraint: no sideways or vertical vehicle velocity;
-- Mahalanobis gating of every update, spike clipping and saturation counts.
+- the non-holonomic constraint: no sideways or vertical vehicle velocity,
+  de-weighted rather than dropped past its gate;
+- Mahalanobis gating of the other updates, spike clipping and saturation
+  counts, a clipped sample widening the velocity covariance.
+
+:meth:`StrapdownEstimator.shared_state` is what an offline smoother combines
+from a forward and a time-reversed pass (``deadreckoning``).
 
 Nothing here imports ROS: the node and the offline tool drive
 :meth:`StrapdownEstimator.update` with the same samples and get the same
