@@ -194,15 +194,12 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
     return path, counters
 
 
-# time reversed, velocity and rates change sign; gravity and the accelerometer bias do not
-_REVERSED = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
-
-
 def _combine(forward: _Run, backward: _Run) -> np.ndarray:
     """Vehicle-frame (forward, lateral) velocity at the shared-state instants: the two passes'
     shared states combined by their covariances (NaN where neither pass has one)."""
-    q_b = backward.shared[::-1] * _REVERSED
-    c_b = backward.shared_covariance[::-1] * np.outer(_REVERSED, _REVERSED)
+    flip = StrapdownEstimator.SHARED_TIME_REVERSAL
+    q_b = backward.shared[::-1] * flip
+    c_b = backward.shared_covariance[::-1] * np.outer(flip, flip)
     q_f, c_f = forward.shared, forward.shared_covariance
     fused = np.full((q_f.shape[0], 2), np.nan)
     both = np.isfinite(q_f[:, 0]) & np.isfinite(q_b[:, 0])

@@ -550,12 +550,20 @@ class StrapdownEstimator:
     # ------------------------------------------------------------ smoothing
 
     SHARED_SIZE = 11
+    SHARED_TIME_REVERSAL = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
+    """Signs of the shared state in a pass over the time-reversed recording: velocity and rates
+    change sign, gravity and the accelerometer bias do not."""
 
     def shared_state(self) -> tuple[np.ndarray, np.ndarray]:
         """What a forward and a time-reversed pass over one recording can be combined on, with its
         covariance: vehicle-frame velocity (3), the gravity direction's x and y in the sensor frame,
         the accelerometer bias (3) and the gyro bias (3). Position and heading are left out: the
         two passes start from different places."""
+        q, j = self._shared_jacobian()
+        return q, j @ self.P @ j.T
+
+    def _shared_jacobian(self) -> tuple[np.ndarray, np.ndarray]:
+        """The shared state and its derivative by the 18 error states."""
         c_m = self.vehicle_from_sensor
         u = self.R.T @ self.v
         g = self.R.T @ np.array([0.0, 0.0, 1.0])
@@ -567,7 +575,7 @@ class StrapdownEstimator:
         j[3:5, _TH] = skew(g)[0:2]
         j[5:8, _BA] = _I3
         j[8:11, _BG] = _I3
-        return q, j @ self.P @ j.T
+        return q, j
 
     # ------------------------------------------------------------ output
 

@@ -239,3 +239,22 @@ def test_nhc_past_the_gate_pulls_an_upset_filter_back():
         e = est.update(imu.t[i], imu.accel[i], imu.gyro[i])
     assert est.counters.gated['nhc'] > 0
     assert abs(e.velocity_body[1]) < 0.3
+
+
+def test_shared_state_jacobian_matches_a_perturbed_filter():
+    """The smoother combines passes through shared_state's covariance: its Jacobian must be the
+    derivative of the shared state by the error state, applied the way an update applies it."""
+    from imu_velocity.rotation import exp_so3
+
+    imu, _ = simulate(4)
+    est = StrapdownEstimator()
+    for i in range(int(np.searchsorted(imu.t, 40.0))):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    q0, jac = est._shared_jacobian()
+    dx = np.random.default_rng(5).normal(0.0, 1e-4, 18)
+    est.p, est.v = est.p + dx[0:3], est.v + dx[3:6]
+    est.R = est.R @ exp_so3(dx[6:9])
+    est.ba, est.bg = est.ba + dx[9:12], est.bg + dx[12:15]
+    est.mount = exp_so3(dx[15:18]) @ est.mount
+    q1, _ = est._shared_jacobian()
+    np.testing.assert_allclose(q1 - q0, jac @ dx, atol=1e-6)
