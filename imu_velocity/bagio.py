@@ -20,7 +20,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from .errors import BagError
 from .rotation import yaw_from_quaternion
-from .types import GroundTruth, ImuSeries, check_timestamps, split_stamp
+from .types import GroundTruth, ImuSeries, PlanarPath, check_timestamps, split_stamp
 
 __all__ = [
     'IMU_TYPE',
@@ -296,6 +296,25 @@ def write_bag(path: Path, imu: ImuSeries, truth: GroundTruth | None = None, *,
     return Path(path)
 
 
+def write_odometry_bag(path: Path, paths: Iterable[PlanarPath], frame_id: str = 'odom',
+                       child_frame_id: str = 'base_link') -> Path:
+    """Each method's path as nav_msgs/Odometry on ``/<method>/odom`` (pose in its own ``odom`` frame,
+    forward speed in ``base_link``), for RViz or Foxglove; messages in time order."""
+    paths = list(paths)
+    with BagWriter(Path(path)) as bag:
+        events: list[tuple[float, int, int]] = []
+        for k, p in enumerate(paths):
+            bag.add_topic(f'/{p.method}/odom', ODOM_TYPE)
+            events += [(float(s), k, i) for i, s in enumerate(p.t)]
+        events.sort()
+        for stamp, k, i in events:
+            p = paths[k]
+            speed = float(np.hypot(*p.velocity[i]))
+            bag.write(f'/{p.method}/odom', stamp, odometry_message(stamp, *p.xy[i], float(p.heading[i]), speed,
+                                                                   frame_id, child_frame_id))
+    return Path(path)
+
+
 # ---------------------------------------------------------------- any recording
 
 TEXT_SUFFIXES = ('.txt', '.csv')
@@ -332,4 +351,4 @@ def read_recording_truth(path: Path, topic: str | None = None) -> GroundTruth | 
     return read_truth(path, topic)
 
 
-__all__ += ['read_recording_imu', 'read_recording_truth']
+__all__ += ['read_recording_imu', 'read_recording_truth', 'write_odometry_bag']

@@ -7,6 +7,7 @@ YAML files (``--config``, sections keyed by node name).
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -51,8 +52,8 @@ def _configs(args: argparse.Namespace) -> tuple[CompareConfig, EstimatorConfig]:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from .analysis import compare_recording
-    from .bagio import read_recording_imu, read_recording_truth
-    from .report import format_table, write_bag_outputs, write_report, write_summary
+    from .bagio import read_recording_imu, read_recording_truth, write_odometry_bag
+    from .report import format_table, recording_folder, write_bag_outputs, write_report, write_summary
     from .types import GroundTruth
     import numpy as np
 
@@ -70,6 +71,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 truth = read_recording_truth(Path(bag), compare.truth_topic or None)
             result = compare_recording(name, series, truth, compare, estimator, _progress(name))
             files[name] = {} if args.no_figures else write_bag_outputs(result, out)
+            if args.odometry_bag:
+                target = out / recording_folder(name) / 'odometry'
+                if target.exists():  # an earlier run's output, like the figures it sits beside
+                    shutil.rmtree(target)
+                write_odometry_bag(target, result.paths.values())
+                files[name]['odometry'] = str(target.relative_to(out))
         except ImuVelocityError as exc:
             errors.append(str(exc))
             print(f'error: {exc}', file=sys.stderr)
@@ -289,6 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--initial-speed', type=float, metavar='MPS', help='forward speed at the first sample')
     p.add_argument('--config', help='ROS 2 parameter YAML (velocity_estimator, integration_comparison sections)')
     p.add_argument('--no-figures', action='store_true', help='skip figures and per-sample CSV')
+    p.add_argument('--odometry-bag', action='store_true',
+                   help='also write every method\'s path as nav_msgs/Odometry (OUT/<recording>/odometry, MCAP)')
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser('simulate', help='generate the 16 thesis cases as bags')

@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 
 from .analysis import BagResult  # noqa: E402
 
-__all__ = ['format_table', 'write_bag_outputs', 'write_report', 'write_summary']
+__all__ = ['format_table', 'recording_folder', 'write_bag_outputs', 'write_report', 'write_summary']
 
 METHOD_STYLE = {
     'trapezoidal': ('tab:blue', 'trapezoidal'),
@@ -40,7 +40,8 @@ def _atomic_write_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _slug(name: str) -> str:
+def recording_folder(name: str) -> str:
+    """The folder name of one recording's outputs under the report folder."""
     return ''.join(ch if ch.isalnum() or ch in '-_' else '_' for ch in Path(name).name.removesuffix('.mcap'))
 
 
@@ -148,7 +149,7 @@ def _write_samples(result: BagResult, path: Path) -> None:
 
 def write_bag_outputs(result: BagResult, out: Path) -> dict[str, str]:
     """Figures and CSV of one recording; returns their paths relative to ``out``."""
-    slug = _slug(result.bag)
+    slug = recording_folder(result.bag)
     folder = out / slug
     folder.mkdir(parents=True, exist_ok=True)
     files = {'signals': folder / 'signals.png', 'path': folder / 'path.png', 'speed': folder / 'speed.png',

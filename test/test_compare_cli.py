@@ -99,3 +99,14 @@ def test_config_file_is_read(tmp_path):
     assert main(['compare', str(CASE2), '--out', str(tmp_path / 'o'), '--config', str(cfg), '--no-figures']) == 0
     cfg.write_text('velocity_estimator:\n  ros__parameters:\n    zupt:\n      velocity_sigma: -1.0\n')
     assert main(['compare', str(CASE2), '--out', str(tmp_path / 'o2'), '--config', str(cfg)]) == 1
+
+
+def test_odometry_bag_holds_every_method(tmp_path):
+    from imu_velocity.bagio import list_topics
+
+    for _ in range(2):  # a second run replaces the first run's bag
+        assert main(['compare', str(CASE2), '--out', str(tmp_path), '--no-figures', '--odometry-bag']) == 0
+    bag = tmp_path / CASE2.name / 'odometry'
+    topics = {t.name: t for t in list_topics(bag)}
+    assert {'/kalman/odom', '/kalman_smoothed/odom', '/trapezoidal/odom'} <= set(topics)
+    assert topics['/kalman_smoothed/odom'].count == 6043
