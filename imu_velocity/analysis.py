@@ -126,6 +126,8 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
     paths: dict[str, PlanarPath] = {}
     counters: dict[str, float] = {}
     for method in methods:
+        if method == 'kalman_smoothed' and not config.smoothed:
+            continue
         report(method, 0.0)
         if method in BASELINE_METHODS:
             paths[method] = planar_by_integral(method, series.t, accel, gyro, BASELINE_METHODS[method](config), v0)

@@ -239,6 +239,8 @@ class CompareConfig:
     align_distance_m: float = param(
         10.0, 'rotate each path about its start so its heading after this distance matches the truth', low=0.0,
         high=1e5)
+    smoothed: bool = param(
+        True, 'also run kalman_smoothed (two more passes of the filter over the recording)')
 
 
 # ---------------------------------------------------------------- machinery

@@ -110,3 +110,11 @@ def test_odometry_bag_holds_every_method(tmp_path):
     topics = {t.name: t for t in list_topics(bag)}
     assert {'/kalman/odom', '/kalman_smoothed/odom', '/trapezoidal/odom'} <= set(topics)
     assert topics['/kalman_smoothed/odom'].count == 6043
+
+
+def test_smoother_can_be_left_out(tmp_path):
+    cfg = tmp_path / 'compare.yaml'
+    cfg.write_text('integration_comparison:\n  ros__parameters:\n    smoothed: false\n')
+    assert main(['compare', str(CASE2), '--out', str(tmp_path), '--no-figures', '--config', str(cfg)]) == 0
+    methods = json.loads((tmp_path / 'summary.json').read_text())['bags'][0]['methods']
+    assert 'kalman' in methods and 'kalman_smoothed' not in methods
