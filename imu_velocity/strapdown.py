@@ -300,17 +300,19 @@ class StrapdownEstimator:
             self.still_detector.reset()
             return self._estimate(gyro)
         n = c.noise
-        # per-axis std of what the sample may be missing: a clipped reading hides up to half the
-        # range again; a spike the gate cut hides what was cut
-        doubt = np.zeros(3)
+        # per-axis std of what the sample may be missing, accel then gyro: a clipped reading hides
+        # up to half the range again; a spike the gate cut hides what was cut
+        doubt = np.zeros(6)
         accel_saturated = n.accel_range > 0 and np.abs(accel) >= 0.995 * n.accel_range
-        if np.any(accel_saturated) or (n.gyro_range > 0 and np.any(np.abs(gyro) >= 0.995 * n.gyro_range)):
+        gyro_saturated = n.gyro_range > 0 and np.abs(gyro) >= 0.995 * n.gyro_range
+        if np.any(accel_saturated) or np.any(gyro_saturated):
             self.counters.saturated += 1
-            doubt = np.where(accel_saturated, 0.5 * n.accel_range, 0.0)
+            doubt[0:3] = np.where(accel_saturated, 0.5 * n.accel_range, 0.0)
+            doubt[3:6] = np.where(gyro_saturated, 0.5 * n.gyro_range, 0.0)
         accel, removed = self.spike_gate.apply(accel, dt)
         if removed is not None:
             self.counters.spikes_clipped += 1
-            doubt = np.maximum(doubt, np.abs(removed))
+            doubt[0:3] = np.maximum(doubt[0:3], np.abs(removed))
         self._remember(t, accel, gyro, doubt)
         self._step(t, accel, gyro, dt, doubt, known_still)
         return self._estimate(gyro)
@@ -466,7 +468,8 @@ class StrapdownEstimator:
         self.P = F @ self.P @ F.T
         self.P[np.diag_indices(N_ERR)] += self._noise_q(dt)
         if doubt.any():
-            self.P[_V, _V] += (r * (doubt * dt) ** 2) @ r.T
+            self.P[_V, _V] += (r * (doubt[0:3] * dt) ** 2) @ r.T
+            self.P[_TH, _TH] += np.diag((doubt[3:6] * dt) ** 2)
 
     def _gate(self, dof: int) -> float:
         key = (dof, self.config.gating.chi2_probability)

@@ -193,7 +193,7 @@ def test_still_stretch_breaks_on_a_gentle_pull_away():
     assert finder.stretch.span < 2.0
 
 
-def test_a_clipped_sample_widens_the_velocity_covariance():
+def test_a_clipped_sample_widens_the_covariance_of_what_it_drives():
     imu, _ = simulate(2, ideal=True)
     cfg = EstimatorConfig()
     cfg.noise.accel_range = 2.0 * GRAVITY
@@ -206,6 +206,12 @@ def test_a_clipped_sample_widens_the_velocity_covariance():
     clipped.update(imu.t[600], top, imu.gyro[600])
     assert clipped.counters.saturated == 1
     assert clipped.P[5, 5] > 10 * plain.P[5, 5]
+    cfg.noise.gyro_range = np.radians(250.0)  # and a gyro at its limit: the attitude is in doubt
+    spun = StrapdownEstimator(copy.deepcopy(cfg))
+    for i in range(601):
+        spun.update(imu.t[i], imu.accel[i], imu.gyro[i] if i < 600 else np.array([0.0, 0.0, np.radians(250.0)]))
+    assert spun.counters.saturated == 1
+    assert spun.P[8, 8] > 10 * plain.P[8, 8]
 
 
 def test_smoother_removes_the_drift_the_causal_filter_cannot_see():
