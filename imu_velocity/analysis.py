@@ -17,6 +17,7 @@ from .config import CompareConfig, EstimatorConfig
 from .deadreckoning import (BASELINE_METHODS, baseline_inputs, planar_by_integral, planar_kalman_thesis,
                             planar_strapdown, planar_strapdown_smoothed)
 from .kalman import ThesisKalmanConfig
+from .rotation import rotate_planar
 from .types import GroundTruth, ImuSeries, PlanarPath
 
 __all__ = ['BagResult', 'MethodScore', 'add_path', 'align_to_truth', 'compare_recording', 'score_path']
@@ -87,10 +88,7 @@ def align_to_truth(xy: np.ndarray, truth: GroundTruth, distance: float) -> np.nd
     h_path = _heading_after(xy - start, distance)
     if h_truth is None or h_path is None:
         return xy - start
-    a = h_truth - h_path
-    c, s = math.cos(a), math.sin(a)
-    rel = xy - start
-    return np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], axis=1)
+    return rotate_planar(h_truth - h_path, xy - start)
 
 
 def score_path(path: PlanarPath, truth: GroundTruth | None, align_distance: float) -> tuple[MethodScore, np.ndarray]:

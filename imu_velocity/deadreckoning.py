@@ -17,6 +17,7 @@ from .calibration import find_still_start, still_calibration
 from .config import CompareConfig, EstimatorConfig
 from .integration import TriangleArea, cumulative_trapezoid, cumulative_triangles, cumulative_triangles_pchip
 from .kalman import ThesisKalmanConfig, filter_axes
+from .rotation import rotate_planar
 from .strapdown import StrapdownEstimator
 from .types import ImuSeries, PlanarPath
 
@@ -46,17 +47,12 @@ def baseline_inputs(series: ImuSeries, calibrate: bool,
     return still_calibration(series.accel[still], series.gyro[still]).apply(series.accel, series.gyro)
 
 
-def _ground_plane(heading: np.ndarray, accel: np.ndarray) -> np.ndarray:
-    c, s = np.cos(heading), np.sin(heading)
-    return np.stack([c * accel[:, 0] - s * accel[:, 1], s * accel[:, 0] + c * accel[:, 1]], axis=1)
-
-
 def planar_by_integral(method: str, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
                        integral: Integral, initial_speed: float = 0.0) -> PlanarPath:
     """Heading = ∫gz, ground accel = R(heading)·(ax, ay), velocity = ∫accel, position = ∫velocity."""
     tr = t - t[0]
     heading = integral(tr, gyro[:, 2])
-    a_ground = _ground_plane(heading, accel)
+    a_ground = rotate_planar(heading, accel[:, 0:2])
     velocity = integral(tr, a_ground) + np.array([initial_speed, 0.0])
     xy = integral(tr, velocity)
     return PlanarPath(method, t, xy, velocity, heading, accel_filtered=a_ground)
@@ -67,7 +63,7 @@ def planar_kalman_thesis(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     """The thesis filter per ground axis: its [a, v, p] states give the path directly."""
     tr = t - t[0]
     heading = cumulative_trapezoid(tr, gyro[:, 2])
-    a_ground = _ground_plane(heading, accel)
+    a_ground = rotate_planar(heading, accel[:, 0:2])
     states = filter_axes(tr, a_ground, config)
     velocity = states[:, :, 1] + np.array([initial_speed, 0.0])
     xy = states[:, :, 2] + np.outer(tr, [initial_speed, 0.0])
@@ -185,7 +181,7 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
     if known.any():  # a recording shorter than the still-start calibration has nothing to combine
         vel = vel + np.stack([np.interp(t, series.t[at][known], correction[:, j]) for j in range(2)], axis=1)
     heading = forward.heading[k]
-    world = _ground_plane(heading, vel)
+    world = rotate_planar(heading, vel)
     xy = cumulative_trapezoid(t - t[0], world)
     path = PlanarPath('kalman_smoothed', t, xy, world, heading, accel_filtered=forward.accel[k],
                       extras={'still': forward.still[k]})

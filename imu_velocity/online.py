@@ -9,13 +9,12 @@ the full method).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .calibration import is_still_stretch, still_calibration
 from .config import StillConfig
 from .integration import TriangleArea, interval_triangle_areas
+from .rotation import rotate_planar
 
 __all__ = ['OnlineDeadReckoning']
 
@@ -75,5 +74,4 @@ class OnlineDeadReckoning:
         return self.xy, self.heading, self.velocity
 
     def _ground(self, accel: np.ndarray) -> np.ndarray:
-        c, s = math.cos(self.heading), math.sin(self.heading)
-        return np.array([c * accel[0] - s * accel[1], s * accel[0] + c * accel[1]])
+        return rotate_planar(self.heading, accel[0:2])

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-__all__ = ['exp_so3', 'rot_z', 'skew', 'tilt_from_gravity', 'yaw_from_quaternion', 'yaw_of']
+__all__ = ['exp_so3', 'rot_z', 'rotate_planar', 'skew', 'tilt_from_gravity', 'yaw_from_quaternion', 'yaw_of']
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -35,6 +35,13 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
 def rot_z(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rotate_planar(angle, xy: np.ndarray) -> np.ndarray:
+    """(x, y) vectors, the last axis, turned counter-clockwise by ``angle`` (one, or one per row), rad."""
+    c, s = np.cos(angle), np.sin(angle)
+    x, y = xy[..., 0], xy[..., 1]
+    return np.stack([c * x - s * y, s * x + c * y], axis=-1)
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:

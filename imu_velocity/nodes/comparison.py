@@ -15,7 +15,7 @@ from std_srvs.srv import Trigger
 from ..config import CompareConfig, EstimatorConfig
 from ..conversions import imu_from_msg, planar_odometry, stamp_to_seconds
 from ..online import OnlineDeadReckoning
-from ..rotation import yaw_from_quaternion
+from ..rotation import rotate_planar, yaw_from_quaternion
 from ..types import GroundTruth, ImuSeries, PlanarPath
 from .common import imu_qos, spin_nodes
 from .params import ConfigParameters
@@ -119,9 +119,7 @@ class IntegrationComparisonNode(Node):
         """What the estimator node published on ``odom_topic``: method ``kalman_live``."""
         arr = np.array(sorted(self.kalman_live))
         heading = arr[:, 3]
-        c, s = np.cos(heading), np.sin(heading)
-        world = np.stack([c * arr[:, 4] - s * arr[:, 5], s * arr[:, 4] + c * arr[:, 5]], axis=1)
-        return PlanarPath('kalman_live', arr[:, 0], arr[:, 1:3], world, heading)
+        return PlanarPath('kalman_live', arr[:, 0], arr[:, 1:3], rotate_planar(heading, arr[:, 4:6]), heading)
 
     def close(self) -> None:
         if self.get_parameter('report_dir').value:
