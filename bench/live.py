@@ -6,8 +6,10 @@ publish time), the node under test, and a collector timing each Odometry
 against the stamp of the Imu it answers. The estimator and the echo node
 (subscribe Imu -> publish Odometry, nothing else) are measured the same way
 in the same run. Prints a table and, last, one JSON line:
-{"rate_hz", "messages", "estimator_drops", "estimator_p50_ms", "estimator_p99_ms",
+{"rate_hz", "messages", "smoothing", "estimator_drops", "estimator_p50_ms", "estimator_p99_ms",
  "echo_drops", "echo_p50_ms", "echo_p99_ms", "p99_ratio"}
+(``smoothing``: whether the estimator ran its stop-by-stop smoother process, the default;
+``--no-smoothing`` measures it without.)
 Targets (issue 3): 0 drops, estimator p99 <= 2 ms, p99 no worse than 1.2 x the echo node's.
 """
 from __future__ import annotations
@@ -113,7 +115,8 @@ def spawn(role: str, *args: str, env=None) -> subprocess.Popen:
 def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
     env = dict(os.environ)
     if subject == 'estimator':
-        node = subprocess.Popen([str(Path(sys.executable).with_name('velocity_estimator'))], env=env,
+        ros_args = [] if args.smoothing else ['--ros-args', '-p', 'smoothing.live:=false']
+        node = subprocess.Popen([str(Path(sys.executable).with_name('velocity_estimator')), *ros_args], env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     else:
         node = spawn('echo', env=env)
@@ -151,6 +154,8 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--warmup', type=float, default=3.0, help='discovery time before publishing')
     parser.add_argument('--domain', type=int, default=90 + os.getpid() % 10)
+    parser.add_argument('--no-smoothing', dest='smoothing', action='store_false',
+                        help='run the estimator without its stop-by-stop smoother process (smoothing.live)')
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['ROS_DOMAIN_ID'] = str(args.domain)
@@ -162,7 +167,7 @@ def main() -> int:
     for name, r in results.items():
         print(f'{name:<10} {r["sent"]:>7} {r["received"]:>9} {r["drops"]:>6} {r["p50_ms"]:>8.3f} {r["p99_ms"]:>8.3f}')
     est, echo = results['estimator'], results['echo']
-    summary = {'rate_hz': args.rate, 'messages': est['sent'],
+    summary = {'rate_hz': args.rate, 'messages': est['sent'], 'smoothing': args.smoothing,
                'estimator_drops': est['drops'], 'estimator_p50_ms': round(est['p50_ms'], 4),
                'estimator_p99_ms': round(est['p99_ms'], 4), 'echo_drops': echo['drops'],
                'echo_p50_ms': round(echo['p50_ms'], 4), 'echo_p99_ms': round(echo['p99_ms'], 4),

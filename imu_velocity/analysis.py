@@ -22,7 +22,7 @@ from .types import GroundTruth, ImuSeries, PlanarPath
 
 __all__ = ['BagResult', 'MethodScore', 'add_path', 'align_to_truth', 'compare_recording', 'score_path']
 
-METHOD_ORDER = ('trapezoidal', 'triangles', 'triangles_pchip', 'kalman_thesis', 'kalman', 'kalman_smoothed')
+METHOD_ORDER = ('trapezoidal', 'triangles', 'triangles_pchip', 'kalman_thesis', 'kalman_forward', 'kalman')
 
 
 @dataclass
@@ -124,7 +124,7 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
     paths: dict[str, PlanarPath] = {}
     counters: dict[str, float] = {}
     for method in methods:
-        if method == 'kalman_smoothed' and not config.smoothed:
+        if method == 'kalman_forward' and not config.forward:
             continue
         report(method, 0.0)
         if method in BASELINE_METHODS:
@@ -132,15 +132,15 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
         elif method == 'kalman_thesis':
             paths[method] = planar_kalman_thesis(
                 series.t, accel, gyro, ThesisKalmanConfig(thesis_noise=config.thesis_noise, seed=config.seed), v0)
-        elif method in ('kalman', 'kalman_smoothed'):
+        elif method in ('kalman', 'kalman_forward'):
             cfg = estimator
             if series.accel_range and not cfg.noise.accel_range:
                 cfg = _with_ranges(cfg, series)
             n = max(len(series), 1)
-            run = planar_strapdown if method == 'kalman' else planar_strapdown_smoothed
+            run = planar_strapdown_smoothed if method == 'kalman' else planar_strapdown
             paths[method], method_counters = run(series, cfg, lambda i: report(method, i / n))
             counters.update(method_counters if method == 'kalman'
-                            else {f'smoothed_{k}': v for k, v in method_counters.items()})
+                            else {f'forward_{k}': v for k, v in method_counters.items()})
         else:
             raise ValueError(f'unknown method {method!r}; known: {", ".join(METHOD_ORDER)}')
         report(method, 1.0)

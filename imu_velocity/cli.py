@@ -198,10 +198,10 @@ RESULTS_END = '<!-- results:end -->'
 
 def results_table(summaries: Sequence[dict]) -> str:
     """Markdown table per recording: distance error per method, and the two Kalman paths' end errors."""
-    methods = ('trapezoidal', 'triangles', 'kalman_thesis', 'kalman', 'kalman_smoothed')
-    filters = ('kalman', 'kalman_smoothed')
+    methods = ('trapezoidal', 'triangles', 'kalman_thesis', 'kalman_forward', 'kalman')
+    filters = ('kalman_forward', 'kalman')
     head = ('| recording | truth m | ' + ' | '.join(f'{m} dist err %' for m in methods) + ' | '
-            + ' | '.join(f'{m} end err m (% of dist)' for m in filters) + ' | trapezoidal / kalman_smoothed |')
+            + ' | '.join(f'{m} end err m (% of dist)' for m in filters) + ' | trapezoidal / kalman |')
     lines = [head, '|' + '---|' * (len(methods) + len(filters) + 3)]
     for summary in summaries:
         for bag in summary['bags']:

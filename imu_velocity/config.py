@@ -146,11 +146,17 @@ class AidingConfig:
 @dataclass
 class SmoothingConfig:
     nhc_lateral_sigma: float = param(
-        0.2, 'sideways velocity std in both passes of the offline smoother, m/s', low=1e-4, high=10.0)
+        0.2, 'sideways velocity std in both passes of the smoother, m/s', low=1e-4, high=10.0)
     nhc_vertical_sigma: float = param(
-        1.0, 'vertical velocity std in both passes of the offline smoother, m/s: with both ends of the '
-        'drive known still the passes need little of the vertical constraint, which body rocking and '
+        1.0, 'vertical velocity std in both passes of the smoother, m/s: with both ends of a '
+        'segment known still the passes need little of the vertical constraint, which body rocking and '
         'potholes corrupt', low=1e-4, high=10.0)
+    stop_duration_s: float = param(
+        3.0, 'a stop this long ends a smoothed segment: its samples are run once more backwards from the stop '
+        '(at least the still-start calibration time plus a still window), s', low=0.5, high=1e6)
+    live: bool = param(
+        True, 'the estimator node smooths the drive stop by stop in a worker process (smoothed/path)',
+        read_only=True)
 
 
 @dataclass
@@ -239,8 +245,9 @@ class CompareConfig:
     align_distance_m: float = param(
         10.0, 'rotate each path about its start so its heading after this distance matches the truth', low=0.0,
         high=1e5)
-    smoothed: bool = param(
-        True, 'also run kalman_smoothed (two more passes of the filter over the recording)')
+    forward: bool = param(
+        True, 'also report kalman_forward: the causal filter alone, as the estimator node publishes it on odom '
+        '(one more pass of the filter over the recording)')
 
 
 # ---------------------------------------------------------------- machinery

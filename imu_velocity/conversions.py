@@ -6,10 +6,11 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import TwistWithCovarianceStamped
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import PoseStamped, TwistWithCovarianceStamped
+from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import Imu
 
+from .rotation import yaw_from_quaternion
 from .strapdown import Estimate
 from .types import split_stamp
 
@@ -18,7 +19,9 @@ __all__ = [
     'estimate_to_twist',
     'imu_from_msg',
     'imu_to_msg',
+    'path_from_msg',
     'planar_odometry',
+    'planar_path',
     'stamp_to_seconds',
     'seconds_to_stamp',
 ]
@@ -114,3 +117,29 @@ def planar_odometry(t: float, xy, heading: float, velocity_xy, frame_id: str, ch
     msg.twist.twist.linear.x = float(c * velocity_xy[0] + s * velocity_xy[1])
     msg.twist.twist.linear.y = float(-s * velocity_xy[0] + c * velocity_xy[1])
     return msg
+
+
+def planar_path(t: np.ndarray, xy: np.ndarray, heading: np.ndarray, frame_id: str) -> Path:
+    """A nav_msgs/Path of planar poses (z = 0), stamped at the last pose."""
+    msg = Path()
+    msg.header.frame_id = frame_id
+    if t.size:
+        msg.header.stamp = seconds_to_stamp(float(t[-1]))
+    poses = []
+    for k in range(t.size):
+        pose = PoseStamped()
+        pose.header.stamp = seconds_to_stamp(float(t[k]))
+        pose.header.frame_id = frame_id
+        pose.pose.position.x, pose.pose.position.y = float(xy[k, 0]), float(xy[k, 1])
+        _yaw_quaternion(pose.pose.orientation, float(heading[k]))
+        poses.append(pose)
+    msg.poses = poses
+    return msg
+
+
+def path_from_msg(msg: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stamps, (x, y) and yaw of a nav_msgs/Path's poses."""
+    t = np.array([stamp_to_seconds(p.header.stamp) for p in msg.poses])
+    xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses]).reshape(-1, 2)
+    heading = np.array([yaw_from_quaternion(o.x, o.y, o.z, o.w) for o in (p.pose.orientation for p in msg.poses)])
+    return t, xy, heading

@@ -28,9 +28,10 @@ METHOD_STYLE = {
     'triangles': ('tab:orange', 'repeated triangles'),
     'triangles_pchip': ('tab:olive', 'triangles (pchip variant)'),
     'kalman_thesis': ('tab:purple', 'Kalman (thesis, per axis)'),
-    'kalman': ('tab:red', 'Kalman (strapdown EKF, causal: what the node publishes)'),
-    'kalman_smoothed': ('tab:brown', 'Kalman smoothed (forward + time-reversed pass, offline)'),
-    'kalman_live': ('tab:pink', 'Kalman as the estimator node published it'),
+    'kalman': ('tab:red', 'Kalman (strapdown EKF smoothed stop by stop: forward + time-reversed pass)'),
+    'kalman_forward': ('tab:brown', 'Kalman forward only (causal: the estimator node\'s odom)'),
+    'kalman_live': ('tab:pink', 'Kalman as the estimator node smoothed it live (smoothed/path)'),
+    'kalman_forward_live': ('tab:olive', 'Kalman as the estimator node published it on odom'),
 }
 
 
@@ -174,9 +175,9 @@ def write_report(results: Sequence[BagResult], files: dict[str, dict[str, str]],
                  errors: Sequence[str] = ()) -> Path:
     lines = ['# imu_velocity comparison', '',
              'Methods: trapezoidal (cumtrapz), repeated triangles (thesis IntTriang), the pchip variant of the',
-             'triangles, the thesis per-axis Kalman filter, the strapdown EKF (`kalman`: causal, what the',
-             'velocity_estimator node publishes) and the same EKF smoothed offline by a second, time-reversed',
-             'pass (`kalman_smoothed`). Paths are rotated about their start so their direction after the first',
+             'triangles, the thesis per-axis Kalman filter, the strapdown EKF smoothed stop by stop by a second,',
+             'time-reversed pass (`kalman`, the velocity_estimator node\'s smoothed/path) and the same EKF forward',
+             'only (`kalman_forward`: causal, the node\'s odom). Paths are rotated about their start so their direction after the first',
              'metres matches the truth (IMU-only odometry has no absolute heading).', '']
     if errors:
         lines += ['## Failed recordings', '', *[f'- {e}' for e in errors], '']

@@ -108,13 +108,13 @@ def test_odometry_bag_holds_every_method(tmp_path):
         assert main(['compare', str(CASE2), '--out', str(tmp_path), '--no-figures', '--odometry-bag']) == 0
     bag = tmp_path / CASE2.name / 'odometry'
     topics = {t.name: t for t in list_topics(bag)}
-    assert {'/kalman/odom', '/kalman_smoothed/odom', '/trapezoidal/odom'} <= set(topics)
-    assert topics['/kalman_smoothed/odom'].count == 6043
+    assert {'/kalman/odom', '/kalman_forward/odom', '/trapezoidal/odom'} <= set(topics)
+    assert topics['/kalman/odom'].count == 6043
 
 
-def test_smoother_can_be_left_out(tmp_path):
+def test_forward_pass_can_be_left_out(tmp_path):
     cfg = tmp_path / 'compare.yaml'
-    cfg.write_text('integration_comparison:\n  ros__parameters:\n    smoothed: false\n')
+    cfg.write_text('integration_comparison:\n  ros__parameters:\n    forward: false\n')
     assert main(['compare', str(CASE2), '--out', str(tmp_path), '--no-figures', '--config', str(cfg)]) == 0
     methods = json.loads((tmp_path / 'summary.json').read_text())['bags'][0]['methods']
-    assert 'kalman' in methods and 'kalman_smoothed' not in methods
+    assert 'kalman' in methods and 'kalman_forward' not in methods

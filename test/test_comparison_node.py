@@ -41,11 +41,13 @@ def test_publishes_baselines_and_writes_the_cli_report(ros, tmp_path):
 
 
 def test_report_holds_what_the_estimator_node_published(ros, tmp_path):
-    """Estimator and comparison node on one bus: the report scores the live odometry too, and the
-    offline kalman runs with the estimator settings given under ``estimator.``."""
+    """Estimator and comparison node on one bus: the report scores what the estimator published
+    too (odom and smoothed/path), and the offline kalman runs with the estimator settings given
+    under ``estimator.``."""
     from imu_velocity.nodes.estimator import VelocityEstimatorNode
 
-    ros.add(VelocityEstimatorNode(context=ros.context, parameter_overrides=[Parameter('reliable', value=True)]))
+    estimator = ros.add(VelocityEstimatorNode(context=ros.context,
+                                              parameter_overrides=[Parameter('reliable', value=True)]))
     node = ros.add(IntegrationComparisonNode(context=ros.context, parameter_overrides=[
         Parameter('reliable', value=True), Parameter('report_dir', value=str(tmp_path)),
         Parameter('estimator.nhc.lateral_sigma', value=0.15)]))
@@ -60,8 +62,12 @@ def test_report_holds_what_the_estimator_node_published(ros, tmp_path):
         pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0.0, 0.0))
         if i % 200 == 0:
             ros.spin_until(lambda: len(odom) >= i - 50, timeout=10)
-    assert ros.spin_until(lambda: len(node.kalman_live) == len(imu), timeout=60)
+    assert ros.spin_until(lambda: len(node.kalman_forward_live) == len(imu), timeout=60)
+    estimator.close()  # the end of the drive: the estimator smooths its last segment
+    assert ros.spin_until(lambda: node.kalman_live is not None
+                          and node.kalman_live.poses[-1].header.stamp.sec == int(imu.t[-1]), timeout=30)
     node.write_report()
     methods = json.loads((tmp_path / 'summary.json').read_text())['bags'][0]['methods']
-    live, offline = methods['kalman_live'], methods['kalman']
-    assert abs(live['distance_m'] - offline['distance_m']) < 0.01 * offline['distance_m']
+    for live, offline in (('kalman_forward_live', 'kalman_forward'), ('kalman_live', 'kalman')):
+        live, offline = methods[live], methods[offline]
+        assert abs(live['distance_m'] - offline['distance_m']) < 0.01 * offline['distance_m']

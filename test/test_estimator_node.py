@@ -6,17 +6,19 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistWithCovarianceStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from imu_velocity.config import EstimatorConfig
-from imu_velocity.conversions import imu_to_msg
-from imu_velocity.deadreckoning import planar_strapdown
+from imu_velocity.conversions import imu_to_msg, stamp_to_seconds
+from imu_velocity.deadreckoning import planar_strapdown, planar_strapdown_smoothed
 from imu_velocity.nodes.common import imu_qos
 from imu_velocity.nodes.estimator import VelocityEstimatorNode
 from imu_velocity.simulator import simulate
+from imu_velocity.types import ImuSeries
 
 
 @pytest.fixture
@@ -53,6 +55,35 @@ def test_odometry_matches_the_offline_estimator(ros, rig):
     assert cov[0, 0] > 0 and cov[5, 5] > 0 and np.allclose(cov, cov.T)
     tcov = np.array(twist[-1].twist.covariance).reshape(6, 6)
     assert tcov[0, 0] > 0 and tcov[5, 5] > 0
+
+
+def test_the_drive_is_smoothed_stop_by_stop_as_it_comes(ros, rig):
+    """smoothed/path: a segment each time the vehicle drives off after a stop, the rest when the
+    node closes; it is the path ``imu-velocity compare`` reports as ``kalman``."""
+    est, helper, pub, odom, _, _ = rig
+    paths = []
+    helper.create_subscription(Path, 'smoothed/path', paths.append,
+                               QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    leg, _ = simulate(4, rate_hz=50.0)
+    # the drive, then the same drive again from where it stopped (one sensor, one stop between)
+    imu = ImuSeries(np.concatenate([leg.t, leg.t + leg.t[-1] + 0.02]), np.concatenate([leg.accel, leg.accel]),
+                    np.concatenate([leg.gyro, leg.gyro]))
+    send(pub, imu, stop=len(leg))
+    assert ros.spin_until(lambda: len(odom) == len(leg), timeout=60)
+    assert not paths  # standing, not yet driven off: nothing smoothed
+    send(pub, imu, start=len(leg))
+    assert ros.spin_until(lambda: len(paths) == 1, timeout=60)
+    assert paths[0].header.frame_id == 'odom'
+    # it ends where the second leg drives off (the stop runs on through that leg's still start)
+    assert leg.t[-1] < stamp_to_seconds(paths[0].poses[-1].header.stamp) < leg.t[-1] + 7.0
+    assert ros.spin_until(lambda: len(odom) == len(imu), timeout=60)
+    est.close()
+    assert ros.spin_until(lambda: len(paths) == 2, timeout=30)
+    offline, _ = planar_strapdown_smoothed(imu, EstimatorConfig())
+    last = paths[-1]
+    end = last.poses[-1].pose.position
+    assert (end.x, end.y) == pytest.approx(tuple(offline.xy[-1]), abs=1e-6)
+    assert len(last.poses) == pytest.approx(imu.duration / 0.1, abs=3)
 
 
 def test_bad_samples_are_counted_and_never_published(ros, rig):

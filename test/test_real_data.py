@@ -35,9 +35,11 @@ def test_compare_on_a_real_drive(shared_data, tmp_path):
     bag = json.loads((tmp_path / 'summary.json').read_text())['bags'][0]
     assert bag['truth']['distance_m'] == pytest.approx(526.4, abs=0.5)
     methods = bag['methods']
-    # the strapdown filter with stops and constraints beats plain double integration by far
-    assert abs(methods['kalman']['distance_error_pct']) < abs(methods['trapezoidal']['distance_error_pct']) / 3
-    # the issue-4 bar, met by the offline smoother on this drive (the causal filter's figure is in the README)
-    smoothed = methods['kalman_smoothed']
-    assert abs(smoothed['distance_error_pct']) <= 3.0
-    assert smoothed['end_error_m'] <= 0.05 * bag['truth']['distance_m']
+    # the causal filter with stops and constraints beats plain double integration by far
+    forward = methods['kalman_forward']['distance_error_pct']
+    assert abs(forward) < abs(methods['trapezoidal']['distance_error_pct']) / 3
+    # the issue-4 bar, met once the final stop has smoothed the drive
+    kalman = methods['kalman']
+    assert abs(kalman['distance_error_pct']) <= 3.0
+    assert abs(kalman['distance_error_pct']) * 10 <= abs(methods['trapezoidal']['distance_error_pct'])
+    assert kalman['end_error_m'] <= 0.05 * bag['truth']['distance_m']

@@ -7,13 +7,15 @@ from pathlib import Path
 
 import numpy as np
 from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from ..config import CompareConfig, EstimatorConfig
-from ..conversions import imu_from_msg, planar_odometry, stamp_to_seconds
+from ..conversions import imu_from_msg, path_from_msg, planar_odometry, stamp_to_seconds
 from ..online import OnlineDeadReckoning
 from ..rotation import rotate_planar, yaw_from_quaternion
 from ..types import GroundTruth, ImuSeries, PlanarPath
@@ -33,6 +35,7 @@ class IntegrationComparisonNode(Node):
         self.declare_parameter('ground_truth_topic', '', ParameterDescriptor(
             read_only=True, description='nav_msgs/Odometry ground truth (empty = none)'))
         self.declare_parameter('odom_topic', 'odom', ro)
+        self.declare_parameter('smoothed_path_topic', 'smoothed/path', ro)
         self.declare_parameter('report_dir', '', ParameterDescriptor(
             description='where summary.json, figures and report.md go on shutdown / ~/write_report (empty = not)'))
         self.declare_parameter('reliable', False, ro)
@@ -50,12 +53,15 @@ class IntegrationComparisonNode(Node):
         self.pubs = {m: self.create_publisher(Odometry, f'compare/{m}', qos) for m in ONLINE_METHODS}
         self.samples: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.truth: list[tuple[float, float, float, float, float]] = []
-        self.kalman_live: list[tuple[float, float, float, float, float, float]] = []
+        self.kalman_forward_live: list[tuple[float, float, float, float, float, float]] = []
+        self.kalman_live: PathMsg | None = None
         self.create_subscription(Imu, self.get_parameter('input_topic').value, self._on_imu, qos)
         truth_topic = self.get_parameter('ground_truth_topic').value
         if truth_topic:
             self.create_subscription(Odometry, truth_topic, self._on_truth, 50)
         self.create_subscription(Odometry, self.get_parameter('odom_topic').value, self._on_odom, qos)
+        self.create_subscription(PathMsg, self.get_parameter('smoothed_path_topic').value, self._on_smoothed_path,
+                                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.create_service(Trigger, '~/write_report', self._on_write_report)
 
     def _on_imu(self, msg: Imu) -> None:
@@ -74,8 +80,11 @@ class IntegrationComparisonNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
-        self.kalman_live.append((stamp_to_seconds(msg.header.stamp), p.x, p.y,
-                                 yaw_from_quaternion(q.x, q.y, q.z, q.w), v.x, v.y))
+        self.kalman_forward_live.append((stamp_to_seconds(msg.header.stamp), p.x, p.y,
+                                         yaw_from_quaternion(q.x, q.y, q.z, q.w), v.x, v.y))
+
+    def _on_smoothed_path(self, msg: PathMsg) -> None:
+        self.kalman_live = msg
 
     def _on_write_report(self, _request, response):
         try:
@@ -105,8 +114,9 @@ class IntegrationComparisonNode(Node):
         elif self.config.truth_distance > 0:
             truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=self.config.truth_distance)
         result = compare_recording('live', series, truth, self.config, self.estimator_config)
-        if len(self.kalman_live) > 1:
-            add_path(result, self._live_path(), self.config.align_distance_m)
+        for live in (self._forward_live_path(), self._smoothed_live_path()):
+            if live is not None:
+                add_path(result, live, self.config.align_distance_m)
         out_dir = Path(out)
         out_dir.mkdir(parents=True, exist_ok=True)
         files = {'live': write_bag_outputs(result, out_dir)}
@@ -115,11 +125,22 @@ class IntegrationComparisonNode(Node):
         self.get_logger().info(f'report written to {out_dir}')
         return out_dir
 
-    def _live_path(self) -> PlanarPath:
-        """What the estimator node published on ``odom_topic``: method ``kalman_live``."""
-        arr = np.array(sorted(self.kalman_live))
+    def _forward_live_path(self) -> PlanarPath | None:
+        """What the estimator node published on ``odom_topic``: method ``kalman_forward_live``."""
+        if len(self.kalman_forward_live) < 2:
+            return None
+        arr = np.array(sorted(self.kalman_forward_live))
         heading = arr[:, 3]
-        return PlanarPath('kalman_live', arr[:, 0], arr[:, 1:3], rotate_planar(heading, arr[:, 4:6]), heading)
+        return PlanarPath('kalman_forward_live', arr[:, 0], arr[:, 1:3], rotate_planar(heading, arr[:, 4:6]),
+                          heading)
+
+    def _smoothed_live_path(self) -> PlanarPath | None:
+        """The estimator node's latest ``smoothed/path``: method ``kalman_live`` (poses only, so its
+        velocity is their finite difference)."""
+        if self.kalman_live is None or len(self.kalman_live.poses) < 2:
+            return None
+        t, xy, heading = path_from_msg(self.kalman_live)
+        return PlanarPath('kalman_live', t, xy, np.gradient(xy, t, axis=0), heading)
 
     def close(self) -> None:
         if self.get_parameter('report_dir').value:

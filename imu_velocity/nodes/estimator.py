@@ -4,17 +4,21 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistWithCovarianceStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from ..config import EstimatorConfig
-from ..conversions import estimate_to_odometry, estimate_to_twist, imu_from_msg
+from ..conversions import estimate_to_odometry, estimate_to_twist, imu_from_msg, planar_path
+from ..smoothing import SmoothedSegment, SmootherWorker
 from ..strapdown import StrapdownEstimator
 from .common import diagnostic_array, imu_qos, spin_nodes
 from .params import ConfigParameters
@@ -32,8 +36,10 @@ class VelocityEstimatorNode(Node):
             read_only=True, description='IMU subscription depth: 100 ms of samples at 1 kHz'))
         self.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
             description='a stamp this far behind the last one resets the filter (bag loop, clock jump)'))
+        self.declare_parameter('smoothed_path_period_s', 0.1, ParameterDescriptor(
+            read_only=True, description='one pose of smoothed/path per this much time, s'))
         self.config = EstimatorConfig()
-        self.params = ConfigParameters(self, self.config)
+        self.params = ConfigParameters(self, self.config, on_change=self._on_config_change)
         self.estimator = StrapdownEstimator(self.config)
         qos = imu_qos(self.get_parameter('reliable').value, self.get_parameter('queue_depth').value)
         self.odom_pub = self.create_publisher(Odometry, 'odom', qos)
@@ -46,6 +52,14 @@ class VelocityEstimatorNode(Node):
             self.create_subscription(Odometry, self.config.aiding.speed_topic, self._on_speed, 10)
         self.reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        # the smoothed path of the drive so far, a segment at each stop; latched for late subscribers
+        self.smoother = SmootherWorker(self.config) if self.config.smoothing.live else None
+        self.path_pub = self.create_publisher(Path, 'smoothed/path', QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.smoothed_poses: list[np.ndarray] = []
+        self.smoothed_segments = 0
+        if self.smoother is not None:
+            self.smooth_timer = self.create_timer(0.2, self._collect_smoothed)
         self._odom_msg = Odometry()
         self._twist_msg = TwistWithCovarianceStamped()
         self.resets = 0
@@ -58,6 +72,8 @@ class VelocityEstimatorNode(Node):
         if last is not None and t < last - self.get_parameter('time_jump_reset_s').value:
             self.get_logger().warning(f'time jumped back {last - t:.3f} s: resetting the filter')
             self._reset()
+        if self.smoother is not None:
+            self.smoother.add(t, accel, gyro)
         estimate = self.estimator.update(t, accel, gyro)
         if estimate is None:
             self.rejected += 1
@@ -74,10 +90,37 @@ class VelocityEstimatorNode(Node):
         sigma = variance**0.5 if variance > 0 else None
         self.estimator.update_speed(float(msg.twist.twist.linear.x), sigma)
 
+    def _on_config_change(self, _names: list[str]) -> None:
+        if self.smoother is not None:
+            self.smoother.configure(self.config)
+
+    def _collect_smoothed(self) -> None:
+        if self.smoother is not None:
+            self.smoother.flush()
+            self._publish_smoothed(self.smoother.results())
+
+    def _publish_smoothed(self, segments: list[SmoothedSegment]) -> None:
+        if not segments:
+            return
+        period = self.get_parameter('smoothed_path_period_s').value
+        for segment in segments:
+            self.smoothed_segments += 1
+            keep = np.unique(np.concatenate([np.flatnonzero(np.diff(np.floor((segment.t - segment.t[0]) / period),
+                                                                    prepend=-1.0) > 0), [segment.t.size - 1]]))
+            self.smoothed_poses.append(np.column_stack([segment.t[keep], segment.xy[keep], segment.heading[keep]]))
+            self.get_logger().info(f'smoothed {segment.distance:.1f} m up to t = {segment.t[-1]:.1f} s'
+                                   + (' (stop)' if segment.ends_at_stop else ''))
+        poses = np.concatenate(self.smoothed_poses)
+        self.path_pub.publish(planar_path(poses[:, 0], poses[:, 1:3], poses[:, 3], self.config.frame_id))
+
     def _reset(self) -> None:
         self.estimator.reset()
         self.resets += 1
         self.last_still = None
+        if self.smoother is not None:
+            self.smoother.results()
+            self.smoother.reset()
+            self.smoothed_poses = []
 
     def _on_reset(self, _request, response):
         self._reset()
@@ -90,8 +133,26 @@ class VelocityEstimatorNode(Node):
         bad = counters['bad_values'] + counters['nonpositive_dt'] + counters['gaps']
         level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
         message = 'calibrating' if not self.estimator.initialised else ('bad samples skipped' if bad else 'ok')
-        values = {**counters, 'resets': self.resets, 'initialised': self.estimator.initialised}
+        values = {**counters, 'resets': self.resets, 'initialised': self.estimator.initialised,
+                  'smoothed_segments': self.smoothed_segments}
         self.diagnostics.publish(diagnostic_array(self, 'imu_velocity: velocity_estimator', level, message, values))
+
+    def destroy_node(self) -> None:
+        if self.smoother is not None:
+            self.smoother.close()
+            self.smoother = None
+        super().destroy_node()
+
+    def close(self) -> None:
+        """Smooth the drive's last segment (its end may be moving) and publish the whole path."""
+        if self.smoother is None:
+            return
+        segments = self.smoother.finish()
+        self.smoother = None
+        try:
+            self._publish_smoothed(segments)
+        except Exception:  # noqa: BLE001 - the context may already be shut down (Ctrl-C)
+            pass
 
 
 def main(args=None) -> int:

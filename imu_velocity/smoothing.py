@@ -1,0 +1,410 @@
+"""Two-filter smoothing of the strapdown estimate, stop by stop (IMU only).
+
+The filter runs forward over the samples as they come. When it has stood
+still for ``smoothing.stop_duration_s`` after driving, the samples since the
+previous stop are run once more, time-reversed (time and rates negated,
+specific force unchanged: the vehicle drives backwards from this stop),
+by a fresh filter that calibrates on the stop. At each sample the two
+passes' estimates of what they share (vehicle-frame velocity, tilt, biases:
+:meth:`StrapdownEstimator.shared_state`), each built from the samples on its
+side only, are combined by their covariances. Heading is the forward pass's;
+the path is the integral of the combined velocity, continued from the end of
+the previous segment.
+
+The same code smooths a whole recording offline (method ``kalman`` of
+``imu-velocity compare``) and a drive live, in a worker process of the
+estimator node (``smoothed/path``): after the final stop both give the same
+path.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import multiprocessing
+import queue
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .calibration import StillStretch
+from .config import EstimatorConfig
+from .integration import cumulative_trapezoid
+from .rotation import rotate_planar
+from .strapdown import Estimate, StrapdownEstimator
+
+__all__ = ['SmoothedSegment', 'SmootherWorker', 'StopSmoother', 'smooth_samples', 'smoothing_config']
+
+SHARED_PERIOD_S = 0.02
+"""The forward pass keeps its shared state at most this often; the correction is interpolated between."""
+
+_MOVING_SPEED = 0.2
+"""m/s: a segment ends at a stop only if the vehicle moved faster than this since the last one"""
+# a row: t, accel (3), gyro (3), then the forward estimate
+_T, _VB, _HEADING, _ACCEL, _STILL, _CALIBRATING = 7, slice(8, 10), 10, slice(11, 14), 14, 15
+_ROW = 16
+
+
+@dataclass
+class SmoothedSegment:
+    """The smoothed path from one stop (or the start) to the next (or the end of the data)."""
+
+    t: np.ndarray
+    xy: np.ndarray
+    velocity: np.ndarray
+    """odom-frame (x, y) velocity, m/s"""
+    heading: np.ndarray
+    accel: np.ndarray
+    """the forward pass's gravity-free body acceleration"""
+    still: np.ndarray
+    ends_at_stop: bool
+    counters: dict[str, float] = field(default_factory=dict)
+    """the backward pass's counters"""
+
+    @property
+    def distance(self) -> float:
+        return float(np.sum(np.hypot(*np.diff(self.xy, axis=0).T))) if len(self.t) > 1 else 0.0
+
+
+def smoothing_config(config: EstimatorConfig) -> EstimatorConfig:
+    """The estimator config both passes run with: the constraint stds of ``config.smoothing``."""
+    config = copy.deepcopy(config)
+    config.nhc.lateral_sigma = config.smoothing.nhc_lateral_sigma
+    config.nhc.vertical_sigma = config.smoothing.nhc_vertical_sigma
+    return config
+
+
+def _assign_in_place(target: object, source: object) -> None:
+    """Copy every value of config ``source`` into ``target``, keeping target's nested objects
+    (the filter's still detector and spike gate hold them)."""
+    for f in dataclasses.fields(source):
+        value = getattr(source, f.name)
+        if dataclasses.is_dataclass(value):
+            _assign_in_place(getattr(target, f.name), value)
+        else:
+            setattr(target, f.name, value)
+
+
+class _Rows:
+    """An append-only float table kept in one growing array (a long drive is millions of rows)."""
+
+    def __init__(self, width: int) -> None:
+        self._data = np.empty((1024, width))
+        self.n = 0
+
+    def append(self, row: np.ndarray) -> None:
+        if self.n == len(self._data):
+            self._data = np.concatenate([self._data, np.empty_like(self._data)])
+        self._data[self.n] = row
+        self.n += 1
+
+    def view(self) -> np.ndarray:
+        return self._data[:self.n]
+
+
+@dataclass
+class _Backward:
+    shared: np.ndarray
+    covariance: np.ndarray
+    started_still: bool
+    counters: dict[str, float]
+
+
+class StopSmoother:
+    """Feed samples with :meth:`add`; each stop returns the smoothed segment since the previous one."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = smoothing_config(config)
+        self.forward = StrapdownEstimator(self.config)
+        self.segments: list[SmoothedSegment] = []
+        self._end: tuple[float, np.ndarray, np.ndarray] | None = None
+        # stops are found the way the backward pass's still-start calibration will see them, from the
+        # samples alone: the forward filter's own detector misses a stop it reaches with a tilt error
+        self._standing = StillStretch(self.config.still)
+        self._start_segment()
+
+    def reconfigure(self, config: EstimatorConfig) -> None:
+        """New settings from the next sample on (a node's parameters changed)."""
+        _assign_in_place(self.config, smoothing_config(config))
+
+    def _start_segment(self) -> None:
+        self._rows = _Rows(_ROW)
+        self._shared_index: list[int] = []
+        self._shared: list[np.ndarray] = []
+        self._shared_covariance: list[np.ndarray] = []
+        self._last_shared = -math.inf
+        self._moved = False
+        self._broken_at_start = self._standing.broken
+        self._stop: tuple[float, float] | None = None
+        """(first, last) sample time of the stop that will end this segment, once it is long enough"""
+
+    def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> SmoothedSegment | None:
+        """One sample; at a stop, the segment it ends."""
+        row = np.full(_ROW, np.nan)
+        row[0], row[1:4], row[4:7] = t, accel, gyro
+        estimate = self.forward.update(t, accel, gyro)
+        if estimate is not None:
+            self._record(row, estimate)
+        self._rows.append(row)
+        self._standing.add(t, accel, gyro)
+        if estimate is None or estimate.calibrating:
+            return None
+        stretch = self._standing.stretch
+        if self._stop is not None and (stretch.n == 0 or stretch.t0 != self._stop[0]):
+            # driving off: the segment ends with the stop's last still sample, so its backward pass
+            # calibrates on the whole stop
+            end = self._stop[1]
+            return self._close(ends_at_stop=True, upto=int(np.searchsorted(self._rows.view()[:, 0], end,
+                                                                           side='right')))
+        # moving: the samples broke the still stretch and the filter saw speed
+        self._moved = self._moved or (self._standing.broken > self._broken_at_start
+                                      and float(np.linalg.norm(estimate.velocity_body)) > _MOVING_SPEED)
+        if self._moved and self._standing_for() >= self.config.smoothing.stop_duration_s:
+            self._stop = (stretch.t0, stretch.t1)
+        return None
+
+    def _standing_for(self) -> float:
+        """How long the samples have been one still stretch, not turning (s)."""
+        stretch = self._standing.stretch
+        if stretch.n == 0:
+            return 0.0
+        turning = float(np.linalg.norm(stretch.mean[3:6] - self.forward.bg)) > self.config.still.gyro_rate
+        return 0.0 if turning else stretch.span
+
+    def finish(self) -> SmoothedSegment | None:
+        """The end of the data: smooth what is left if it ends standing long enough for the backward
+        pass to calibrate; otherwise (it ends moving: steady cruise would pass for standing) that
+        segment is the forward pass alone."""
+        if self._rows.n == 0:
+            return None
+        return self._close(ends_at_stop=self._stop is not None
+                           or self._standing_for() >= self.config.calibration.duration_s)
+
+    def _record(self, row: np.ndarray, e: Estimate) -> None:
+        row[_T] = e.t
+        row[_VB] = e.velocity_body[:2]
+        row[_HEADING] = e.heading
+        row[_ACCEL] = e.accel_body
+        row[_STILL] = e.still
+        row[_CALIBRATING] = e.calibrating
+        if not e.calibrating and e.t - self._last_shared >= SHARED_PERIOD_S * 0.999:
+            self._last_shared = e.t
+            q, c = self.forward.shared_state()
+            self._shared_index.append(self._rows.n)
+            self._shared.append(q)
+            self._shared_covariance.append(c)
+
+    def _close(self, ends_at_stop: bool, upto: int | None = None) -> SmoothedSegment:
+        """Smooth the rows before ``upto`` (all of them by default); the rest start the next segment."""
+        everything = self._rows.view()
+        upto = len(everything) if upto is None else upto
+        rows, rest = everything[:upto], everything[upto:].copy()
+        inside = np.array(self._shared_index, dtype=int) < upto
+        at = np.array(self._shared_index, dtype=int)[inside]
+        m = StrapdownEstimator.SHARED_SIZE
+        q_f = np.array(self._shared).reshape(-1, m)
+        c_f = np.array(self._shared_covariance).reshape(-1, m, m)
+        carried = (at.size, q_f[~inside], c_f[~inside], np.array(self._shared_index, dtype=int)[~inside] - upto)
+        q_f, c_f = q_f[inside], c_f[inside]
+        still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
+        if ends_at_stop:
+            backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], self.config.still.window_s))
+        else:
+            backward = _Backward(np.full_like(q_f, np.nan), np.full_like(c_f, np.nan), False, {})
+        fused = _combine(q_f, c_f, backward, self.forward.started_still)
+        segment = self._path(rows, at, fused, ends_at_stop, backward.counters)
+        self.segments.append(segment)
+        last_shared = self._last_shared
+        self._start_segment()
+        self._last_shared = last_shared
+        for row in rest:
+            self._rows.append(row)
+        _, q_rest, c_rest, index_rest = carried
+        self._shared_index = [int(i) for i in index_rest]
+        self._shared = list(q_rest)
+        self._shared_covariance = list(c_rest)
+        return segment
+
+    def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> _Backward:
+        n = len(rows)
+        t = rows[:, 0]
+        t_back = t[0] + (t[-1] - t[::-1])
+        accel, gyro = rows[::-1, 1:4], -rows[::-1, 4:7]
+        still_back = known_still[::-1]
+        # calibrating on the stop at the end of the segment, or not at all (the still stretch grows in
+        # whole detector windows, so it needs up to two more to span the calibration time)
+        c = self.config
+        config = replace(c, initial_speed=0.0, calibration=replace(
+            c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * c.still.window_s))
+        estimator = StrapdownEstimator(config)
+        m = StrapdownEstimator.SHARED_SIZE
+        shared = np.full((at.size, m), np.nan)
+        covariance = np.full((at.size, m, m), np.nan)
+        slot = np.full(n, -1)
+        slot[n - 1 - at] = np.arange(at.size)
+        for i in range(n):
+            e = estimator.update(float(t_back[i]), accel[i], gyro[i], bool(still_back[i]))
+            if e is not None and slot[i] >= 0 and not e.calibrating:
+                shared[slot[i]], covariance[slot[i]] = estimator.shared_state()
+        return _Backward(shared, covariance, estimator.started_still, estimator.counters.as_dict())
+
+    def _path(self, rows: np.ndarray, at: np.ndarray, fused: np.ndarray, ends_at_stop: bool,
+              counters: dict[str, float]) -> SmoothedSegment:
+        kept = np.isfinite(rows[:, _T])
+        t = rows[kept, _T]
+        velocity = np.nan_to_num(rows[kept, _VB])
+        known = np.isfinite(fused[:, 0])
+        if known.any():  # a segment inside the still-start calibration has nothing to combine
+            correction = fused[known] - np.nan_to_num(rows[at[known], _VB])
+            velocity = velocity + np.stack([np.interp(t, rows[at[known], 0], correction[:, j]) for j in range(2)],
+                                           axis=1)
+        heading = rows[kept, _HEADING]
+        world = rotate_planar(heading, velocity)
+        start_xy = np.zeros(2)
+        if self._end is not None and t.size:
+            end_t, end_xy, end_velocity = self._end
+            start_xy = end_xy + 0.5 * (end_velocity + world[0]) * (t[0] - end_t)
+        xy = cumulative_trapezoid(t - t[0], world) + start_xy if t.size else np.zeros((0, 2))
+        if t.size:
+            self._end = (float(t[-1]), xy[-1].copy(), world[-1].copy())
+        return SmoothedSegment(t, xy, world, heading, rows[kept, _ACCEL], rows[kept, _STILL] == 1.0,
+                               ends_at_stop, counters)
+
+
+def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_started_still: bool) -> np.ndarray:
+    """Vehicle-frame (forward, lateral) velocity at the shared-state instants: the two passes'
+    shared states combined by their covariances (NaN where neither pass has one)."""
+    flip = StrapdownEstimator.SHARED_TIME_REVERSAL
+    q_b = backward.shared * flip
+    c_b = backward.covariance * np.outer(flip, flip)
+    fused = np.full((q_f.shape[0], 2), np.nan)
+    both = np.isfinite(q_f[:, 0]) & np.isfinite(q_b[:, 0])
+    eye = np.eye(q_f.shape[1]) * 1e-12
+    info_f, info_b = np.linalg.inv(c_f[both] + eye), np.linalg.inv(c_b[both] + eye)
+    combined = np.linalg.solve(info_f + info_b, info_f @ q_f[both][:, :, None] + info_b @ q_b[both][:, :, None])
+    fused[both] = combined[:, 0:2, 0]
+    # where one pass is still calibrating it knows the vehicle stands (if its start was still);
+    # otherwise the other pass is all there is
+    only_f = ~both & np.isfinite(q_f[:, 0])
+    only_b = ~both & np.isfinite(q_b[:, 0])
+    fused[only_f] = 0.0 if backward.started_still else q_f[only_f, 0:2]
+    fused[only_b] = 0.0 if forward_started_still else q_b[only_b, 0:2]
+    return fused
+
+
+def _without_late_ends(still: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:
+    """The still flags without the last window of each still stretch: the windowed detector says
+    'moving' up to a window late (the filter undoes those updates; its flags do not show it)."""
+    out = still.copy()
+    ends = np.flatnonzero(still[:-1] & ~still[1:])
+    for end in ends:
+        start = end
+        while start > 0 and still[start - 1] and t[end] - t[start - 1] <= window_s:
+            start -= 1
+        out[start:end + 1] = False
+    return out
+
+
+def smooth_samples(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: EstimatorConfig,
+                   progress: Callable[[int], None] | None = None) -> StopSmoother:
+    """A whole recording through a :class:`StopSmoother`, finished: its ``segments`` are the path."""
+    smoother = StopSmoother(config)
+    for i in range(t.size):
+        smoother.add(float(t[i]), accel[i], gyro[i])
+        if progress is not None and i % 2000 == 0:
+            progress(i)
+    smoother.finish()
+    return smoother
+
+
+# ---------------------------------------------------------------- live, in a process of its own
+
+_BATCH = 100
+
+
+def _serve(config: EstimatorConfig, inbox, outbox) -> None:
+    smoother = StopSmoother(config)
+    while True:
+        item = inbox.get()
+        if isinstance(item, tuple):
+            config = item[1]
+            smoother.reconfigure(config)
+            continue
+        if isinstance(item, str):
+            if item == 'reset':
+                smoother = StopSmoother(config)
+                continue
+            outbox.put(smoother.finish())
+            outbox.put('finished')
+            return
+        for row in item:
+            segment = smoother.add(float(row[0]), row[1:4], row[4:7])
+            if segment is not None:
+                outbox.put(segment)
+
+
+class SmootherWorker:
+    """A :class:`StopSmoother` in a process of its own, so the caller (the estimator node's IMU
+    callback) never waits on a backward pass; samples go over in batches."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        context = multiprocessing.get_context('spawn')
+        self._inbox = context.Queue()
+        self._outbox = context.Queue()
+        self._batch: list[np.ndarray] = []
+        self._process = context.Process(target=_serve, args=(copy.deepcopy(config), self._inbox, self._outbox),
+                                        name='imu_velocity smoother', daemon=True)
+        self._process.start()
+
+    def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+        self._batch.append(np.concatenate([[t], accel, gyro]))
+        if len(self._batch) >= _BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._batch:
+            self._inbox.put(np.array(self._batch))
+            self._batch = []
+
+    def reset(self) -> None:
+        self._batch = []
+        self._inbox.put('reset')
+
+    def configure(self, config: EstimatorConfig) -> None:
+        self.flush()
+        self._inbox.put(('config', copy.deepcopy(config)))
+
+    def results(self) -> list[SmoothedSegment]:
+        """The segments smoothed since the last call (never waits)."""
+        out = []
+        while True:
+            try:
+                item = self._outbox.get_nowait()
+            except queue.Empty:
+                return out
+            if isinstance(item, SmoothedSegment):
+                out.append(item)
+
+    def finish(self, timeout_s: float = 60.0) -> list[SmoothedSegment]:
+        """Smooth what is left and stop the process; the segments not yet collected."""
+        self.flush()
+        self._inbox.put('finish')
+        out = []
+        try:
+            while True:
+                item = self._outbox.get(timeout=timeout_s)
+                if item == 'finished':
+                    break
+                if isinstance(item, SmoothedSegment):
+                    out.append(item)
+        except queue.Empty:
+            pass
+        self.close()
+        return out
+
+    def close(self) -> None:
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join(timeout=5.0)

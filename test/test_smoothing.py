@@ -1,0 +1,106 @@
+"""Stop-by-stop smoothing: segments end at stops, as soon as a stop is long enough, the same in a
+worker process as in-process, and the result beats the forward pass."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imu_velocity.analysis import score_path
+from imu_velocity.config import EstimatorConfig
+from imu_velocity.deadreckoning import planar_strapdown, planar_strapdown_smoothed
+from imu_velocity.simulator import simulate
+from imu_velocity.smoothing import SmootherWorker, StopSmoother, smooth_samples
+from imu_velocity.types import GroundTruth, ImuSeries
+
+
+def two_legs(case: int = 2) -> tuple[ImuSeries, GroundTruth, list[float]]:
+    """One drive twice with a stop between: a stop-and-go run, ending with 4 s more standing
+    (the first leg's start). Returns where each stop begins."""
+    a, ta = simulate(case)
+    b, tb = a, ta  # one sensor: the same biases and mount on both legs
+    shift = a.t[-1] + 0.01 - b.t[0]
+    tail = a.t < 4.0
+    t_tail = b.t[-1] + shift + 0.01 + a.t[tail] - a.t[0]
+    imu = ImuSeries(np.concatenate([a.t, b.t + shift, t_tail]), np.concatenate([a.accel, b.accel, a.accel[tail]]),
+                    np.concatenate([a.gyro, b.gyro, a.gyro[tail]]), accel_range=a.accel_range,
+                    gyro_range=a.gyro_range)
+    # the second leg starts where the first ended, in the direction the first ended in
+    yaw = ta.yaw[-1] - tb.yaw[0]
+    c, s = np.cos(yaw), np.sin(yaw)
+    xy_b = (tb.xy - tb.xy[0]) @ np.array([[c, s], [-s, c]]) + ta.xy[-1]
+    truth = GroundTruth(np.concatenate([ta.t, tb.t + shift]), np.concatenate([ta.xy, xy_b]),
+                        np.concatenate([ta.speed, tb.speed]), np.concatenate([ta.yaw, tb.yaw + yaw]))
+    stops = [float(tt.t[np.flatnonzero(tt.speed > 0.01)[-1] + 1]) + off for tt, off in ((ta, 0.0), (tb, shift))]
+    return imu, truth, stops
+
+
+def test_a_stop_ends_a_segment_when_the_vehicle_drives_off():
+    """The segment takes in the whole stop (its backward pass calibrates on all of it) and is
+    smoothed as soon as the vehicle pulls away; the last one when the data ends."""
+    imu, truth, stops = two_legs()
+    smoother = StopSmoother(EstimatorConfig())
+    closed_at = []
+    for i in range(len(imu)):
+        if smoother.add(imu.t[i], imu.accel[i], imu.gyro[i]) is not None:
+            closed_at.append(imu.t[i])
+    pull_away = truth.t[np.flatnonzero((truth.t > stops[0]) & (truth.speed > 0.01))[0]]
+    assert len(closed_at) == 1
+    assert pull_away - 0.5 <= closed_at[0] <= pull_away + 1.0
+    first = smoother.segments[0]
+    assert stops[0] + EstimatorConfig().smoothing.stop_duration_s < first.t[-1] <= pull_away
+    assert smoother.finish() is not None
+    assert [s.ends_at_stop for s in smoother.segments] == [True, True]
+    # the segments join up: one path, time running on
+    t = np.concatenate([s.t for s in smoother.segments])
+    assert t.size == len(imu) and np.all(np.diff(t) > 0)
+
+
+def test_stop_by_stop_smoothing_beats_the_forward_pass_on_stop_and_go():
+    imu, truth, _ = two_legs()
+    forward, _ = planar_strapdown(imu, EstimatorConfig())
+    smoothed, counters = planar_strapdown_smoothed(imu, EstimatorConfig())
+    f, _ = score_path(forward, truth, 10.0)
+    s, _ = score_path(smoothed, truth, 10.0)
+    assert counters['segments'] == 2
+    assert abs(s.distance_error_pct) <= 1.0
+    assert abs(s.distance_error_pct) < abs(f.distance_error_pct) / 3
+    assert s.end_error_m < 0.01 * truth.distance
+
+
+def test_the_worker_process_smooths_exactly_as_in_process():
+    imu, _, _ = two_legs()
+    worker = SmootherWorker(EstimatorConfig())
+    live = []
+    try:
+        for i in range(len(imu)):
+            worker.add(imu.t[i], imu.accel[i], imu.gyro[i])
+            live += worker.results()
+        live += worker.finish()
+    finally:
+        worker.close()
+    offline = smooth_samples(imu.t, imu.accel, imu.gyro, EstimatorConfig()).segments
+    assert len(live) == len(offline) >= 2
+    for a, b in zip(live, offline):
+        np.testing.assert_array_equal(a.t, b.t)
+        np.testing.assert_array_equal(a.xy, b.xy)
+
+
+def test_new_settings_reach_the_running_filter():
+    smoother = StopSmoother(EstimatorConfig())
+    detector_config = smoother.forward.still_detector.config
+    changed = EstimatorConfig()
+    changed.still.window_s = 0.5
+    changed.smoothing.nhc_vertical_sigma = 2.0
+    smoother.reconfigure(changed)
+    assert detector_config.window_s == 0.5
+    assert smoother.forward.config.nhc.vertical_sigma == pytest.approx(2.0)
+
+
+def test_a_recording_that_ends_moving_is_still_smoothed():
+    imu, truth = simulate(2)
+    moving = ImuSeries(imu.t[:3000], imu.accel[:3000], imu.gyro[:3000])
+    smoother = smooth_samples(moving.t, moving.accel, moving.gyro, EstimatorConfig())
+    last = smoother.segments[-1]
+    assert not last.ends_at_stop
+    assert np.concatenate([s.t for s in smoother.segments]).size == 3000
+    assert np.hypot(*last.velocity[-1]) > 5.0
