@@ -8,8 +8,8 @@ against the stamp of the Imu it answers. The estimator and the echo node
 in the same run. Prints a table and, last, one JSON line:
 {"rate_hz", "messages", "smoothing", "estimator_drops", "estimator_p50_ms", "estimator_p99_ms",
  "echo_drops", "echo_p50_ms", "echo_p99_ms", "p99_ratio"}
-(``smoothing``: whether the estimator ran its stop-by-stop smoother process, the default;
-``--no-smoothing`` measures it without.)
+(``smoothing``: whether the estimator ran its stop-by-stop smoother process, ``--smoothing``;
+off by default, as in the node.)
 Targets (issue 3): 0 drops, estimator p99 <= 2 ms, p99 no worse than 1.2 x the echo node's.
 """
 from __future__ import annotations
@@ -115,7 +115,7 @@ def spawn(role: str, *args: str, env=None) -> subprocess.Popen:
 def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
     env = dict(os.environ)
     if subject == 'estimator':
-        ros_args = [] if args.smoothing else ['--ros-args', '-p', 'smoothing.live:=false']
+        ros_args = ['--ros-args', '-p', f'smoothing.live:={str(args.smoothing).lower()}']
         node = subprocess.Popen([str(Path(sys.executable).with_name('velocity_estimator')), *ros_args], env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     else:
@@ -154,8 +154,8 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--warmup', type=float, default=3.0, help='discovery time before publishing')
     parser.add_argument('--domain', type=int, default=90 + os.getpid() % 10)
-    parser.add_argument('--no-smoothing', dest='smoothing', action='store_false',
-                        help='run the estimator without its stop-by-stop smoother process (smoothing.live)')
+    parser.add_argument('--smoothing', action='store_true',
+                        help='run the estimator with its stop-by-stop smoother process (smoothing.live)')
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['ROS_DOMAIN_ID'] = str(args.domain)

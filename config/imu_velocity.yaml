@@ -31,6 +31,9 @@ velocity_estimator:
   ros__parameters:
     frame_id: odom
     child_frame_id: base_link
+    smoothing:
+      live: true             # smoothed/path, a segment per stop, from a worker process (the filter once
+                             # more per sample: fine at 100 Hz; see bench/live.py at 1 kHz)
 
 integration_comparison:
   ros__parameters:

@@ -155,8 +155,9 @@ class SmoothingConfig:
         3.0, 'a stop this long ends a smoothed segment: its samples are run once more backwards from the stop '
         '(at least the still-start calibration time plus a still window), s', low=0.5, high=1e6)
     live: bool = param(
-        True, 'the estimator node smooths the drive stop by stop in a worker process (smoothed/path)',
-        read_only=True)
+        False, 'the estimator node smooths the drive stop by stop in a worker process (smoothed/path); '
+        'it runs the filter once more per sample, so at 1 kHz on a small machine it can cost the odom path '
+        'samples (bench/live.py)', read_only=True)
 
 
 @dataclass

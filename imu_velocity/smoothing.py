@@ -23,6 +23,7 @@ import copy
 import dataclasses
 import math
 import multiprocessing
+import os
 import queue
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -321,10 +322,13 @@ def smooth_samples(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: E
 
 # ---------------------------------------------------------------- live, in a process of its own
 
-_BATCH = 100
+_BATCH = 250
+_NICENESS = 10
 
 
 def _serve(config: EstimatorConfig, inbox, outbox) -> None:
+    # background work: the process that feeds it (the estimator's 1 kHz callback) goes first
+    os.nice(_NICENESS)
     smoother = StopSmoother(config)
     while True:
         item = inbox.get()

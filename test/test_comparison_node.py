@@ -47,7 +47,8 @@ def test_report_holds_what_the_estimator_node_published(ros, tmp_path):
     from imu_velocity.nodes.estimator import VelocityEstimatorNode
 
     estimator = ros.add(VelocityEstimatorNode(context=ros.context,
-                                              parameter_overrides=[Parameter('reliable', value=True)]))
+                                              parameter_overrides=[Parameter('reliable', value=True),
+                                                                   Parameter('smoothing.live', value=True)]))
     node = ros.add(IntegrationComparisonNode(context=ros.context, parameter_overrides=[
         Parameter('reliable', value=True), Parameter('report_dir', value=str(tmp_path)),
         Parameter('estimator.nhc.lateral_sigma', value=0.15)]))

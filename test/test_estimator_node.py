@@ -24,7 +24,8 @@ from imu_velocity.types import ImuSeries
 @pytest.fixture
 def rig(ros):
     est = ros.add(VelocityEstimatorNode(context=ros.context, parameter_overrides=[
-        Parameter('reliable', value=True), Parameter('queue_depth', value=100)]))
+        Parameter('reliable', value=True), Parameter('queue_depth', value=100),
+        Parameter('smoothing.live', value=True)]))
     helper = ros.node('helper')
     odom, twist, diags = [], [], []
     helper.create_subscription(Odometry, 'odom', odom.append, imu_qos(True, 100))
