@@ -7,6 +7,7 @@ velocity_estimator:
     noise:
       accel_noise_density: 0.005
       gyro_noise_density: 0.0003
+      gyro_bias_random_walk: 1.5e-5
     still:
       window_s: 0.3
       accel_std: 0.17

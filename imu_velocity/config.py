@@ -69,7 +69,7 @@ class NoiseConfig:
     accel_bias_random_walk: float = param(
         0.002, 'accelerometer bias random walk, m/s^3/sqrt(Hz)', low=0.0, high=1.0)
     gyro_bias_random_walk: float = param(
-        2e-5, 'gyro bias random walk, rad/s^2/sqrt(Hz)', low=0.0, high=1.0)
+        1.5e-5, 'gyro bias random walk, rad/s^2/sqrt(Hz)', low=0.0, high=1.0)
     adapt_from_still_start: bool = param(
         True, 'raise the accelerometer noise to what the still start shows, if higher')
     accel_range: float = param(

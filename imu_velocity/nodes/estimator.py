@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import threading
 
 import numpy as np
 
@@ -57,6 +58,7 @@ class VelocityEstimatorNode(Node):
         self.path_pub = self.create_publisher(Path, 'smoothed/path', QoSProfile(
             depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.smoothed_poses: list[np.ndarray] = []
+        self._smoother_lock = threading.Lock()  # close() may come from another thread than the timer
         self.smoothed_segments = 0
         if self.smoother is not None:
             self.smooth_timer = self.create_timer(0.2, self._collect_smoothed)
@@ -95,9 +97,10 @@ class VelocityEstimatorNode(Node):
             self.smoother.configure(self.config)
 
     def _collect_smoothed(self) -> None:
-        if self.smoother is not None:
-            self.smoother.flush()
-            self._publish_smoothed(self.smoother.results())
+        with self._smoother_lock:
+            if self.smoother is not None:
+                self.smoother.flush()
+                self._publish_smoothed(self.smoother.results())
 
     def _publish_smoothed(self, segments: list[SmoothedSegment]) -> None:
         if not segments:
@@ -138,21 +141,23 @@ class VelocityEstimatorNode(Node):
         self.diagnostics.publish(diagnostic_array(self, 'imu_velocity: velocity_estimator', level, message, values))
 
     def destroy_node(self) -> None:
-        if self.smoother is not None:
-            self.smoother.close()
-            self.smoother = None
+        with self._smoother_lock:
+            if self.smoother is not None:
+                self.smoother.close()
+                self.smoother = None
         super().destroy_node()
 
     def close(self) -> None:
         """Smooth the drive's last segment (its end may be moving) and publish the whole path."""
-        if self.smoother is None:
-            return
-        segments = self.smoother.finish()
-        self.smoother = None
-        try:
-            self._publish_smoothed(segments)
-        except Exception:  # noqa: BLE001 - the context may already be shut down (Ctrl-C)
-            pass
+        with self._smoother_lock:
+            if self.smoother is None:
+                return
+            segments = self.smoother.finish()
+            self.smoother = None
+            try:
+                self._publish_smoothed(segments)
+            except Exception:  # noqa: BLE001 - the context may already be shut down (Ctrl-C)
+                pass
 
 
 def main(args=None) -> int:
