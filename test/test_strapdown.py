@@ -229,6 +229,20 @@ def test_smoother_removes_the_drift_the_causal_filter_cannot_see():
     assert smoothed.end_error_m < causal.end_error_m
 
 
+@pytest.mark.parametrize('case', [11, 13])
+def test_smoother_on_the_cases_nearest_the_bar(case):
+    """The two bundled cases closest to the 1 % line (a slow curve at the 2000 deg/s range, slow
+    straight dirt): a change that costs the smoother accuracy shows here first."""
+    from imu_velocity.deadreckoning import planar_strapdown_smoothed
+
+    imu, truth = simulate(case)
+    cfg = EstimatorConfig()
+    cfg.noise.accel_range, cfg.noise.gyro_range = imu.accel_range, imu.gyro_range
+    path, _ = planar_strapdown_smoothed(imu, cfg)
+    score, _ = score_path(path, truth, 10.0)
+    assert abs(score.distance_error_pct) <= 1.0
+
+
 def test_nhc_past_the_gate_pulls_an_upset_filter_back():
     """Knock the filter's velocity 2 m/s sideways mid-drive and make it sure of itself (as a filter that
     has drifted off is): the constraint, far past its gate, is de-weighted instead of dropped, so the
