@@ -201,32 +201,34 @@ class StopSmoother:
         """Smooth the rows before ``upto`` (all of them by default); the rest start the next segment."""
         everything = self._rows.view()
         upto = len(everything) if upto is None else upto
-        rows, rest = everything[:upto], everything[upto:].copy()
-        inside = np.array(self._shared_index, dtype=int) < upto
-        at = np.array(self._shared_index, dtype=int)[inside]
+        rows = everything[:upto]
+        index = np.array(self._shared_index, dtype=int)
+        inside = index < upto
         m = StrapdownEstimator.SHARED_SIZE
         q_f = np.array(self._shared).reshape(-1, m)
         c_f = np.array(self._shared_covariance).reshape(-1, m, m)
-        carried = (at.size, q_f[~inside], c_f[~inside], np.array(self._shared_index, dtype=int)[~inside] - upto)
-        q_f, c_f = q_f[inside], c_f[inside]
+        at = index[inside]
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
         if ends_at_stop:
             backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], self.config.still.window_s))
         else:
-            backward = _Backward(np.full_like(q_f, np.nan), np.full_like(c_f, np.nan), False, {})
-        fused = _combine(q_f, c_f, backward, self.forward.started_still)
+            backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {})
+        fused = _combine(q_f[inside], c_f[inside], backward, self.forward.started_still)
         segment = self._path(rows, at, fused, ends_at_stop, backward.counters)
         self.segments.append(segment)
+        self._carry_over(everything[upto:].copy(), index[~inside] - upto, q_f[~inside], c_f[~inside])
+        return segment
+
+    def _carry_over(self, rows: np.ndarray, index: np.ndarray, shared: np.ndarray, covariance: np.ndarray) -> None:
+        """Start the next segment with the rows (and their shared states) that came after the stop."""
         last_shared = self._last_shared
         self._start_segment()
         self._last_shared = last_shared
-        for row in rest:
+        for row in rows:
             self._rows.append(row)
-        _, q_rest, c_rest, index_rest = carried
-        self._shared_index = [int(i) for i in index_rest]
-        self._shared = list(q_rest)
-        self._shared_covariance = list(c_rest)
-        return segment
+        self._shared_index = [int(i) for i in index]
+        self._shared = list(shared)
+        self._shared_covariance = list(covariance)
 
     def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> _Backward:
         n = len(rows)
