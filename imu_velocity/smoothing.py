@@ -360,9 +360,15 @@ class SmootherWorker:
         self._inbox = context.Queue()
         self._outbox = context.Queue()
         self._batch: list[np.ndarray] = []
+        self._closed = False
         self._process = context.Process(target=_serve, args=(copy.deepcopy(config), self._inbox, self._outbox),
                                         name='imu_velocity smoother', daemon=True)
         self._process.start()
+
+    @property
+    def alive(self) -> bool:
+        """Whether the process runs (it may have died: out of memory, killed)."""
+        return self._process.is_alive()
 
     def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         self._batch.append(np.concatenate([[t], accel, gyro]))
@@ -370,7 +376,9 @@ class SmootherWorker:
             self.flush()
 
     def flush(self) -> None:
-        if self._batch:
+        if self._closed:
+            self._batch = []
+        elif self._batch:
             self._inbox.put(np.array(self._batch))
             self._batch = []
 
@@ -395,6 +403,9 @@ class SmootherWorker:
 
     def finish(self, timeout_s: float = 60.0) -> list[SmoothedSegment]:
         """Smooth what is left and stop the process; the segments not yet collected."""
+        if not self.alive:
+            self.close()
+            return []
         self.flush()
         self._inbox.put('finish')
         out = []
@@ -411,6 +422,12 @@ class SmootherWorker:
         return out
 
     def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
         if self._process.is_alive():
             self._process.terminate()
         self._process.join(timeout=5.0)
+        # whatever is still queued for a process that is gone must not hold up the caller's exit
+        self._inbox.cancel_join_thread()
+        self._inbox.close()

@@ -85,6 +85,20 @@ def test_the_worker_process_smooths_exactly_as_in_process():
         np.testing.assert_array_equal(a.xy, b.xy)
 
 
+def test_a_dead_worker_process_holds_nothing_up():
+    imu, _ = simulate(2, rate_hz=50.0)
+    worker = SmootherWorker(EstimatorConfig())
+    worker._process.kill()
+    worker._process.join(timeout=10)
+    assert not worker.alive
+    for i in range(2000):  # more than the pipe holds
+        worker.add(imu.t[i], imu.accel[i], imu.gyro[i])
+    assert worker.results() == []
+    assert worker.finish(timeout_s=5.0) == []
+    worker.add(imu.t[0], imu.accel[0], imu.gyro[0])  # after close: dropped, no error
+    worker.flush()
+
+
 def test_new_settings_reach_the_running_filter():
     smoother = StopSmoother(EstimatorConfig())
     detector_config = smoother.forward.still_detector.config

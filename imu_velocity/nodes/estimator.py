@@ -98,9 +98,15 @@ class VelocityEstimatorNode(Node):
 
     def _collect_smoothed(self) -> None:
         with self._smoother_lock:
-            if self.smoother is not None:
-                self.smoother.flush()
-                self._publish_smoothed(self.smoother.results())
+            if self.smoother is None:
+                return
+            if not self.smoother.alive:
+                self.get_logger().error('the smoother process is gone: smoothed/path stops here')
+                self.smoother.close()
+                self.smoother = None
+                return
+            self.smoother.flush()
+            self._publish_smoothed(self.smoother.results())
 
     def _publish_smoothed(self, segments: list[SmoothedSegment]) -> None:
         if not segments:
