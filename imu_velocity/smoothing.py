@@ -25,6 +25,8 @@ import math
 import multiprocessing
 import os
 import queue
+import signal
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -331,9 +333,18 @@ _NICENESS = 10
 def _serve(config: EstimatorConfig, inbox, outbox) -> None:
     # background work: the process that feeds it (the estimator's 1 kHz callback) goes first
     os.nice(_NICENESS)
+    # Ctrl-C reaches the whole process group: the parent decides when this process stops (it asks
+    # for the last segment first)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = multiprocessing.parent_process()
     smoother = StopSmoother(config)
     while True:
-        item = inbox.get()
+        try:
+            item = inbox.get(timeout=1.0)
+        except queue.Empty:
+            if parent is not None and not parent.is_alive():
+                return
+            continue
         if isinstance(item, tuple):
             config = item[1]
             smoother.reconfigure(config)
@@ -409,15 +420,18 @@ class SmootherWorker:
         self.flush()
         self._inbox.put('finish')
         out = []
-        try:
-            while True:
-                item = self._outbox.get(timeout=timeout_s)
-                if item == 'finished':
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                item = self._outbox.get(timeout=0.2)
+            except queue.Empty:
+                if not self.alive:  # killed with the process group (SIGTERM): no last segment
                     break
-                if isinstance(item, SmoothedSegment):
-                    out.append(item)
-        except queue.Empty:
-            pass
+                continue
+            if isinstance(item, SmoothedSegment):
+                out.append(item)
+            elif item == 'finished':
+                break
         self.close()
         return out
 

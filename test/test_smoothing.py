@@ -99,6 +99,37 @@ def test_a_dead_worker_process_holds_nothing_up():
     worker.flush()
 
 
+def test_ctrl_c_leaves_the_worker_to_finish_the_last_segment():
+    """Ctrl-C reaches the whole process group; the worker ignores it, so the node can still ask it
+    for the drive's last segment on the way out."""
+    import os
+    import signal
+    import time
+
+    imu, _ = simulate(2, rate_hz=50.0)
+    worker = SmootherWorker(EstimatorConfig())
+    try:
+        for i in range(len(imu)):
+            worker.add(imu.t[i], imu.accel[i], imu.gyro[i])
+        worker.flush()
+        status = f'/proc/{worker._process.pid}/status'
+
+        def ignored() -> int:
+            with open(status) as f:
+                return int(next(line for line in f if line.startswith('SigIgn:')).split()[1], 16)
+
+        deadline = time.monotonic() + 30.0
+        while not ignored() & (1 << (signal.SIGINT - 1)) and time.monotonic() < deadline:
+            time.sleep(0.05)  # the spawned process is still starting
+        os.kill(worker._process.pid, signal.SIGINT)
+        time.sleep(0.5)
+        assert worker.alive
+        segments = worker.results() + worker.finish()
+    finally:
+        worker.close()
+    assert segments and segments[-1].t[-1] == pytest.approx(imu.t[-1])
+
+
 def test_new_settings_reach_the_running_filter():
     smoother = StopSmoother(EstimatorConfig())
     detector_config = smoother.forward.still_detector.config
