@@ -16,8 +16,8 @@ and RINS-W, minus the learned parts):
 - Mahalanobis gating of the other updates, spike clipping and saturation
   counts, a clipped sample widening the velocity covariance.
 
-:meth:`StrapdownEstimator.shared_state` is what an offline smoother combines
-from a forward and a time-reversed pass (``deadreckoning``).
+:meth:`StrapdownEstimator.shared_state` is what the stop-by-stop smoother
+combines from a forward and a time-reversed pass (``smoothing``).
 
 Nothing here imports ROS: the node and the offline tool drive
 :meth:`StrapdownEstimator.update` with the same samples and get the same
