@@ -21,7 +21,7 @@ __all__ = [
     'imu_to_msg',
     'path_from_msg',
     'planar_odometry',
-    'planar_path',
+    'planar_poses',
     'stamp_to_seconds',
     'seconds_to_stamp',
 ]
@@ -119,12 +119,8 @@ def planar_odometry(t: float, xy, heading: float, velocity_xy, frame_id: str, ch
     return msg
 
 
-def planar_path(t: np.ndarray, xy: np.ndarray, heading: np.ndarray, frame_id: str) -> Path:
-    """A nav_msgs/Path of planar poses (z = 0), stamped at the last pose."""
-    msg = Path()
-    msg.header.frame_id = frame_id
-    if t.size:
-        msg.header.stamp = seconds_to_stamp(float(t[-1]))
+def planar_poses(t: np.ndarray, xy: np.ndarray, heading: np.ndarray, frame_id: str) -> list[PoseStamped]:
+    """Planar poses (z = 0) for a nav_msgs/Path."""
     poses = []
     for k in range(t.size):
         pose = PoseStamped()
@@ -133,8 +129,7 @@ def planar_path(t: np.ndarray, xy: np.ndarray, heading: np.ndarray, frame_id: st
         pose.pose.position.x, pose.pose.position.y = float(xy[k, 0]), float(xy[k, 1])
         _yaw_quaternion(pose.pose.orientation, float(heading[k]))
         poses.append(pose)
-    msg.poses = poses
-    return msg
+    return poses
 
 
 def path_from_msg(msg: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

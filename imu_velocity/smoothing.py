@@ -1,10 +1,11 @@
 """Two-filter smoothing of the strapdown estimate, stop by stop (IMU only).
 
-The filter runs forward over the samples as they come. When it has stood
-still for ``smoothing.stop_duration_s`` after driving, the samples since the
-previous stop are run once more, time-reversed (time and rates negated,
-specific force unchanged: the vehicle drives backwards from this stop),
-by a fresh filter that calibrates on the stop. At each sample the two
+The filter runs forward over the samples as they come. When the vehicle
+drives off after a stop of at least ``smoothing.stop_duration_s`` (a still
+stretch of the samples, as the still-start calibration sees one), the samples
+since the previous stop, up to the last still one, are run once more,
+time-reversed (time and rates negated, specific force unchanged: the vehicle
+drives backwards from this stop), by a fresh filter that calibrates on the stop. At each sample the two
 passes' estimates of what they share (vehicle-frame velocity, tilt, biases:
 :meth:`StrapdownEstimator.shared_state`), each built from the samples on its
 side only, are combined by their covariances. Heading is the forward pass's;
@@ -37,6 +38,7 @@ from .config import EstimatorConfig
 from .integration import cumulative_trapezoid
 from .rotation import rotate_planar
 from .strapdown import Estimate, StrapdownEstimator
+from .types import path_length
 
 __all__ = ['SmoothedSegment', 'SmootherWorker', 'StopSmoother', 'smooth_samples', 'smoothing_config']
 
@@ -68,7 +70,15 @@ class SmoothedSegment:
 
     @property
     def distance(self) -> float:
-        return float(np.sum(np.hypot(*np.diff(self.xy, axis=0).T))) if len(self.t) > 1 else 0.0
+        return path_length(self.xy)
+
+    def poses(self, period_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, xy, heading) thinned to the first sample of each ``period_s``, and the last one."""
+        slot = np.floor((self.t - self.t[0]) / period_s)
+        keep = np.flatnonzero(np.concatenate([[True], slot[1:] != slot[:-1]]))
+        if keep[-1] != self.t.size - 1:
+            keep = np.append(keep, self.t.size - 1)
+        return self.t[keep], self.xy[keep], self.heading[keep]
 
 
 def smoothing_config(config: EstimatorConfig) -> EstimatorConfig:

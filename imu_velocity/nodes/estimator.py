@@ -5,8 +5,6 @@ from __future__ import annotations
 import sys
 import threading
 
-import numpy as np
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
@@ -18,7 +16,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from ..config import EstimatorConfig
-from ..conversions import estimate_to_odometry, estimate_to_twist, imu_from_msg, planar_path
+from ..conversions import estimate_to_odometry, estimate_to_twist, imu_from_msg, planar_poses, seconds_to_stamp
 from ..smoothing import SmoothedSegment, SmootherWorker
 from ..strapdown import StrapdownEstimator
 from .common import diagnostic_array, imu_qos, spin_nodes
@@ -57,7 +55,8 @@ class VelocityEstimatorNode(Node):
         self.smoother = SmootherWorker(self.config) if self.config.smoothing.live else None
         self.path_pub = self.create_publisher(Path, 'smoothed/path', QoSProfile(
             depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self.smoothed_poses: list[np.ndarray] = []
+        self._path_msg = Path()
+        self._path_msg.header.frame_id = self.config.frame_id
         self._smoother_lock = threading.Lock()  # close() may come from another thread than the timer
         self.smoothed_segments = 0
         if self.smoother is not None:
@@ -109,18 +108,18 @@ class VelocityEstimatorNode(Node):
             self._publish_smoothed(self.smoother.results())
 
     def _publish_smoothed(self, segments: list[SmoothedSegment]) -> None:
+        segments = [s for s in segments if s.t.size]  # a segment of rejected samples only has no poses
         if not segments:
             return
         period = self.get_parameter('smoothed_path_period_s').value
         for segment in segments:
             self.smoothed_segments += 1
-            keep = np.unique(np.concatenate([np.flatnonzero(np.diff(np.floor((segment.t - segment.t[0]) / period),
-                                                                    prepend=-1.0) > 0), [segment.t.size - 1]]))
-            self.smoothed_poses.append(np.column_stack([segment.t[keep], segment.xy[keep], segment.heading[keep]]))
+            # only the new segment's poses are built: this runs on the executor of the IMU callback
+            self._path_msg.poses.extend(planar_poses(*segment.poses(period), self.config.frame_id))
             self.get_logger().info(f'smoothed {segment.distance:.1f} m up to t = {segment.t[-1]:.1f} s'
                                    + (' (stop)' if segment.ends_at_stop else ''))
-        poses = np.concatenate(self.smoothed_poses)
-        self.path_pub.publish(planar_path(poses[:, 0], poses[:, 1:3], poses[:, 3], self.config.frame_id))
+        self._path_msg.header.stamp = seconds_to_stamp(float(segments[-1].t[-1]))
+        self.path_pub.publish(self._path_msg)
 
     def _reset(self) -> None:
         self.estimator.reset()
@@ -129,7 +128,7 @@ class VelocityEstimatorNode(Node):
         if self.smoother is not None:
             self.smoother.results()
             self.smoother.reset()
-            self.smoothed_poses = []
+            self._path_msg.poses = []
 
     def _on_reset(self, _request, response):
         self._reset()
