@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test colcon bags bench-live results clean
+.PHONY: venv demo test colcon bags bench-live results robustness clean
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -46,3 +46,7 @@ bench-live: venv
 
 clean:
 	rm -rf out build install log *.egg-info
+
+# Issue 9's suite: every shared car drive as recorded and under each class of change (~6 min on 2 cores)
+robustness: venv
+	$(BIN)/python bench/robustness.py --data $(DATA) --readme README.md

@@ -13,7 +13,7 @@ velocity_estimator:
       accel_std: 0.17
       gyro_rate: 0.02
       linear_accel: 0.12
-      max_speed: 3.0
+      max_speed: 1.0
     zupt:
       enabled: true
     nhc:

@@ -11,6 +11,7 @@ import yaml
 
 from .config import StillConfig
 from .errors import ConfigError
+from .standstill import MEAN_SIGMAS, NoiseFloor, mean_threshold, spread_threshold
 from .types import GRAVITY
 
 __all__ = ['RunningMoments', 'StillCalibration', 'StillStretch', 'find_still_start', 'is_still_stretch',
@@ -112,7 +113,7 @@ class RunningMoments:
 
 
 class StillStretch:
-    """Finds a still stretch sample by sample, in blocks of ``window_s``.
+    """Finds a still stretch sample by sample, in blocks of the detector window.
 
     A block joins the stretch when its mean gyro and mean accelerometer
     readings agree with the stretch's to within ``gyro_rate`` (rad/s) and
@@ -122,43 +123,93 @@ class StillStretch:
     samples, lets a noisy sensor on an idling engine count as still while a
     pull-away or a slow turn does not; pooling the spread over the stretch
     keeps one block of engine shake from breaking it.
+
+    On a noisy sensor the thresholds follow the noise (:mod:`imu_velocity.standstill`): looking for
+    the still start (``start``), nothing is known yet, so the stretch may shake up to
+    ``max_vibration`` and block means may differ by what their own spread allows; once a still start
+    has given a :attr:`floor`, blocks are as long as the still detector's window and the tests are
+    against that floor. With neither (a start that was not still), the thresholds are the configured ones.
     """
 
-    def __init__(self, config: StillConfig) -> None:
+    def __init__(self, config: StillConfig, floor: NoiseFloor | None = None, start: bool = False) -> None:
         self.config = config
+        self.floor = floor
+        """the noise floor a still start showed"""
+        self.start = start
         self.stretch = RunningMoments()
+        self.block_means = RunningMoments()
+        """the means of the stretch's blocks (their spread is the noise of a window mean)"""
         self._block = RunningMoments()
         self.broken = 0
         """how many times the stretch started over"""
 
     def reset(self) -> None:
         self.stretch.reset()
+        self.block_means.reset()
         self._block.reset()
         self.broken = 0
+
+    @property
+    def block_s(self) -> float:
+        return self.config.window_s if self.floor is None else self.floor.window_s(self.config)
+
+    def noise_floor(self) -> NoiseFloor:
+        """The stretch's noise, as the still detector will use it."""
+        blocks = self.block_means
+        block_samples = self.stretch.n / max(blocks.n, 1)
+        return NoiseFloor.from_moments(self.stretch.var, blocks.var if blocks.n >= 4 else None, block_samples,
+                                       self.block_s)
 
     def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         block = self._block
         block.add(t, accel, gyro)
-        if block.span < self.config.window_s:
+        if block.span < self.block_s:
             return
         if self.stretch.n and self._agrees(block):
             self.stretch.merge(block)
             if self._quiet(self.stretch):
+                self._add_block_mean(block)
                 block.reset()
                 return
         self.broken += int(self.stretch.n > 0 or not self._quiet(block))
         self.stretch.reset()
+        self.block_means.reset()
         if self._quiet(block):
             self.stretch.merge(block)
+            self._add_block_mean(block)
         block.reset()
 
+    def _add_block_mean(self, block: RunningMoments) -> None:
+        mean = block.mean
+        self.block_means.add(block.t1, mean[0:3], mean[3:6])
+
     def _quiet(self, moments: RunningMoments) -> bool:
-        return math.sqrt(float(moments.var[6])) <= self.config.accel_std
+        c = self.config
+        if self.floor is not None:
+            limit = spread_threshold(c.accel_std, self.floor)
+        else:
+            limit = max(c.accel_std, c.max_vibration) if self.start else c.accel_std
+        return math.sqrt(float(moments.var[6])) <= limit
 
     def _agrees(self, block: RunningMoments) -> bool:
-        d = block.mean - self.stretch.mean
-        return (float(np.linalg.norm(d[3:6])) <= self.config.gyro_rate
-                and float(np.linalg.norm(d[0:3])) <= self.config.linear_accel)
+        """Block and stretch means agree to within the configured thresholds or what the noise allows."""
+        c = self.config
+        stretch = self.stretch
+        d = block.mean - stretch.mean
+        if self.floor is not None:
+            scale = math.sqrt(1.0 + block.n / max(stretch.n, 1))
+            gyro_error = self.floor.mean_error(self.floor.gyro_block_std, block.span) * scale
+            accel_error = self.floor.mean_error(self.floor.accel_block_std, block.span) * scale
+        elif self.start:
+            # the standard error of the difference of two means, from their own spreads; the gyro may
+            # loosen only so far (a turn must not pass for an idling engine)
+            spread = np.sqrt(block.var / max(block.n, 1) + stretch.var / max(stretch.n, 1))
+            gyro_error = min(float(np.linalg.norm(spread[3:6])), c.gyro_rate / MEAN_SIGMAS * 2.0)
+            accel_error = float(np.linalg.norm(spread[0:3]))
+        else:
+            gyro_error = accel_error = 0.0
+        return (float(np.linalg.norm(d[3:6])) <= mean_threshold(c.gyro_rate, gyro_error)
+                and float(np.linalg.norm(d[0:3])) <= mean_threshold(c.linear_accel, accel_error))
 
 
 def find_still_start(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, duration_s: float,
@@ -174,7 +225,7 @@ def find_still_start(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, duratio
 def is_still_stretch(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: StillConfig) -> bool:
     """Whether these samples are one still stretch, block means agreeing (:class:`StillStretch`)."""
     span = float(t[-1] - t[0]) if len(t) else 0.0
-    finder = StillStretch(replace(config, window_s=min(config.window_s, span)))
+    finder = StillStretch(replace(config, window_s=min(config.window_s, span)), start=True)
     for i in range(len(t)):
         finder.add(float(t[i]), accel[i], gyro[i])
     return finder.broken == 0 and finder.stretch.n > 0

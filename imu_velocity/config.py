@@ -70,6 +70,10 @@ class NoiseConfig:
         0.002, 'accelerometer bias random walk, m/s^3/sqrt(Hz)', low=0.0, high=1.0)
     gyro_bias_random_walk: float = param(
         1.5e-5, 'gyro bias random walk, rad/s^2/sqrt(Hz)', low=0.0, high=1.0)
+    accel_bias_sigma: float = param(
+        0.3, 'prior std of the accelerometer bias across gravity at a still start, m/s^2: a still sensor cannot '
+        'tell it from tilt, so it starts as tilt with this doubt (MPU-6050 zero-g offset: up to 0.5)',
+        low=0.0, high=10.0)
     adapt_from_still_start: bool = param(
         True, 'raise the accelerometer noise to what the still start shows, if higher')
     accel_range: float = param(
@@ -90,13 +94,18 @@ class CalibrationConfig:
 @dataclass
 class StillConfig:
     window_s: float = param(0.3, 'length of the still-detector window', low=0.02, high=10.0)
+    max_window_s: float = param(
+        3.0, 'the window grows on a noisy sensor (as the still start shows it) up to this, s', low=0.02, high=30.0)
     accel_std: float = param(0.17, 'still if the std of |accel| in the window is below, m/s^2', low=0.0, high=10.0)
     gyro_rate: float = param(
         0.02, 'still if the mean bias-corrected |gyro| is below, rad/s (guards slow turns)', low=0.0, high=5.0)
     linear_accel: float = param(
         0.12, 'still if the window mean of the gravity-free acceleration is below, m/s^2', low=0.0, high=10.0)
     max_speed: float = param(
-        3.0, 'never declare still while the estimated speed is above this, m/s', low=0.0, high=100.0)
+        1.0, 'never declare still while the estimated speed is above this, m/s', low=0.0, high=100.0)
+    max_vibration: float = param(
+        1.0, 'the most a still start may shake (std of |accel|, an idling engine on a loose mount), m/s^2; '
+        'later stops are judged against what the still start showed', low=0.0, high=10.0)
 
 
 @dataclass
@@ -144,6 +153,23 @@ class AidingConfig:
 
 
 @dataclass
+class HealthConfig:
+    enabled: bool = param(True, 'watch the filter for runaway states and inconsistency; re-initialise at the next '
+                          'standstill after a fault')
+    max_speed: float = param(70.0, 'the vehicle cannot go faster than this, m/s', low=0.1, high=1000.0)
+    max_mount_shift_deg: float = param(
+        10.0, 'the sensor mounting cannot turn further than this from where the start put it, deg', low=0.1,
+        high=180.0)
+    max_gyro_bias_shift_dps: float = param(
+        2.0, 'the gyro bias cannot wander further than this from its still-start value, deg/s', low=0.001,
+        high=100.0)
+    nis_window: int = param(200, 'updates the innovation consistency is averaged over', low=10, high=100000)
+    max_mean_nis: float = param(
+        25.0, 'mean normalised innovation squared per degree of freedom above which the filter is inconsistent',
+        low=1.0, high=1e6)
+
+
+@dataclass
 class SmoothingConfig:
     nhc_lateral_sigma: float = param(
         0.2, 'sideways velocity std in both passes of the smoother, m/s', low=1e-4, high=10.0)
@@ -175,6 +201,7 @@ class EstimatorConfig:
     nhc: NhcConfig = _sub(NhcConfig)
     gating: GatingConfig = _sub(GatingConfig)
     aiding: AidingConfig = _sub(AidingConfig)
+    health: HealthConfig = _sub(HealthConfig)
     smoothing: SmoothingConfig = _sub(SmoothingConfig)
 
 
@@ -362,6 +389,6 @@ def load_config(cls: type[T], path: str | Path | None, node_name: str,
     return from_flat(cls, values, f'{path}: {node_name}: ' if path else '')
 
 
-__all__ += ['AidingConfig', 'BagSourceConfig', 'CalibrationConfig', 'GatingConfig', 'I2cConfig',
+__all__ += ['AidingConfig', 'BagSourceConfig', 'CalibrationConfig', 'GatingConfig', 'HealthConfig', 'I2cConfig',
             'NhcConfig', 'NoiseConfig', 'SimSourceConfig', 'StillConfig', 'ZuptConfig', 'check_value',
             'load_config']

@@ -161,6 +161,7 @@ class StopSmoother:
         if estimate is not None:
             self._record(row, estimate)
         self._rows.append(row)
+        self._standing.floor = self.forward.noise_floor
         self._standing.add(t, accel, gyro)
         if estimate is None or estimate.calibrating:
             return None
@@ -174,9 +175,15 @@ class StopSmoother:
         # moving: the samples broke the still stretch and the filter saw speed
         self._moved = self._moved or (self._standing.broken > self._broken_at_start
                                       and float(np.linalg.norm(estimate.velocity_body)) > _MOVING_SPEED)
-        if self._moved and self._standing_for() >= self.config.smoothing.stop_duration_s:
+        if (self._moved and self._standing_for() >= self.config.smoothing.stop_duration_s
+                and self._forward_may_stand(estimate)):
             self._stop = (stretch.t0, stretch.t1)
         return None
+
+    def _forward_may_stand(self, estimate: Estimate) -> bool:
+        """Whether the forward pass's speed allows a stop: a steady cruise on a noisy sensor looks like
+        standing to the samples, but not to a filter sure it is moving (one that has drifted is not sure)."""
+        return estimate.still
 
     def _standing_for(self) -> float:
         """How long the samples have been one still stretch, not turning (s)."""
@@ -222,7 +229,8 @@ class StopSmoother:
         at = index[inside]
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
         if ends_at_stop:
-            backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], self.config.still.window_s))
+            late = self.forward.still_detector.window_s * (2.0 if self.forward.holds_still else 1.0)
+            backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], late))
         else:
             backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {})
         fused = _combine(q_f[inside], c_f[inside], backward, self.forward.started_still)
@@ -252,7 +260,7 @@ class StopSmoother:
         # whole detector windows, so it needs up to two more to span the calibration time)
         c = self.config
         config = replace(c, initial_speed=0.0, calibration=replace(
-            c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * c.still.window_s))
+            c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._standing.block_s))
         estimator = StrapdownEstimator(config)
         m = StrapdownEstimator.SHARED_SIZE
         shared = np.full((at.size, m), np.nan)

@@ -34,11 +34,13 @@ import numpy as np
 from scipy.stats import chi2
 
 from .calibration import StillStretch
+from .health import FilterHealth, covariance_ok
 from .config import EstimatorConfig, GatingConfig, StillConfig
-from .rotation import exp_so3, skew, tilt_from_gravity, yaw_of
+from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
+from .standstill import NoiseFloor, StillDetector
 from .types import GRAVITY
 
-__all__ = ['Estimate', 'SpikeGate', 'StillDetector', 'StrapdownEstimator']
+__all__ = ['Estimate', 'SpikeGate', 'StrapdownEstimator']
 
 _P, _V, _TH, _BA, _BG, _M = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15),
                               slice(15, 18))
@@ -65,59 +67,8 @@ class Estimate:
     """4x4 covariance of (vx, vy, vz body, yaw rate)."""
     still: bool
     calibrating: bool
-
-
-class StillDetector:
-    """Windowed still detector on the IMU alone.
-
-    Still when, over the last ``window_s``: the spread of |accel| is small,
-    the mean gravity-free acceleration is small, *and* the mean
-    bias-corrected rotation rate is small. The acceleration test keeps a
-    smooth pull-away from passing as still; the rate test keeps a slow,
-    smooth turn (quiet accelerometer, steady gyro) from passing as still
-    (the failure of imu_tools #87). Both tests take the norm of a window
-    mean, so white noise averages out instead of adding up. The thresholds
-    are read from ``config`` on every test: changing it retunes the detector.
-    """
-
-    def __init__(self, config: StillConfig) -> None:
-        self.config = config
-        self._t: deque[float] = deque()
-        self._rows: deque[np.ndarray] = deque()
-        self.reset()
-
-    def reset(self) -> None:
-        self._t.clear()
-        self._rows.clear()
-        self._sum = np.zeros(8)
-
-    def push(self, t: float, accel_norm: float, rate: np.ndarray, linear_accel: np.ndarray) -> bool:
-        row = np.empty(8)
-        row[0] = accel_norm
-        row[1] = accel_norm * accel_norm
-        row[2:5] = rate
-        row[5:8] = linear_accel
-        self._t.append(t)
-        self._rows.append(row)
-        self._sum += row
-        while t - self._t[0] > self.config.window_s:
-            self._t.popleft()
-            self._sum -= self._rows.popleft()
-        return self.is_still
-
-    @property
-    def full(self) -> bool:
-        return len(self._t) > 2 and self._t[-1] - self._t[0] >= 0.8 * self.config.window_s
-
-    @property
-    def is_still(self) -> bool:
-        if not self.full:
-            return False
-        c = self.config
-        mean = self._sum / len(self._t)
-        std = math.sqrt(max(mean[1] - mean[0] * mean[0], 0.0))
-        return (std < c.accel_std and float(np.linalg.norm(mean[2:5])) < c.gyro_rate
-                and float(np.linalg.norm(mean[5:8])) < c.linear_accel)
+    fault: str | None = None
+    """why the filter is not to be trusted (:mod:`imu_velocity.health`); its covariance says so too"""
 
 
 class SpikeGate:
@@ -178,6 +129,8 @@ class _Counters:
     zupt_rollbacks: int = 0
     nhc_updates: int = 0
     speed_updates: int = 0
+    faults: int = 0
+    reinitialisations: int = 0
     gated: dict[str, int] = field(default_factory=lambda: {'zupt': 0, 'zaru': 0, 'nhc': 0, 'speed': 0})
 
     def as_dict(self) -> dict[str, int]:
@@ -194,6 +147,7 @@ class StrapdownEstimator:
         c = self.config
         self.still_detector = StillDetector(c.still)
         self.spike_gate = SpikeGate(c.gating)
+        self.health = FilterHealth(c.health)
         self._gate_cache: dict[tuple[int, float], float] = {}
         self.reset()
 
@@ -214,13 +168,18 @@ class StrapdownEstimator:
         self.level = np.eye(3)
         self.gyro_sample_var = np.zeros(3)
         self.accel_density = 0.0
+        self.gyro_density = 0.0
+        self.noise_floor: NoiseFloor | None = None
+        """what the still start showed (None until then, or with no still start)"""
+        self.still_detector.floor = None
         self.P = np.zeros((N_ERR, N_ERR))
         self.t: float | None = None
         self.counters = _Counters()
-        self._still_start = StillStretch(self.config.still)
+        self._still_start = StillStretch(self.config.still, start=True)
         self._calib_started: float | None = None
         self._rejections: dict[str, int] = {}
         self._last_still = False
+        self._moving_since: float | None = None
         self._last_nhc = -math.inf
         self._nhc_sum = np.zeros(2)
         self._nhc_count = 0
@@ -229,6 +188,10 @@ class StrapdownEstimator:
         self._last_accel_body = np.zeros(3)
         self.still_detector.reset()
         self.spike_gate.reset()
+        self.health = FilterHealth(self.config.health)
+        self._mount_start = np.eye(3)
+        self._bg_start = np.zeros(3)
+        self._restart = StillStretch(self.config.still)
 
     @property
     def vehicle_from_sensor(self) -> np.ndarray:
@@ -251,7 +214,7 @@ class StrapdownEstimator:
         if still and c.calibration.enabled:
             self.bg = gyro_mean.copy()
             self.ba = accel_mean / norm * (norm - GRAVITY)
-        self.v = np.array([c.initial_speed, 0.0, 0.0])
+        self.v = np.array([0.0 if still else c.initial_speed, 0.0, 0.0])
         p0 = np.zeros(N_ERR)
         p0[_P] = 1e-6
         # a still start knows its speed; a given initial speed is known roughly; otherwise nothing is known
@@ -267,9 +230,35 @@ class StrapdownEstimator:
         tilt = c.nhc.mount_tilt_sigma_deg
         p0[_M] = np.radians([tilt, tilt, 10.0 if c.nhc.estimate_mount_yaw else 0.0]) ** 2
         self.P = np.diag(p0)
+        if still and c.calibration.enabled:
+            self._tilt_or_bias(accel_mean, c.noise.accel_bias_sigma)
         self.t = t
         self.initialised = True
         self.started_still = still and c.calibration.enabled
+        self._last_still = self.started_still
+        self._mount_start = self.mount.copy()
+        self._bg_start = self.bg.copy()
+        self.health.reset()
+
+    def _tilt_or_bias(self, accel_mean: np.ndarray, sigma: float) -> None:
+        """A still sensor reads gravity plus the accelerometer bias: the part of the bias across gravity
+        passes for tilt. Start from tilt alone, with the bias's doubt shared by tilt, bias and mount
+        (fully correlated: only their sum was measured), so driving can tell them apart."""
+        up = accel_mean / np.linalg.norm(accel_mean)
+        across = sigma**2 * (_I3 - np.outer(up, up))
+        # a bias db shifts the reading as a tilt dtheta with skew(f) dtheta = -db would
+        j = -np.linalg.pinv(skew(accel_mean))
+        tilt = j @ across @ j.T
+        mount = self.R @ j
+        self.P[_BA, _BA] += across
+        self.P[_TH, _TH] += tilt
+        self.P[_TH, _BA] += j @ across
+        self.P[_BA, _TH] += (j @ across).T
+        self.P[_M, _M] += mount @ across @ mount.T
+        self.P[_M, _BA] += mount @ across
+        self.P[_BA, _M] += (mount @ across).T
+        self.P[_M, _TH] += mount @ across @ j.T
+        self.P[_TH, _M] += (mount @ across @ j.T).T
 
     # ------------------------------------------------------------ input
 
@@ -315,7 +304,53 @@ class StrapdownEstimator:
             doubt[0:3] = np.maximum(doubt[0:3], np.abs(removed))
         self._remember(t, accel, gyro, doubt)
         self._step(t, accel, gyro, dt, doubt, known_still)
+        if c.health.enabled:
+            self._watch(t, accel, gyro)
         return self._estimate(gyro)
+
+    # ------------------------------------------------------------ health
+
+    def _watch(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+        """Judge the state (:class:`FilterHealth`); on a fault, say so in the covariance, keep the speed
+        physical, and re-initialise once the samples show a standstill as long as a still start."""
+        speed = float(np.linalg.norm(self.v))
+        shift = _rotation_angle(self.mount @ self._mount_start.T)
+        was = self.health.fault
+        # without a still start there is no bias to have wandered from
+        bias_shift = float(np.linalg.norm(self.bg - self._bg_start)) if self.started_still else 0.0
+        self.health.check(speed, shift, bias_shift, covariance_ok(self.P))
+        if self.health.fault is None:
+            return
+        if was is None:
+            self.counters.faults += 1
+            self._restart = StillStretch(self.config.still, self.noise_floor)
+            # whatever the filter believed about its speed, it does not know it
+            self.P[_V, _V] = np.diag(np.maximum(np.diag(self.P[_V, _V]), max(speed, 1.0) ** 2))
+        limit = self.config.health.max_speed
+        if speed > limit:
+            self.v = self.v * (limit / speed)
+        if not covariance_ok(self.P):
+            self.P = np.diag(np.where(np.isfinite(np.diag(self.P)), np.abs(np.diag(self.P)), 1e6))
+        # a standstill as the samples and the detector (not the faulty state) both see it
+        finder = self._restart
+        finder.add(t, accel, gyro)
+        if not self.still_detector.is_still:
+            finder.reset()
+        elif finder.stretch.span >= self.config.calibration.duration_s:
+            self._reinitialise(t, finder)
+
+    def _reinitialise(self, t: float, finder: StillStretch) -> None:
+        """Start again from a standstill, as from a still start, where the vehicle is and facing where it was."""
+        stats = finder.stretch
+        position, heading = self.p.copy(), yaw_of(self.R)
+        mean, var = stats.mean, stats.var
+        self._initialise(t, mean[0:3], mean[3:6], still=True,
+                         gyro_var=np.maximum(var[3:6], self.config.noise.gyro_noise_density**2 * 100.0),
+                         samples=stats.n)
+        self.R = rot_z(heading) @ self.R
+        self.p = position
+        finder.reset()
+        self.counters.reinitialisations += 1
 
     def _step(self, t: float, accel: np.ndarray, gyro: np.ndarray, dt: float, doubt: np.ndarray,
               known_still: bool = False) -> None:
@@ -328,6 +363,9 @@ class StrapdownEstimator:
         else:
             linear = accel - self.ba + self.R.T @ GRAVITY_WORLD
             still = self.still_detector.push(t, float(np.linalg.norm(accel)), rate, linear)
+            # until its window fills (after the still start, after a gap) the detector holds its last word
+            still = still if self.still_detector.full else self._last_still
+            still = self._held(t, still)
             still = (still and speed < c.still.max_speed) or known_still
             if self._last_still and not still and c.zupt.enabled:
                 self._last_still = False
@@ -349,6 +387,22 @@ class StrapdownEstimator:
                 self._nhc_sum = np.zeros(2)
                 self._nhc_count = 0
 
+    @property
+    def holds_still(self) -> bool:
+        """Whether the sensor is so noisy that its still window had to grow (:class:`NoiseFloor`)."""
+        return self.still_detector.window_s > self.config.still.window_s
+
+    def _held(self, t: float, still: bool) -> bool:
+        """On a noisy sensor a standstill ends only when the detector has said 'moving' for a whole
+        window: one window mean of an idling engine's noise past its threshold is not a pull-away (the
+        updates of a real one are undone, :meth:`_undo_late_zupts`)."""
+        if still or not self._last_still or not self.holds_still:
+            self._moving_since = None
+            return still
+        if self._moving_since is None:
+            self._moving_since = t
+        return t - self._moving_since < self.still_detector.window_s
+
     # ------------------------------------------------------------ late zero-velocity updates
 
     def _snapshot(self) -> tuple:
@@ -365,7 +419,9 @@ class StrapdownEstimator:
     def _remember(self, t: float, accel: np.ndarray, gyro: np.ndarray, doubt: np.ndarray) -> None:
         """Keep the last window of samples with the filter state before each, for :meth:`_undo_late_zupts`."""
         self._history.append((t, accel, gyro, doubt, self._snapshot()))
-        while self._history and t - self._history[0][0] > self.config.still.window_s:
+        # the detector leaves 'still' up to a window late, and a noisy one holds it a window more (:meth:`_held`)
+        keep = self.still_detector.window_s * (2.0 if self.holds_still else 1.0)
+        while self._history and t - self._history[0][0] > keep:
             self._history.popleft()
 
     def _undo_late_zupts(self) -> None:
@@ -423,11 +479,18 @@ class StrapdownEstimator:
             if stats.n == 0:
                 stats.add(t, accel, gyro)
             mean, var = stats.mean, stats.var
+            if still:
+                self.noise_floor = self.still_detector.floor = finder.noise_floor()
             if still and c.noise.adapt_from_still_start and stats.span > 0:
                 # white noise sampled at fs spreads N^2 * fs / 2 over each sample
                 fs = (stats.n - 1) / stats.span
                 self.accel_density = max(c.noise.accel_noise_density,
                                          math.sqrt(float(np.mean(var[0:3])) * 2.0 / fs))
+                # the gyro's vibration averages out within a window; what tilts the filter is the noise
+                # left in the window means (white noise of density N leaves N^2 / 2T in a T-long mean)
+                floor = self.noise_floor
+                self.gyro_density = max(c.noise.gyro_noise_density, float(np.sqrt(np.mean(
+                    floor.gyro_block_std**2) * 2.0 * floor.block_s)))
             self._initialise(t, mean[0:3], mean[3:6], still=still,
                              gyro_var=np.maximum(var[3:6], c.noise.gyro_noise_density**2 * 100.0),
                              samples=stats.n)
@@ -440,7 +503,7 @@ class StrapdownEstimator:
         n = self.config.noise
         q = np.zeros(N_ERR)
         q[_V] = max(n.accel_noise_density, self.accel_density) ** 2 * dt
-        q[_TH] = n.gyro_noise_density**2 * dt
+        q[_TH] = max(n.gyro_noise_density, self.gyro_density) ** 2 * dt
         q[_BA] = n.accel_bias_random_walk**2 * dt
         q[_BG] = n.gyro_bias_random_walk**2 * dt
         q[_M] = 1e-12 * dt
@@ -488,6 +551,7 @@ class StrapdownEstimator:
         g = self.config.gating
         if g.enabled:
             d2 = float(innovation @ s_inv @ innovation)
+            self.health.innovation(d2, innovation.size)
             gate = self._gate(innovation.size)
             if d2 > gate and deweight:
                 self.counters.gated[name] += 1
@@ -608,4 +672,10 @@ class StrapdownEstimator:
             twist_covariance=twist_cov,
             still=self._last_still or calibrating,
             calibrating=calibrating,
+            fault=self.health.fault,
         )
+
+
+def _rotation_angle(r: np.ndarray) -> float:
+    """Angle of a rotation matrix, rad."""
+    return math.acos(min(1.0, max(-1.0, (float(np.trace(r)) - 1.0) / 2.0)))

@@ -11,7 +11,8 @@ from imu_velocity.config import EstimatorConfig, StillConfig
 from imu_velocity.deadreckoning import planar_strapdown
 from imu_velocity.rotation import rot_z
 from imu_velocity.simulator import simulate
-from imu_velocity.strapdown import StillDetector, StrapdownEstimator
+from imu_velocity.standstill import StillDetector
+from imu_velocity.strapdown import StrapdownEstimator
 from imu_velocity.types import GRAVITY, ImuSeries
 
 
@@ -178,7 +179,8 @@ def test_still_start_found_on_an_idling_engine():
     for i in range(400):
         est.update(idling.t[i], idling.accel[i], idling.gyro[i])
     assert est.initialised and est.started_still
-    np.testing.assert_allclose(est.bg, 0.0, atol=np.radians(0.2))
+    # three standard errors of a 2 s mean of the shake at 100 Hz
+    np.testing.assert_allclose(est.bg, 0.0, atol=3 * 0.03 / np.sqrt(200))
 
 
 def test_still_stretch_breaks_on_a_gentle_pull_away():
@@ -253,7 +255,9 @@ def test_nhc_past_the_gate_pulls_an_upset_filter_back():
     for i in range(k):
         est.update(imu.t[i], imu.accel[i], imu.gyro[i])
     est.v = est.v + est.R @ est.vehicle_from_sensor.T @ np.array([0.0, 2.0, 0.0])
-    est.P[3:9, 3:9] *= 1e-4
+    scale = np.ones(18)
+    scale[3:9] = 1e-2  # rows and columns, so P stays a covariance
+    est.P = est.P * np.outer(scale, scale)
     end = int(np.searchsorted(imu.t, 55.0))
     for i in range(k, end):
         e = est.update(imu.t[i], imu.accel[i], imu.gyro[i])

@@ -139,10 +139,13 @@ class VelocityEstimatorNode(Node):
     def _publish_diagnostics(self) -> None:
         counters = self.estimator.counters.as_dict()
         bad = counters['bad_values'] + counters['nonpositive_dt'] + counters['gaps']
-        level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
+        fault = self.estimator.health.fault
+        level = DiagnosticStatus.WARN if bad or fault else DiagnosticStatus.OK
         message = 'calibrating' if not self.estimator.initialised else ('bad samples skipped' if bad else 'ok')
+        if fault:
+            message = f'filter fault, re-initialising at the next standstill: {fault}'
         values = {**counters, 'resets': self.resets, 'initialised': self.estimator.initialised,
-                  'smoothed_segments': self.smoothed_segments}
+                  'smoothed_segments': self.smoothed_segments, 'mean_nis': round(self.estimator.health.mean_nis, 3)}
         self.diagnostics.publish(diagnostic_array(self, 'imu_velocity: velocity_estimator', level, message, values))
 
     def destroy_node(self) -> None:

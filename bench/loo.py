@@ -1,0 +1,60 @@
+"""Leave-one-drive-out choice of a setting, from robustness runs (bench/robustness.py --json-rows).
+
+    python bench/loo.py NAME=rows.json [NAME=rows.json ...] [--method kalman]
+
+Each file holds one setting's rows (every drive × change). For each drive left out, the setting with the
+lowest score on the *other* drives is chosen, and the left-out drive's score under that choice is
+reported beside its in-sample score (under the setting chosen on all drives). A drive's score is the
+median |distance error| over its cases; a diverged case counts as 100 %. A setting that wins in-sample
+but loses left-out is a fit, not a fix.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+
+def drive_scores(rows: list[dict], method: str) -> dict[str, float]:
+    by: dict[str, list[float]] = {}
+    for r in rows:
+        value = r[method]
+        error = 100.0 if value is None or r['diverged'] else abs(value)
+        by.setdefault(r['drive'], []).append(min(error, 100.0))
+    return {d: statistics.median(v) for d, v in by.items()}
+
+
+def score(scores: dict[str, float], drives: list[str]) -> float:
+    return statistics.mean(scores[d] for d in drives)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('runs', nargs='+', metavar='NAME=ROWS.json')
+    parser.add_argument('--method', default='kalman', choices=('kalman', 'kalman_forward'))
+    args = parser.parse_args(argv)
+    settings: dict[str, dict[str, float]] = {}
+    for item in args.runs:
+        name, _, path = item.rpartition('=')
+        settings[name] = drive_scores(json.loads(Path(path).read_text()), args.method)
+    drives = sorted(set.intersection(*(set(s) for s in settings.values())))
+    best_all = min(settings, key=lambda n: score(settings[n], drives))
+    print(f'| left out | chosen on the others | left-out score % | in-sample ({best_all}) % |')
+    print('|---|---|---|---|')
+    left_out = []
+    for drive in drives:
+        others = [d for d in drives if d != drive]
+        chosen = min(settings, key=lambda n: score(settings[n], others))
+        left_out.append(settings[chosen][drive])
+        print(f'| {drive} | {chosen} | {settings[chosen][drive]:.1f} | {settings[best_all][drive]:.1f} |')
+    print(f'| mean | | {statistics.mean(left_out):.1f} | {score(settings[best_all], drives):.1f} |')
+    print(json.dumps({'chosen': best_all, 'left_out_mean_pct': round(statistics.mean(left_out), 2),
+                      'in_sample_mean_pct': round(score(settings[best_all], drives), 2)}))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

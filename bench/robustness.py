@@ -1,0 +1,153 @@
+"""Robustness suite (issue 9): every shared car drive, as recorded and under each class of change.
+
+    python bench/robustness.py [--data ../shared/data] [--drives A,B] [--changes X,Y] [--jobs N]
+                               [--config YAML] [--readme README.md] [--seed 1]
+
+Runs `kalman` (smoothed) and `kalman_forward` (causal, the node's odom) on each case with one
+configuration for all cars, prints a table of distance errors and, last, one line of JSON:
+``{"cases", "kalman_median_pct", "kalman_max_pct", "forward_median_pct", "forward_max_pct", "diverged"}``
+(diverged: a case where either filter's speed went above twice the truth's maximum + 5 m/s).
+Drives that start moving are run with ``--initial-speed`` = their first truth speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from imu_velocity.analysis import compare_recording  # noqa: E402
+from imu_velocity.bagio import read_recording_imu, read_recording_truth  # noqa: E402
+from imu_velocity.config import CompareConfig, EstimatorConfig, load_config  # noqa: E402
+from imu_velocity.perturbations import PERTURBATIONS  # noqa: E402
+
+CAR_DRIVES = ('rtklib_drive0708', 'wid_trial02', 'wid_trial03', 'wid_trial04', 'wid_trial07', 'neu_aaronpan_drive')
+FILTERS = ('kalman', 'kalman_forward')
+TABLE_START = '<!-- robustness:start -->'
+TABLE_END = '<!-- robustness:end -->'
+
+
+def _load(data: Path, drive: str):
+    series = read_recording_imu(data / drive)
+    truth = read_recording_truth(data / drive)
+    return series, truth
+
+
+def run_case(args: tuple[str, str, str, int, str | None, dict]) -> dict:
+    data, drive, change, seed, config_path, overrides = args
+    series, truth = _load(Path(data), drive)
+    if change != 'as_recorded':
+        rng = np.random.default_rng([seed, CAR_DRIVES.index(drive) if drive in CAR_DRIVES else 99,
+                                     list(PERTURBATIONS).index(change)])
+        series, truth = PERTURBATIONS[change](series, truth, rng)
+    estimator = load_config(EstimatorConfig, config_path, 'velocity_estimator', overrides)
+    initial = float(truth.speed[0]) if truth.speed is not None and truth.speed.size else 0.0
+    if initial > 0.3:
+        estimator = replace(estimator, initial_speed=round(initial, 2))
+    result = compare_recording(f'{drive}/{change}', series, truth, CompareConfig(), estimator, methods=FILTERS)
+    limit = 2.0 * float(np.max(truth.speed)) + 5.0 if truth.speed is not None else float('inf')
+    row = {'drive': drive, 'change': change, 'rate_hz': round(series.rate_hz, 1),
+           'initial_speed': estimator.initial_speed}
+    for method in FILTERS:
+        path = result.paths[method]
+        row[method] = result.scores[method].distance_error_pct
+        row[f'{method}_max_speed'] = float(np.max(path.speed)) if path.speed.size else 0.0
+    row['diverged'] = any(row[f'{m}_max_speed'] > limit for m in FILTERS)
+    return row
+
+
+def table(rows: list[dict]) -> str:
+    changes = list(dict.fromkeys(r['change'] for r in rows))
+    drives = list(dict.fromkeys(r['drive'] for r in rows))
+    by = {(r['drive'], r['change']): r for r in rows}
+    lines = ['| drive | ' + ' | '.join(changes) + ' |', '|---|' + '---|' * len(changes)]
+    for drive in drives:
+        cells = []
+        for change in changes:
+            r = by.get((drive, change))
+            if r is None:
+                cells.append('—')
+                continue
+            flag = ' ✗' if r['diverged'] else ''
+            cells.append(f'{_fmt(r["kalman"])} / {_fmt(r["kalman_forward"])}{flag}')
+        lines.append(f'| {drive} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def _fmt(value: float | None) -> str:
+    return '—' if value is None else f'{value:+.1f}'
+
+
+def summary(rows: list[dict]) -> dict:
+    def stats(method: str) -> tuple[float, float]:
+        errors = [abs(r[method]) if r[method] is not None else float('inf') for r in rows]
+        return round(statistics.median(errors), 2), round(max(errors), 2)
+
+    k_med, k_max = stats('kalman')
+    f_med, f_max = stats('kalman_forward')
+    return {'cases': len(rows), 'kalman_median_pct': k_med, 'kalman_max_pct': k_max,
+            'forward_median_pct': f_med, 'forward_max_pct': f_max,
+            'diverged': sum(bool(r['diverged']) for r in rows)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--data', default=str(ROOT.parent / 'shared' / 'data'))
+    parser.add_argument('--drives', default=','.join(CAR_DRIVES))
+    parser.add_argument('--changes', default=','.join(['as_recorded', *PERTURBATIONS]))
+    parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
+    parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--config', default=None, help='estimator parameter file (velocity_estimator)')
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        help='an estimator parameter over the config (YAML value), e.g. still.window_s=0.5')
+    parser.add_argument('--json-rows', default=None, help='also write every row to this JSON file')
+    parser.add_argument('--readme', default=None, help=f'fill the {TABLE_START} block of this file')
+    args = parser.parse_args(argv)
+    drives = [d for d in args.drives.split(',') if d]
+    changes = [c for c in args.changes.split(',') if c]
+    unknown = [c for c in changes if c != 'as_recorded' and c not in PERTURBATIONS]
+    if unknown:
+        parser.error(f'unknown change(s) {", ".join(unknown)}; known: as_recorded, {", ".join(PERTURBATIONS)}')
+    missing = [d for d in drives if not (Path(args.data) / d).exists()]
+    if missing:
+        parser.error(f'{args.data}: no recording(s) {", ".join(missing)}')
+    overrides = {}
+    for item in args.set:
+        name, _, value = item.partition('=')
+        overrides[name] = yaml.safe_load(value)
+    cases = [(args.data, d, c, args.seed, args.config, overrides) for d in drives for c in changes]
+    if args.jobs > 1:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            rows = list(pool.map(run_case, cases))
+    else:
+        rows = [run_case(c) for c in cases]
+    text = table(rows)
+    print('kalman % / kalman_forward % distance error (✗: a speed above twice the truth maximum + 5 m/s)')
+    print(text)
+    if args.json_rows:
+        Path(args.json_rows).write_text(json.dumps(rows, indent=1))
+    if args.readme:
+        readme = Path(args.readme)
+        body = readme.read_text()
+        if TABLE_START not in body or TABLE_END not in body:
+            parser.error(f'{readme}: no {TABLE_START} ... {TABLE_END} block to fill')
+        before, rest = body.split(TABLE_START, 1)
+        _, after = rest.split(TABLE_END, 1)
+        readme.write_text(f'{before}{TABLE_START}\n{text}\n{TABLE_END}{after}')
+    print(json.dumps(summary(rows)))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

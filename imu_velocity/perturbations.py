@@ -1,0 +1,167 @@
+"""Realistic changes to a recording, for the robustness suite (``bench/robustness.py``).
+
+Each function takes an :class:`ImuSeries` and its :class:`GroundTruth` and
+returns both changed the way a different car, board or logger would change
+them; randomness comes from the ``rng`` passed in, so a suite is repeatable.
+ROS-free, like the rest of the math.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from .rotation import exp_so3
+from .types import GroundTruth, ImuSeries
+
+__all__ = [
+    'PERTURBATIONS',
+    'Perturbation',
+    'add_white_noise',
+    'add_biases',
+    'back_to_back',
+    'block_average',
+    'insert_idle',
+    'jitter_and_drop',
+    'longest_truth_stop',
+    'tilt_mount',
+]
+
+Perturbation = Callable[[ImuSeries, GroundTruth, np.random.Generator], tuple[ImuSeries, GroundTruth]]
+
+
+def _series(series: ImuSeries, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> ImuSeries:
+    return replace(series, t=t, accel=accel, gyro=gyro)
+
+
+def longest_truth_stop(truth: GroundTruth, first: bool = True, min_s: float = 2.0,
+                       speed: float = 0.05) -> tuple[float, float] | None:
+    """(start, end) stamps of the first (or the longest) stretch the truth stands still for at least ``min_s``."""
+    if truth.speed is None or truth.t.size < 2:
+        return None
+    still = truth.speed < speed
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(int), [0]])))
+    stops = [(truth.t[a], truth.t[b - 1]) for a, b in zip(edges[0::2], edges[1::2])
+             if truth.t[b - 1] - truth.t[a] >= min_s]
+    if not stops:
+        return None
+    return stops[0] if first else max(stops, key=lambda s: s[1] - s[0])
+
+
+def insert_idle(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
+                seconds: float = 60.0) -> tuple[ImuSeries, GroundTruth]:
+    """A long standstill made of the drive's own still samples (engine idling as it idled there),
+    inserted in the first stop the truth shows: blocks of that stop's samples in random order."""
+    stop = longest_truth_stop(truth)
+    if stop is None:
+        raise ValueError(f'{series.source}: the truth shows no stop to take idle samples from')
+    margin = min(0.5, 0.2 * (stop[1] - stop[0]))
+    inside = np.flatnonzero((series.t >= stop[0] + margin) & (series.t <= stop[1] - margin))
+    dt = float(np.median(np.diff(series.t)))
+    block = max(int(round(0.5 / dt)), 2)
+    starts = np.arange(inside[0], inside[-1] - block + 1, block)
+    if starts.size == 0:
+        raise ValueError(f'{series.source}: its first stop is too short to take idle samples from')
+    count = int(math.ceil(seconds / dt))
+    picks = np.concatenate([np.arange(s, s + block) for s in rng.choice(starts, count // block + 1)])[:count]
+    at = int(inside[inside.size // 2])
+    t_insert = series.t[at] + dt * np.arange(1, count + 1)
+    shift = t_insert[-1] - series.t[at]
+    t = np.concatenate([series.t[:at + 1], t_insert, series.t[at + 1:] + shift])
+    accel = np.concatenate([series.accel[:at + 1], series.accel[picks], series.accel[at + 1:]])
+    gyro = np.concatenate([series.gyro[:at + 1], series.gyro[picks], series.gyro[at + 1:]])
+    later = truth.t > series.t[at]
+    truth_t = np.where(later, truth.t + shift, truth.t)
+    return _series(series, t, accel, gyro), replace(truth, t=truth_t)
+
+
+def block_average(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
+                  rate_hz: float = 25.0) -> tuple[ImuSeries, GroundTruth]:
+    """A slower logger: the samples averaged in blocks of 1/rate (as a sensor's own DLPF and decimation do)."""
+    bins = np.floor((series.t - series.t[0]) * rate_hz).astype(np.int64)
+    edges = np.flatnonzero(np.diff(bins)) + 1
+    starts = np.concatenate([[0], edges])
+    counts = np.diff(np.concatenate([starts, [len(series)]]))
+
+    def mean(x: np.ndarray) -> np.ndarray:
+        return np.add.reduceat(x, starts, axis=0) / (counts if x.ndim == 1 else counts[:, None])
+
+    return _series(series, mean(series.t), mean(series.accel), mean(series.gyro)), truth
+
+
+def tilt_mount(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
+               degrees: float = 4.0) -> tuple[ImuSeries, GroundTruth]:
+    """A sensor taped on crooked: roll, pitch and yaw of up to ``degrees`` each, random signs."""
+    angles = np.radians(degrees) * rng.uniform(0.6, 1.0, 3) * rng.choice([-1.0, 1.0], 3)
+    sensor_from_body = exp_so3(angles).T
+    return _series(series, series.t, series.accel @ sensor_from_body.T, series.gyro @ sensor_from_body.T), truth
+
+
+def add_biases(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
+               accel_mg: tuple[float, float, float] = (50.0, 50.0, 80.0),
+               gyro_dps: float = 3.0) -> tuple[ImuSeries, GroundTruth]:
+    """Constant offsets within the MPU-6050 datasheet (zero-g ±50 mg x/y, ±80 mg z; ZRO a few °/s)."""
+    accel_bias = np.asarray(accel_mg) * 1e-3 * 9.80665 * rng.uniform(0.5, 1.0, 3) * rng.choice([-1.0, 1.0], 3)
+    gyro_bias = np.radians(gyro_dps) * rng.uniform(0.5, 1.0, 3) * rng.choice([-1.0, 1.0], 3)
+    return _series(series, series.t, series.accel + accel_bias, series.gyro + gyro_bias), truth
+
+
+def add_white_noise(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
+                    accel_std: float = 0.4, gyro_std: float = 0.01) -> tuple[ImuSeries, GroundTruth]:
+    """A cheaper or loosely mounted board: white noise per axis (m/s², rad/s)."""
+    n = len(series)
+    return _series(series, series.t, series.accel + rng.normal(0.0, accel_std, (n, 3)),
+                   series.gyro + rng.normal(0.0, gyro_std, (n, 3))), truth
+
+
+def jitter_and_drop(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
+                    jitter_s: float = 0.003, drop_fraction: float = 0.03) -> tuple[ImuSeries, GroundTruth]:
+    """A logger's irregular timing: stamps jittered by a few ms, a few percent of the samples lost."""
+    keep = rng.random(len(series)) >= drop_fraction
+    keep[0] = True
+    t = series.t[keep] + rng.uniform(-jitter_s, jitter_s, int(keep.sum()))
+    order = np.argsort(t, kind='stable')
+    t = t[order]
+    t = np.maximum.accumulate(t)
+    t = t + 1e-7 * np.arange(t.size)  # equal stamps after sorting stay strictly increasing
+    return _series(series, t, series.accel[keep][order], series.gyro[keep][order]), truth
+
+
+def back_to_back(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
+                 pause_s: float = 1.0) -> tuple[ImuSeries, GroundTruth]:
+    """The drive twice in one recording, the second a pause after the first (one long run of the filter)."""
+    shift = series.t[-1] - series.t[0] + pause_s
+    t = np.concatenate([series.t, series.t + shift])
+    accel = np.concatenate([series.accel, series.accel])
+    gyro = np.concatenate([series.gyro, series.gyro])
+    end = truth.xy[-1] - truth.xy[0] if truth.has_path else np.zeros(2)
+    yaw_end = float(truth.yaw[-1] - truth.yaw[0]) if truth.yaw is not None and truth.yaw.size else 0.0
+    c, s = math.cos(yaw_end), math.sin(yaw_end)
+    second = (truth.xy - truth.xy[0]) @ np.array([[c, s], [-s, c]]) + truth.xy[0] + end
+    truth2 = GroundTruth(
+        np.concatenate([truth.t, truth.t + shift]), np.concatenate([truth.xy, second]),
+        None if truth.speed is None else np.concatenate([truth.speed, truth.speed]),
+        None if truth.yaw is None else np.concatenate([truth.yaw, truth.yaw + yaw_end]),
+        None if truth.distance_m is None else 2.0 * truth.distance_m)
+    return _series(series, t, accel, gyro), truth2
+
+
+def _at_rate(rate_hz: float) -> Perturbation:
+    return lambda series, truth, rng: block_average(series, truth, rng, rate_hz)
+
+
+PERTURBATIONS: dict[str, Perturbation] = {
+    'idle_60s': insert_idle,
+    'rate_50hz': _at_rate(50.0),
+    'rate_25hz': _at_rate(25.0),
+    'rate_10hz': _at_rate(10.0),
+    'crooked_mount': tilt_mount,
+    'datasheet_bias': add_biases,
+    'white_noise': add_white_noise,
+    'jitter_drop': jitter_and_drop,
+    'back_to_back': back_to_back,
+}
+"""Every class of change the suite applies, by name."""

@@ -1,0 +1,151 @@
+"""Standstill detection that adapts to the sensor's vibration floor.
+
+A car standing with its engine running shakes its IMU: a cheap or loosely
+mounted board reads 0.5–1 m/s² of vibration, a quiet one 0.05. Fixed
+thresholds either miss the noisy car's stops or take the quiet car's slow
+roll for a stop. Both detectors here compare what they see with what the
+sensor showed while standing (its :class:`NoiseFloor`, measured in the still
+start): a window's mean acceleration and rate must be as close to standing as
+that noise allows, and its spread of |a| no larger than the floor's, with the
+configured absolute thresholds as the floor of every test. Window means, not
+samples, are tested, so white noise averages out (the SHOE/GLRT idea of the
+ZUPT literature, with the noise taken from the data).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import StillConfig
+
+__all__ = ['NoiseFloor', 'StillDetector', 'mean_threshold', 'spread_threshold']
+
+MEAN_SIGMAS = 3.0
+"""a window mean may be this many standard errors of the floor's noise from standing"""
+SPREAD_FACTOR = 1.25
+"""a window's spread of |a| may be this many times the floor's"""
+MIN_WINDOW_SAMPLES = 6
+"""a window holds at least this many samples (a 10 Hz sensor stretches it to 0.6 s)"""
+
+
+@dataclass(frozen=True)
+class NoiseFloor:
+    """What the sensor reads while standing, measured over a still stretch.
+
+    ``accel_std``/``gyro_std``: per-axis std of the samples (m/s², rad/s); ``accel_norm_std``: std of
+    |a|; ``accel_block_std``/``gyro_block_std``: per-axis std of the means of ``block_s`` blocks, the
+    noise a window mean really carries (engine vibration averages out faster than white noise).
+    """
+
+    accel_std: np.ndarray
+    gyro_std: np.ndarray
+    accel_norm_std: float
+    accel_block_std: np.ndarray
+    gyro_block_std: np.ndarray
+    block_s: float
+
+    @classmethod
+    def from_moments(cls, var: np.ndarray, block_var: np.ndarray | None, block_samples: float,
+                     block_s: float) -> NoiseFloor:
+        """From the variances of the rows [accel xyz, gyro xyz, |accel|] (:class:`RunningMoments`) of the
+        samples and, when there were enough blocks, of the block means; else white noise is assumed."""
+        var = np.maximum(np.asarray(var, dtype=float), 0.0)
+        white = var / max(block_samples, 1.0)
+        block = white if block_var is None else np.maximum(np.asarray(block_var, dtype=float), 0.0)
+        return cls(np.sqrt(var[0:3]), np.sqrt(var[3:6]), math.sqrt(float(var[6])), np.sqrt(block[0:3]),
+                   np.sqrt(block[3:6]), block_s)
+
+    def window_s(self, config: StillConfig) -> float:
+        """The window the detectors need for their mean tests to keep the configured resolution on this
+        noise (a window mean's error shrinks as 1/sqrt(length)), within ``config.max_window_s``."""
+        needed = max(self._needed(self.accel_block_std, config.linear_accel),
+                     self._needed(self.gyro_block_std, config.gyro_rate))
+        return min(max(config.window_s, needed), max(config.max_window_s, config.window_s))
+
+    def _needed(self, block_std: np.ndarray, threshold: float) -> float:
+        if threshold <= 0:
+            return math.inf
+        return self.block_s * (MEAN_SIGMAS * float(np.linalg.norm(block_std)) / threshold) ** 2
+
+    def mean_error(self, block_std: np.ndarray, window_s: float) -> float:
+        """Expected norm of the noise in a ``window_s`` mean."""
+        return float(np.linalg.norm(block_std)) * math.sqrt(self.block_s / max(window_s, 1e-9))
+
+
+def mean_threshold(absolute: float, error: float) -> float:
+    """How far (norm) a window mean may lie from standing: the configured value, or
+    :data:`MEAN_SIGMAS` times the noise ``error`` such a mean carries, whichever is larger."""
+    return max(absolute, MEAN_SIGMAS * error)
+
+
+def spread_threshold(absolute: float, floor: NoiseFloor | None) -> float:
+    """The largest std of |a| that still counts as standing."""
+    return absolute if floor is None else max(absolute, SPREAD_FACTOR * floor.accel_norm_std)
+
+
+class StillDetector:
+    """Windowed still detector on the IMU alone.
+
+    Still when, over the last :attr:`window_s` (and at least :data:`MIN_WINDOW_SAMPLES`): the spread of
+    |accel| is small, the mean gravity-free acceleration is small, *and* the mean bias-corrected
+    rotation rate is small, each against the larger of its configured threshold and what the
+    :class:`NoiseFloor` allows. The acceleration test keeps a smooth pull-away from passing as still;
+    the rate test keeps a slow, smooth turn (quiet accelerometer, steady gyro) from passing as still
+    (the failure of imu_tools #87). The thresholds are read from ``config`` on every test: changing
+    it retunes the detector.
+    """
+
+    def __init__(self, config: StillConfig, floor: NoiseFloor | None = None) -> None:
+        self.config = config
+        self.floor = floor
+        self._t: deque[float] = deque()
+        self._rows: deque[np.ndarray] = deque()
+        self.reset()
+
+    def reset(self) -> None:
+        self._t.clear()
+        self._rows.clear()
+        self._sum = np.zeros(8)
+
+    @property
+    def window_s(self) -> float:
+        """The window in use: the configured one, longer on a noisy sensor (:meth:`NoiseFloor.window_s`)."""
+        return self.config.window_s if self.floor is None else self.floor.window_s(self.config)
+
+    def push(self, t: float, accel_norm: float, rate: np.ndarray, linear_accel: np.ndarray) -> bool:
+        row = np.empty(8)
+        row[0] = accel_norm
+        row[1] = accel_norm * accel_norm
+        row[2:5] = rate
+        row[5:8] = linear_accel
+        self._t.append(t)
+        self._rows.append(row)
+        self._sum += row
+        window = self.window_s
+        while t - self._t[0] > window and len(self._t) > MIN_WINDOW_SAMPLES:
+            self._t.popleft()
+            self._sum -= self._rows.popleft()
+        return self.is_still
+
+    @property
+    def full(self) -> bool:
+        return len(self._t) >= MIN_WINDOW_SAMPLES and self._t[-1] - self._t[0] >= 0.8 * self.window_s
+
+    @property
+    def is_still(self) -> bool:
+        if not self.full:
+            return False
+        c = self.config
+        mean = self._sum / len(self._t)
+        std = math.sqrt(max(mean[1] - mean[0] * mean[0], 0.0))
+        floor = self.floor
+        span = self._t[-1] - self._t[0]
+        rate_error = 0.0 if floor is None else floor.mean_error(floor.gyro_block_std, span)
+        accel_error = 0.0 if floor is None else floor.mean_error(floor.accel_block_std, span)
+        return (std < spread_threshold(c.accel_std, floor)
+                and float(np.linalg.norm(mean[2:5])) < mean_threshold(c.gyro_rate, rate_error)
+                and float(np.linalg.norm(mean[5:8])) < mean_threshold(c.linear_accel, accel_error))

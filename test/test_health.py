@@ -1,0 +1,65 @@
+"""The filter's health monitor (issue 9): a runaway is said, bounded, and undone at the next standstill."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from imu_velocity.config import HealthConfig
+from imu_velocity.health import FilterHealth, covariance_ok
+from imu_velocity.simulator import simulate
+from imu_velocity.strapdown import StrapdownEstimator
+from imu_velocity.types import GRAVITY
+
+
+def standing(seconds: float, rate: float = 100.0, t0: float = 0.0, seed: int = 1):
+    rng = np.random.default_rng(seed)
+    n = int(seconds * rate)
+    t = t0 + np.arange(n) / rate
+    accel = np.array([0.0, 0.0, GRAVITY]) + rng.normal(0.0, 0.05, (n, 3))
+    gyro = rng.normal(0.0, 0.002, (n, 3))
+    return t, accel, gyro
+
+
+def test_each_bound_names_itself():
+    health = FilterHealth(HealthConfig(max_speed=50.0))
+    assert health.check(10.0, 0.0, 0.0, True) is None
+    assert 'speed 60.0' in health.check(60.0, 0.0, 0.0, True)
+    assert health.fault is not None and 'speed' in health.fault
+    health.reset()
+    assert 'mount' in health.check(1.0, np.radians(30.0), 0.0, True)
+    health.reset()
+    assert 'gyro bias' in health.check(1.0, 0.0, np.radians(5.0), True)
+    health.reset()
+    assert 'covariance' in health.check(1.0, 0.0, 0.0, False)
+    assert not covariance_ok(np.array([[np.nan]])) and covariance_ok(np.eye(2))
+
+
+def test_inconsistent_innovations_are_a_fault():
+    health = FilterHealth(HealthConfig(nis_window=20, max_mean_nis=5.0))
+    for _ in range(20):
+        health.innovation(2.0, 2)
+    assert health.check(1.0, 0.0, 0.0, True) is None
+    for _ in range(20):
+        health.innovation(400.0, 2)
+    assert 'innovations' in health.check(1.0, 0.0, 0.0, True)
+
+
+def test_a_runaway_is_bounded_said_and_undone_at_the_next_standstill():
+    imu, _ = simulate(4, ideal=True)
+    est = StrapdownEstimator()
+    k = int(np.searchsorted(imu.t, 30.0))
+    for i in range(k):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    assert est.started_still and est.health.fault is None
+    est.v = est.v * 40.0  # what a diverged filter does, sure of itself
+    est.P[3:6, 3:6] = np.eye(3) * 1e-4
+    e = est.update(imu.t[k], imu.accel[k], imu.gyro[k])
+    assert e.fault is not None and 'speed' in e.fault
+    assert np.linalg.norm(e.velocity_world) <= est.config.health.max_speed + 1e-9
+    assert e.twist_covariance[0, 0] >= 1.0  # the odometry no longer claims to know its speed
+    t2, accel2, gyro2 = standing(5.0, t0=imu.t[k] + 0.01)
+    for i in range(t2.size):
+        e = est.update(t2[i], accel2[i], gyro2[i])
+    assert est.counters.faults == 1 and est.counters.reinitialisations == 1
+    assert e.fault is None
+    assert np.linalg.norm(e.velocity_world) < 0.05

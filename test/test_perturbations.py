@@ -1,0 +1,68 @@
+"""The robustness suite's changes to a recording (bench/robustness.py) do what they say."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imu_velocity.perturbations import (PERTURBATIONS, add_biases, back_to_back, block_average, insert_idle,
+                                        jitter_and_drop, tilt_mount)
+from imu_velocity.types import GRAVITY, GroundTruth, ImuSeries
+
+
+def drive(rate: float = 100.0):
+    """10 s standing, 20 s at 5 m/s, 10 s standing."""
+    t = np.arange(int(40 * rate)) / rate
+    rng = np.random.default_rng(0)
+    accel = np.array([0.0, 0.0, GRAVITY]) + rng.normal(0.0, 0.05, (t.size, 3))
+    gyro = rng.normal(0.0, 0.001, (t.size, 3))
+    tt = np.arange(0.0, 40.0, 0.2)
+    speed = np.where((tt > 10) & (tt < 30), 5.0, 0.0)
+    xy = np.stack([np.cumsum(speed) * 0.2, np.zeros_like(tt)], axis=1)
+    return ImuSeries(t, accel, gyro, source='drive'), GroundTruth(tt, xy, speed, np.zeros_like(tt))
+
+
+def test_block_average_gives_the_rate_and_keeps_the_mean():
+    imu, truth = drive()
+    slow, _ = block_average(imu, truth, np.random.default_rng(0), 25.0)
+    assert slow.rate_hz == pytest.approx(25.0, rel=0.01)
+    np.testing.assert_allclose(slow.accel.mean(0), imu.accel.mean(0), atol=1e-3)
+
+
+def test_idle_is_inserted_in_the_first_stop_and_the_truth_follows():
+    imu, truth = drive()
+    longer, moved = insert_idle(imu, truth, np.random.default_rng(0), 60.0)
+    assert longer.duration == pytest.approx(imu.duration + 60.0, abs=0.05)
+    assert np.all(np.diff(longer.t) > 0)
+    assert moved.distance == pytest.approx(truth.distance, rel=1e-6)
+    assert moved.t[-1] == pytest.approx(truth.t[-1] + 60.0, abs=0.05)
+
+
+def test_jitter_keeps_stamps_increasing_and_drops_a_few_percent():
+    imu, truth = drive()
+    rough, _ = jitter_and_drop(imu, truth, np.random.default_rng(0))
+    assert np.all(np.diff(rough.t) > 0)
+    assert 0.95 * len(imu) < len(rough) < 0.99 * len(imu)
+
+
+def test_mount_and_bias_are_what_a_board_does():
+    imu, truth = drive()
+    crooked, _ = tilt_mount(imu, truth, np.random.default_rng(0), 4.0)
+    np.testing.assert_allclose(np.linalg.norm(crooked.accel, axis=1), np.linalg.norm(imu.accel, axis=1))
+    biased, _ = add_biases(imu, truth, np.random.default_rng(0))
+    offset = (biased.accel - imu.accel)[0]
+    assert np.all(np.abs(offset) <= 0.08 * GRAVITY + 1e-12)
+
+
+def test_back_to_back_doubles_the_route():
+    imu, truth = drive()
+    twice, truth2 = back_to_back(imu, truth, np.random.default_rng(0))
+    assert len(twice) == 2 * len(imu) and np.all(np.diff(twice.t) > 0)
+    assert truth2.distance == pytest.approx(2 * truth.distance, rel=0.01)
+
+
+def test_every_change_runs():
+    imu, truth = drive()
+    for name, change in PERTURBATIONS.items():
+        out, out_truth = change(imu, truth, np.random.default_rng(1))
+        assert len(out) > 10 and np.all(np.diff(out.t) > 0), name

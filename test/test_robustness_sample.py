@@ -1,0 +1,38 @@
+"""A small sample of the robustness suite (`make robustness`, bench/robustness.py) inside `make test`."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parent.parent / 'bench' / 'robustness.py'
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location('robustness_bench', BENCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize('change', ['white_noise', 'idle_60s', 'datasheet_bias'])
+def test_a_noisy_idle_or_biased_board_keeps_wid_trial04(shared_data, change):
+    """wid_trial04 rewritten as from a noisier board, with a minute more of idling, or with datasheet
+    biases: the smoothed distance within 10 %, and no run-away speed (before issue 9: +248 %, and
+    -47 % with the biases)."""
+    row = _bench().run_case((str(shared_data), 'wid_trial04', change, 1, None, {}))
+    assert abs(row['kalman']) <= 10.0
+    assert not row['diverged']
+
+
+def test_the_suite_prints_its_json_last(shared_data, capsys):
+    bench = _bench()
+    assert bench.main(['--data', str(shared_data), '--drives', 'wid_trial02', '--changes', 'as_recorded',
+                       '--jobs', '1']) == 0
+    last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(last) == {'cases', 'kalman_median_pct', 'kalman_max_pct', 'forward_median_pct', 'forward_max_pct',
+                         'diverged'}
+    assert last['cases'] == 1 and last['kalman_max_pct'] <= 3.0

@@ -1,0 +1,73 @@
+"""Standstill detection against the vibration floor (issue 9): idling engines, noisy boards, slow driving."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imu_velocity.calibration import StillStretch
+from imu_velocity.config import StillConfig
+from imu_velocity.standstill import NoiseFloor, StillDetector
+from imu_velocity.strapdown import StrapdownEstimator
+from imu_velocity.types import GRAVITY
+
+
+def idling(seconds: float, accel_rms: float, gyro_rms: float, rate: float = 100.0, seed: int = 3,
+           bias=(0.01, -0.02, 0.005)):
+    """A car standing with its engine running: vibration as white noise on every axis, a gyro bias."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * rate)
+    t = np.arange(n) / rate
+    accel = np.array([0.0, 0.0, GRAVITY]) + rng.normal(0.0, accel_rms, (n, 3))
+    gyro = np.array(bias) + rng.normal(0.0, gyro_rms, (n, 3))
+    return t, accel, gyro
+
+
+@pytest.mark.parametrize('accel_rms', [0.3, 0.6, 1.0])
+def test_a_long_idle_stays_standing(accel_rms):
+    """Five minutes of idling up to 1 m/s² RMS vibration: the still start calibrates, and the speed
+    stays within 0.05 m/s to the end (a fixed 0.17 m/s² threshold never saw this car stand)."""
+    t, accel, gyro = idling(300.0, accel_rms, 0.07)
+    est = StrapdownEstimator()
+    speeds = []
+    for i in range(t.size):
+        e = est.update(t[i], accel[i], gyro[i])
+        speeds.append(float(np.linalg.norm(e.velocity_world)))
+    assert est.started_still
+    assert max(speeds) <= 0.05
+    assert est.counters.still > 0.9 * (t.size - est.counters.calibrating)
+
+
+def test_the_window_grows_with_the_noise_floor():
+    config = StillConfig()
+    quiet = NoiseFloor.from_moments(np.array([0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.05]) ** 2, None, 30,
+                                    config.window_s)
+    noisy = NoiseFloor.from_moments(np.array([0.6, 0.6, 0.6, 0.005, 0.005, 0.005, 0.6]) ** 2, None, 30,
+                                    config.window_s)
+    assert quiet.window_s(config) == pytest.approx(config.window_s)
+    assert config.window_s < noisy.window_s(config) <= config.max_window_s
+
+
+def test_a_noisy_floor_does_not_make_a_pull_away_still():
+    """With the floor of a noisy board, a steady 0.5 m/s² pull-away on the same noise is not still."""
+    t, accel, gyro = idling(20.0, 0.4, 0.01)
+    finder = StillStretch(StillConfig(), start=True)
+    for i in range(200):
+        finder.add(t[i], accel[i], gyro[i])
+    detector = StillDetector(StillConfig(), finder.noise_floor())
+    still = [detector.push(t[i], float(np.linalg.norm(accel[i])), gyro[i] - gyro[:200].mean(0),
+                           accel[i] - [0.5, 0.0, GRAVITY]) for i in range(200, t.size)]
+    assert not any(still[100:])
+
+
+def test_the_floor_comes_from_the_still_start():
+    t, accel, gyro = idling(10.0, 0.5, 0.02)
+    est = StrapdownEstimator()
+    for i in range(t.size):
+        est.update(t[i], accel[i], gyro[i])
+    floor = est.noise_floor
+    assert floor is not None
+    np.testing.assert_allclose(floor.accel_std, 0.5, rtol=0.2)
+    np.testing.assert_allclose(floor.gyro_std, 0.02, rtol=0.2)
+    # a window mean's noise is the sample noise over sqrt(samples per block), for white noise
+    np.testing.assert_allclose(floor.accel_block_std, 0.5 / np.sqrt(30), rtol=0.6)
