@@ -306,7 +306,21 @@ class StrapdownEstimator:
         self._step(t, accel, gyro, dt, doubt, known_still)
         if c.health.enabled:
             self._watch(t, accel, gyro)
+        if self.noise_floor is None:
+            self._learn_floor(t, accel, gyro)
         return self._estimate(gyro)
+
+    def _learn_floor(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+        """A start that was not still has no noise floor: take it at the first stop that looks like one
+        (a still stretch of the calibration's length, as loose as a still start may be) while the
+        filter's own speed allows standing."""
+        finder = self._still_start
+        finder.add(t, accel, gyro)
+        if float(np.linalg.norm(self.v)) >= self.config.still.max_speed:
+            finder.reset()
+        elif finder.stretch.span >= self.config.calibration.duration_s:
+            self.noise_floor = self.still_detector.floor = finder.noise_floor()
+            finder.reset()
 
     # ------------------------------------------------------------ health
 

@@ -71,3 +71,19 @@ def test_the_floor_comes_from_the_still_start():
     np.testing.assert_allclose(floor.gyro_std, 0.02, rtol=0.2)
     # a window mean's noise is the sample noise over sqrt(samples per block), for white noise
     np.testing.assert_allclose(floor.accel_block_std, 0.5 / np.sqrt(30), rtol=0.6)
+
+
+def test_a_start_that_was_not_still_learns_the_floor_at_its_first_stop():
+    """A recording that starts rolling (initial speed given) has no still start: the first stretch
+    that looks standing while the filter's speed allows it gives the floor, and the noisy board's
+    stop is then seen as one."""
+    from imu_velocity.config import EstimatorConfig
+
+    t, accel, gyro = idling(40.0, 0.25, 0.01, bias=(0.0, 0.0, 0.0))
+    accel[0] = [0.0, 0.0, GRAVITY]  # a moving start takes its tilt from the first sample
+    est = StrapdownEstimator(EstimatorConfig(initial_speed=0.3))
+    for i in range(t.size):
+        e = est.update(t[i], accel[i], gyro[i])
+    assert not est.started_still and est.noise_floor is not None
+    assert est.counters.still > 0
+    assert np.linalg.norm(e.velocity_world) < 0.1
