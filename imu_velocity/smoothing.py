@@ -175,15 +175,11 @@ class StopSmoother:
         # moving: the samples broke the still stretch and the filter saw speed
         self._moved = self._moved or (self._standing.broken > self._broken_at_start
                                       and float(np.linalg.norm(estimate.velocity_body)) > _MOVING_SPEED)
-        if (self._moved and self._standing_for() >= self.config.smoothing.stop_duration_s
-                and self._forward_may_stand(estimate)):
+        # the forward pass must agree it stands: on a noisy or averaged sensor a steady cruise looks like
+        # standing to the samples, not to a filter that knows its speed
+        if self._moved and self._standing_for() >= self.config.smoothing.stop_duration_s and estimate.still:
             self._stop = (stretch.t0, stretch.t1)
         return None
-
-    def _forward_may_stand(self, estimate: Estimate) -> bool:
-        """Whether the forward pass's speed allows a stop: a steady cruise on a noisy sensor looks like
-        standing to the samples, but not to a filter sure it is moving (one that has drifted is not sure)."""
-        return estimate.still
 
     def _standing_for(self) -> float:
         """How long the samples have been one still stretch, not turning (s)."""

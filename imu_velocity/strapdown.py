@@ -35,12 +35,13 @@ from scipy.stats import chi2
 
 from .calibration import StillStretch
 from .health import FilterHealth, covariance_ok
-from .config import EstimatorConfig, GatingConfig, StillConfig
+from .config import EstimatorConfig
 from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
+from .spike_gate import SpikeGate
 from .standstill import NoiseFloor, StillDetector
 from .types import GRAVITY
 
-__all__ = ['Estimate', 'SpikeGate', 'StrapdownEstimator']
+__all__ = ['Estimate', 'StrapdownEstimator']
 
 _P, _V, _TH, _BA, _BG, _M = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15),
                               slice(15, 18))
@@ -69,50 +70,6 @@ class Estimate:
     calibrating: bool
     fault: str | None = None
     """why the filter is not to be trusted (:mod:`imu_velocity.health`); its covariance says so too"""
-
-
-class SpikeGate:
-    """Clips accelerometer samples far outside a running mean ± k running std.
-
-    The test is a per-axis distance of the sample from a fast running mean,
-    in units of a slowly learnt spread plus a floor (m/s^2), so a pothole's
-    kick is cut while vibration and braking, which build up, pass.
-    """
-
-    def __init__(self, config: GatingConfig, floor: float = 1.5, mean_tau_s: float = 0.1, var_tau_s: float = 5.0,
-                 warmup_s: float = 1.0) -> None:
-        self.config = config
-        self.floor = floor
-        self.mean_tau = mean_tau_s
-        self.var_tau = var_tau_s
-        self.warmup = warmup_s
-        self.reset()
-
-    def reset(self) -> None:
-        self.mean: np.ndarray | None = None
-        self.var = np.zeros(3)
-        self.elapsed = 0.0
-
-    def apply(self, accel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray | None]:
-        """The sample, clipped; and what was cut off it per axis (None when nothing was)."""
-        if self.mean is None:
-            self.mean = accel.copy()
-            return accel, None
-        dev = accel - self.mean
-        removed = None
-        out = accel
-        k = self.config.spike_sigma
-        if k > 0 and self.elapsed >= self.warmup:
-            bound = k * np.sqrt(self.var) + self.floor
-            if np.any(np.abs(dev) > bound):
-                clipped = np.clip(dev, -bound, bound)
-                removed = dev - clipped
-                dev = clipped
-                out = self.mean + dev
-        self.elapsed += dt
-        self.mean = self.mean + min(dt / self.mean_tau, 1.0) * dev
-        self.var = self.var + min(dt / self.var_tau, 1.0) * (dev * dev - self.var)
-        return out, removed
 
 
 @dataclass
