@@ -29,7 +29,9 @@ sys.path.insert(0, str(ROOT))
 
 from imu_velocity.analysis import compare_recording  # noqa: E402
 from imu_velocity.bagio import read_recording_imu, read_recording_truth  # noqa: E402
+from imu_velocity.cli import fill_block  # noqa: E402
 from imu_velocity.config import CompareConfig, EstimatorConfig, load_config  # noqa: E402
+from imu_velocity.errors import ImuVelocityError  # noqa: E402
 from imu_velocity.perturbations import PERTURBATIONS  # noqa: E402
 
 CAR_DRIVES = ('rtklib_drive0708', 'wid_trial02', 'wid_trial03', 'wid_trial04', 'wid_trial07', 'neu_aaronpan_drive')
@@ -138,13 +140,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.json_rows:
         Path(args.json_rows).write_text(json.dumps(rows, indent=1))
     if args.readme:
-        readme = Path(args.readme)
-        body = readme.read_text()
-        if TABLE_START not in body or TABLE_END not in body:
-            parser.error(f'{readme}: no {TABLE_START} ... {TABLE_END} block to fill')
-        before, rest = body.split(TABLE_START, 1)
-        _, after = rest.split(TABLE_END, 1)
-        readme.write_text(f'{before}{TABLE_START}\n{text}\n{TABLE_END}{after}')
+        try:
+            fill_block(Path(args.readme), TABLE_START, TABLE_END, text)
+        except ImuVelocityError as exc:
+            parser.error(str(exc))
     print(json.dumps(summary(rows)))
     return 0
 

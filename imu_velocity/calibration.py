@@ -198,8 +198,8 @@ class StillStretch:
         d = block.mean - stretch.mean
         if self.floor is not None:
             scale = math.sqrt(1.0 + block.n / max(stretch.n, 1))
-            gyro_error = self.floor.mean_error(self.floor.gyro_block_std, block.span) * scale
-            accel_error = self.floor.mean_error(self.floor.accel_block_std, block.span) * scale
+            gyro_error = self.floor.mean_error(self.floor.gyro_block_norm, block.span) * scale
+            accel_error = self.floor.mean_error(self.floor.accel_block_norm, block.span) * scale
         elif self.start:
             # the standard error of the difference of two means, from their own spreads; the gyro may
             # loosen only so far (a turn must not pass for an idling engine)

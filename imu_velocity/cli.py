@@ -17,7 +17,7 @@ from . import __version__
 from .config import CompareConfig, EstimatorConfig, load_config
 from .errors import ImuVelocityError
 
-__all__ = ['main']
+__all__ = ['fill_block', 'main']
 
 ESTIMATOR_NODE = 'velocity_estimator'
 COMPARISON_NODE = 'integration_comparison'
@@ -238,14 +238,22 @@ def cmd_table(args: argparse.Namespace) -> int:
         print(table)
         return 0
     readme = Path(args.readme)
-    text = readme.read_text()
-    if RESULTS_START not in text or RESULTS_END not in text:
-        raise ImuVelocityError(f'{readme}: no {RESULTS_START} ... {RESULTS_END} block to fill')
-    before, rest = text.split(RESULTS_START, 1)
-    _, after = rest.split(RESULTS_END, 1)
-    readme.write_text(f'{before}{RESULTS_START}\n{table}\n{RESULTS_END}{after}')
+    fill_block(readme, RESULTS_START, RESULTS_END, table)
     print(f'{readme}: results table updated ({len(table.splitlines()) - 2} rows)')
     return 0
+
+
+def fill_block(path: Path, start: str, end: str, text: str) -> None:
+    """Replace what stands between the markers ``start`` and ``end`` of a file (a README table) with ``text``."""
+    try:
+        body = path.read_text()
+    except OSError as exc:
+        raise ImuVelocityError(f'{path}: cannot read the file to fill: {exc}') from exc
+    if start not in body or end not in body:
+        raise ImuVelocityError(f'{path}: no {start} ... {end} block to fill')
+    before, rest = body.split(start, 1)
+    _, after = rest.split(end, 1)
+    path.write_text(f'{before}{start}\n{text}\n{end}{after}')
 
 
 def _ros_args(args: argparse.Namespace) -> list[str]:

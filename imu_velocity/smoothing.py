@@ -225,8 +225,7 @@ class StopSmoother:
         at = index[inside]
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
         if ends_at_stop:
-            late = self.forward.still_detector.window_s * (2.0 if self.forward.holds_still else 1.0)
-            backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], late))
+            backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], self.forward.late_window_s))
         else:
             backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {})
         fused = _combine(q_f[inside], c_f[inside], backward, self.forward.started_still)

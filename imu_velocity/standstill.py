@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -59,21 +60,31 @@ class NoiseFloor:
         return cls(np.sqrt(var[0:3]), np.sqrt(var[3:6]), math.sqrt(float(var[6])), np.sqrt(block[0:3]),
                    np.sqrt(block[3:6]), block_s)
 
+    @cached_property
+    def accel_block_norm(self) -> float:
+        """Norm over the axes of ``accel_block_std``: the noise of one block's mean acceleration."""
+        return float(np.linalg.norm(self.accel_block_std))
+
+    @cached_property
+    def gyro_block_norm(self) -> float:
+        """Norm over the axes of ``gyro_block_std``: the noise of one block's mean rate."""
+        return float(np.linalg.norm(self.gyro_block_std))
+
     def window_s(self, config: StillConfig) -> float:
         """The window the detectors need for their mean tests to keep the configured resolution on this
         noise (a window mean's error shrinks as 1/sqrt(length)), within ``config.max_window_s``."""
-        needed = max(self._needed(self.accel_block_std, config.linear_accel),
-                     self._needed(self.gyro_block_std, config.gyro_rate))
+        needed = max(self._needed(self.accel_block_norm, config.linear_accel),
+                     self._needed(self.gyro_block_norm, config.gyro_rate))
         return min(max(config.window_s, needed), max(config.max_window_s, config.window_s))
 
-    def _needed(self, block_std: np.ndarray, threshold: float) -> float:
+    def _needed(self, block_norm: float, threshold: float) -> float:
         if threshold <= 0:
             return math.inf
-        return self.block_s * (MEAN_SIGMAS * float(np.linalg.norm(block_std)) / threshold) ** 2
+        return self.block_s * (MEAN_SIGMAS * block_norm / threshold) ** 2
 
-    def mean_error(self, block_std: np.ndarray, window_s: float) -> float:
-        """Expected norm of the noise in a ``window_s`` mean."""
-        return float(np.linalg.norm(block_std)) * math.sqrt(self.block_s / max(window_s, 1e-9))
+    def mean_error(self, block_norm: float, window_s: float) -> float:
+        """Expected norm of the noise in a ``window_s`` mean, from one block's (``*_block_norm``)."""
+        return block_norm * math.sqrt(self.block_s / max(window_s, 1e-9))
 
 
 def mean_threshold(absolute: float, error: float) -> float:
@@ -144,8 +155,8 @@ class StillDetector:
         std = math.sqrt(max(mean[1] - mean[0] * mean[0], 0.0))
         floor = self.floor
         span = self._t[-1] - self._t[0]
-        rate_error = 0.0 if floor is None else floor.mean_error(floor.gyro_block_std, span)
-        accel_error = 0.0 if floor is None else floor.mean_error(floor.accel_block_std, span)
+        rate_error = 0.0 if floor is None else floor.mean_error(floor.gyro_block_norm, span)
+        accel_error = 0.0 if floor is None else floor.mean_error(floor.accel_block_norm, span)
         return (std < spread_threshold(c.accel_std, floor)
                 and float(np.linalg.norm(mean[2:5])) < mean_threshold(c.gyro_rate, rate_error)
                 and float(np.linalg.norm(mean[5:8])) < mean_threshold(c.linear_accel, accel_error))

@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
-from .calibration import StillStretch
-from .health import FilterHealth, covariance_ok
+from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
+from .health import FilterHealth, covariance_ok
 from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
 from .spike_gate import SpikeGate
 from .standstill import NoiseFloor, StillDetector
@@ -104,7 +104,6 @@ class StrapdownEstimator:
         c = self.config
         self.still_detector = StillDetector(c.still)
         self.spike_gate = SpikeGate(c.gating)
-        self.health = FilterHealth(c.health)
         self._gate_cache: dict[tuple[int, float], float] = {}
         self.reset()
 
@@ -312,12 +311,8 @@ class StrapdownEstimator:
 
     def _reinitialise(self, t: float, finder: StillStretch) -> None:
         """Start again from a standstill, as from a still start, where the vehicle is and facing where it was."""
-        stats = finder.stretch
         position, heading = self.p.copy(), yaw_of(self.R)
-        mean, var = stats.mean, stats.var
-        self._initialise(t, mean[0:3], mean[3:6], still=True,
-                         gyro_var=np.maximum(var[3:6], self.config.noise.gyro_noise_density**2 * 100.0),
-                         samples=stats.n)
+        self._initialise_from(t, finder.stretch, still=True)
         self.R = rot_z(heading) @ self.R
         self.p = position
         finder.reset()
@@ -363,6 +358,13 @@ class StrapdownEstimator:
         """Whether the sensor is so noisy that its still window had to grow (:class:`NoiseFloor`)."""
         return self.still_detector.window_s > self.config.still.window_s
 
+    @property
+    def late_window_s(self) -> float:
+        """How late a standstill may end: the detector leaves 'still' up to a window late, and on a
+        noisy sensor holds it a window more (:meth:`_held`)."""
+        window = self.still_detector.window_s
+        return 2.0 * window if window > self.config.still.window_s else window
+
     def _held(self, t: float, still: bool) -> bool:
         """On a noisy sensor a standstill ends only when the detector has said 'moving' for a whole
         window: one window mean of an idling engine's noise past its threshold is not a pull-away (the
@@ -390,8 +392,7 @@ class StrapdownEstimator:
     def _remember(self, t: float, accel: np.ndarray, gyro: np.ndarray, doubt: np.ndarray) -> None:
         """Keep the last window of samples with the filter state before each, for :meth:`_undo_late_zupts`."""
         self._history.append((t, accel, gyro, doubt, self._snapshot()))
-        # the detector leaves 'still' up to a window late, and a noisy one holds it a window more (:meth:`_held`)
-        keep = self.still_detector.window_s * (2.0 if self.holds_still else 1.0)
+        keep = self.late_window_s
         while self._history and t - self._history[0][0] > keep:
             self._history.popleft()
 
@@ -449,7 +450,7 @@ class StrapdownEstimator:
             still = stats.span >= c.calibration.duration_s
             if stats.n == 0:
                 stats.add(t, accel, gyro)
-            mean, var = stats.mean, stats.var
+            var = stats.var
             if still:
                 self.noise_floor = self.still_detector.floor = finder.noise_floor()
             if still and c.noise.adapt_from_still_start and stats.span > 0:
@@ -462,11 +463,16 @@ class StrapdownEstimator:
                 floor = self.noise_floor
                 self.gyro_density = max(c.noise.gyro_noise_density, float(np.sqrt(np.mean(
                     floor.gyro_block_std**2) * 2.0 * floor.block_s)))
-            self._initialise(t, mean[0:3], mean[3:6], still=still,
-                             gyro_var=np.maximum(var[3:6], c.noise.gyro_noise_density**2 * 100.0),
-                             samples=stats.n)
+            self._initialise_from(t, stats, still)
             finder.reset()
         return self._estimate(gyro, calibrating=True)
+
+    def _initialise_from(self, t: float, stats: RunningMoments, still: bool) -> None:
+        """Start from the mean and spread of a stretch of samples (:class:`RunningMoments`)."""
+        mean, var = stats.mean, stats.var
+        self._initialise(t, mean[0:3], mean[3:6], still=still,
+                         gyro_var=np.maximum(var[3:6], self.config.noise.gyro_noise_density**2 * 100.0),
+                         samples=stats.n)
 
     # ------------------------------------------------------------ filter
 
