@@ -1,12 +1,15 @@
 """Leave-one-drive-out choice of a setting, from robustness runs (bench/robustness.py --json-rows).
 
-    python bench/loo.py NAME=rows.json [NAME=rows.json ...] [--method kalman]
+    python bench/loo.py NAME=rows.json [NAME=rows.json ...] [--method kalman|kalman_forward|both]
+                        [--readme README.md]
 
 Each file holds one setting's rows (every drive × change). For each drive left out, the setting with the
 lowest score on the *other* drives is chosen, and the left-out drive's score under that choice is
 reported beside its in-sample score (under the setting chosen on all drives). A drive's score is the
-median |distance error| over its cases; a diverged case counts as 100 %. A setting that wins in-sample
-but loses left-out is a fit, not a fix.
+median |distance error| over its cases; a diverged case counts as 100 % (``both``: the mean of the two
+filters' scores, the smoothed result and the live odometry weighed alike). A setting that wins in-sample
+but loses left-out is a fit, not a fix. The last line is JSON: ``chosen``, ``left_out_mean_pct``,
+``in_sample_mean_pct``.
 """
 
 from __future__ import annotations
@@ -17,8 +20,19 @@ import statistics
 import sys
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from imu_velocity.cli import fill_block  # noqa: E402
+
+TABLE_START = '<!-- loo:start -->'
+TABLE_END = '<!-- loo:end -->'
+
 
 def drive_scores(rows: list[dict], method: str) -> dict[str, float]:
+    if method == 'both':
+        smoothed, forward = drive_scores(rows, 'kalman'), drive_scores(rows, 'kalman_forward')
+        return {d: 0.5 * (smoothed[d] + forward[d]) for d in smoothed}
     by: dict[str, list[float]] = {}
     for r in rows:
         value = r[method]
@@ -31,28 +45,44 @@ def score(scores: dict[str, float], drives: list[str]) -> float:
     return statistics.mean(scores[d] for d in drives)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('runs', nargs='+', metavar='NAME=ROWS.json')
-    parser.add_argument('--method', default='kalman', choices=('kalman', 'kalman_forward'))
-    args = parser.parse_args(argv)
-    settings: dict[str, dict[str, float]] = {}
-    for item in args.runs:
-        name, _, path = item.rpartition('=')
-        settings[name] = drive_scores(json.loads(Path(path).read_text()), args.method)
+def loo_table(settings: dict[str, dict[str, float]]) -> tuple[str, dict]:
+    """The markdown table (one row per left-out drive, every setting's score beside it) and the summary."""
     drives = sorted(set.intersection(*(set(s) for s in settings.values())))
     best_all = min(settings, key=lambda n: score(settings[n], drives))
-    print(f'| left out | chosen on the others | left-out score % | in-sample ({best_all}) % |')
-    print('|---|---|---|---|')
+    names = list(settings)
+    lines = ['| left out | chosen on the others | left-out score % | in-sample score % (' + best_all + ') | '
+             + ' | '.join(names) + ' |', '|---|---|---|---|' + '---|' * len(names)]
     left_out = []
     for drive in drives:
         others = [d for d in drives if d != drive]
         chosen = min(settings, key=lambda n: score(settings[n], others))
         left_out.append(settings[chosen][drive])
-        print(f'| {drive} | {chosen} | {settings[chosen][drive]:.1f} | {settings[best_all][drive]:.1f} |')
-    print(f'| mean | | {statistics.mean(left_out):.1f} | {score(settings[best_all], drives):.1f} |')
-    print(json.dumps({'chosen': best_all, 'left_out_mean_pct': round(statistics.mean(left_out), 2),
-                      'in_sample_mean_pct': round(score(settings[best_all], drives), 2)}))
+        cells = ' | '.join(f'{settings[n][drive]:.1f}' for n in names)
+        lines.append(f'| {drive} | {chosen} | {settings[chosen][drive]:.1f} | {settings[best_all][drive]:.1f} | '
+                     f'{cells} |')
+    means = ' | '.join(f'{score(settings[n], drives):.1f}' for n in names)
+    lines.append(f'| mean | | {statistics.mean(left_out):.1f} | {score(settings[best_all], drives):.1f} | {means} |')
+    summary = {'chosen': best_all, 'left_out_mean_pct': round(statistics.mean(left_out), 2),
+               'in_sample_mean_pct': round(score(settings[best_all], drives), 2)}
+    return '\n'.join(lines), summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('runs', nargs='+', metavar='NAME=ROWS.json')
+    parser.add_argument('--method', default='both', choices=('kalman', 'kalman_forward', 'both'))
+    parser.add_argument('--readme', default=None, help=f'fill the {TABLE_START} block of this file')
+    args = parser.parse_args(argv)
+    settings: dict[str, dict[str, float]] = {}
+    for item in args.runs:
+        name, _, path = item.rpartition('=')
+        settings[name] = drive_scores(json.loads(Path(path).read_text()), args.method)
+    text, summary = loo_table(settings)
+    print(text)
+    if args.readme:
+        fill_block(Path(args.readme), TABLE_START, TABLE_END,
+                   f'Scored on `{args.method}`; chosen: **{summary["chosen"]}**.\n\n{text}')
+    print(json.dumps(summary))
     return 0
 
 

@@ -22,7 +22,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -30,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 from imu_velocity.analysis import compare_recording  # noqa: E402
 from imu_velocity.bagio import read_recording_imu, read_recording_truth  # noqa: E402
 from imu_velocity.cli import fill_block  # noqa: E402
-from imu_velocity.config import CompareConfig, EstimatorConfig, load_config  # noqa: E402
+from imu_velocity.config import CompareConfig, EstimatorConfig, load_config, parse_parameter_yaml  # noqa: E402
 from imu_velocity.errors import ImuVelocityError  # noqa: E402
 from imu_velocity.perturbations import PERTURBATIONS  # noqa: E402
 
@@ -127,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {}
     for item in args.set:
         name, _, value = item.partition('=')
-        overrides[name] = yaml.safe_load(value)
+        overrides[name] = parse_parameter_yaml(value)
     cases = [(args.data, d, c, args.seed, args.config, overrides) for d in drives for c in changes]
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as pool:

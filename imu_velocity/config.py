@@ -10,6 +10,7 @@ YAML under ``node_name: ros__parameters:``.
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -120,8 +121,10 @@ class NhcConfig:
     lateral_sigma: float = param(0.1, 'sideways velocity std, m/s', low=1e-4, high=10.0)
     vertical_sigma: float = param(0.1, 'vertical velocity std, m/s', low=1e-4, high=10.0)
     lever_arm_m: float = param(
-        1.0, 'sensor distance from the rear axle (adds |yaw rate| x this to the sideways std), m',
-        low=0.0, high=20.0)
+        1.0, 'how far the sensor sits ahead of the rear axle (behind: negative), the prior of a filter state: '
+        'turning at rate w, the sensor slides sideways at w times this, m', low=-20.0, high=20.0)
+    lever_arm_sigma_m: float = param(
+        1.0, 'prior std of that distance, m (0 = take it as given)', low=0.0, high=20.0)
     level_tilt_sigma_deg: float = param(
         0.0, 'std of a prior that the vehicle stays as level as at the start (0 = off), deg', low=0.0, high=90.0)
     min_speed: float = param(0.5, 'apply only above this speed, m/s', low=0.0, high=100.0)
@@ -163,6 +166,10 @@ class HealthConfig:
     max_gyro_bias_shift_dps: float = param(
         2.0, 'the gyro bias cannot wander further than this from its still-start value, deg/s', low=0.001,
         high=100.0)
+    standstill_s: float = param(
+        15.0, 'the samples alone showing a standstill this long while the filter says it moves is a fault, s '
+        '(long: a sensor far noisier than its vehicle\'s vibration shows a steady cruise as standing for seconds)',
+        low=0.5, high=3600.0)
     nis_window: int = param(200, 'updates the innovation consistency is averaged over', low=10, high=100000)
     max_mean_nis: float = param(
         25.0, 'mean normalised innovation squared per degree of freedom above which the filter is inconsistent',
@@ -367,11 +374,26 @@ def validate(obj: Any) -> None:
         check_value(specs[name], value)
 
 
+class _ParameterLoader(yaml.SafeLoader):
+    """YAML as ROS 2 parameter files are read: ``6e-5`` is a number (PyYAML's YAML 1.1 wants ``6.0e-5``)."""
+
+
+_ParameterLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*)?(?:\.[0-9_]*)?[eE][-+]?[0-9]+$'),
+    list('-+0123456789.'))
+
+
+def parse_parameter_yaml(text: str) -> Any:
+    """One parameter file's (or one ``--set`` value's) YAML text."""
+    return yaml.load(text, Loader=_ParameterLoader)
+
+
 def load_node_parameters(path: str | Path, node_name: str) -> dict[str, Any]:
     """The ``node_name: ros__parameters:`` mapping of a ROS 2 parameter file (flattened)."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = parse_parameter_yaml(path.read_text()) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(f'{path}: cannot read parameter file: {exc}') from exc
     if not isinstance(data, dict):

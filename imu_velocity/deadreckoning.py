@@ -98,6 +98,7 @@ def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
                       extras={'still': np.array([e.still for e in estimates])})
     counters = estimator.counters.as_dict()
     counters['mount_yaw_deg'] = float(np.degrees(estimator.mount_yaw))
+    counters['lever_arm_m'] = float(estimator.lever)
     return path, counters
 
 

@@ -5,7 +5,9 @@
 
 - **plausibility**: the speed past what the vehicle can do, the sensor's mount
   tilt past what a mounting can be, a gyro bias that has wandered further from
-  the still-start value than any gyro's does;
+  the still-start value than any gyro's does, a filter that drives on through a
+  standstill the samples alone show for long (no traffic-light wait looks like
+  a cruise: driving shakes the sensor well above its standing floor);
 - **consistency**: the normalised innovation squared (NIS) of the updates,
   averaged over a window of updates, against its expected value (the degrees
   of freedom): far above it, the filter is surer than it is right.
@@ -36,6 +38,8 @@ class FilterHealth:
         self._sum = 0.0
         self._dof = 0
         self.fault: str | None = None
+        self.last_fault: str | None = None
+        """the latest fault's reason, kept through :meth:`reset` (a re-initialisation can follow at once)"""
 
     def reset(self) -> None:
         """A fresh start (a re-initialisation): the window and the fault go."""
@@ -60,15 +64,19 @@ class FilterHealth:
             self._sum -= old
             self._dof -= k
 
-    def check(self, speed: float, mount_shift: float, gyro_bias_shift: float, covariance_ok: bool) -> str | None:
+    def check(self, speed: float, mount_shift: float, gyro_bias_shift: float, covariance_ok: bool,
+              stopped_s: float = 0.0) -> str | None:
         """The first bound the state breaks, or None; a fault stays (``fault``) until :meth:`reset`.
-        Angles in rad, rates in rad/s."""
+        Angles in rad, rates in rad/s; ``stopped_s``: how long the samples alone have shown a standstill
+        while the filter says it moves."""
         c = self.config
         reason = None
         if not covariance_ok:
             reason = 'covariance not finite or negative'
         elif speed > c.max_speed:
             reason = f'speed {speed:.1f} m/s past the vehicle limit {c.max_speed:g} m/s'
+        elif stopped_s >= c.standstill_s:
+            reason = f'standing {stopped_s:.0f} s by the samples while the filter moves at {speed:.1f} m/s'
         elif mount_shift > math.radians(c.max_mount_shift_deg):
             reason = f"mount turned {math.degrees(mount_shift):.1f} deg, past {c.max_mount_shift_deg:g} deg"
         elif gyro_bias_shift > math.radians(c.max_gyro_bias_shift_dps):
@@ -77,7 +85,7 @@ class FilterHealth:
         elif len(self._nis) >= c.nis_window and self.mean_nis > c.max_mean_nis:
             reason = f'innovations {self.mean_nis:.1f} times their covariance over {c.nis_window} updates'
         if reason is not None:
-            self.fault = reason
+            self.fault = self.last_fault = reason
         return reason
 
 

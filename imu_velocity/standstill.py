@@ -23,12 +23,14 @@ import numpy as np
 
 from .config import StillConfig
 
-__all__ = ['NoiseFloor', 'StillDetector', 'mean_threshold', 'spread_threshold']
+__all__ = ['NoiseFloor', 'StillDetector', 'mean_threshold', 'spread_threshold', 'strict_spread_threshold']
 
 MEAN_SIGMAS = 3.0
 """a window mean may be this many standard errors of the floor's noise from standing"""
 SPREAD_FACTOR = 1.25
 """a window's spread of |a| may be this many times the floor's"""
+QUIET_FRACTION = 0.5
+"""with no noise floor known, a standstill beyond doubt shakes less than this part of ``still.accel_std``"""
 MIN_WINDOW_SAMPLES = 6
 """a window holds at least this many samples (a 10 Hz sensor stretches it to 0.6 s)"""
 
@@ -96,6 +98,13 @@ def mean_threshold(absolute: float, error: float) -> float:
 def spread_threshold(absolute: float, floor: NoiseFloor | None) -> float:
     """The largest std of |a| that still counts as standing."""
     return absolute if floor is None else max(absolute, SPREAD_FACTOR * floor.accel_norm_std)
+
+
+def strict_spread_threshold(absolute: float, floor: NoiseFloor | None) -> float:
+    """The std of |a| a standstill shows beyond doubt: no more than the floor's own (or, with no floor
+    known, :data:`QUIET_FRACTION` of the configured threshold). Driving shakes a sensor at least twice as
+    hard as standing does on every shared drive, at every rate down to 10 Hz."""
+    return QUIET_FRACTION * absolute if floor is None else SPREAD_FACTOR * floor.accel_norm_std
 
 
 class StillDetector:

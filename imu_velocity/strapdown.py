@@ -3,7 +3,8 @@
 The multi-dimensional filter the thesis asks for. Nominal state: position
 and velocity in the odometry (world, z up) frame, the sensor attitude, the
 accelerometer and gyro biases and the sensor's mounting rotation in the
-vehicle. The 18 error states are ``[dp, dv, dtheta, dba, dbg, dmount]``.
+vehicle. The 19 error states are ``[dp, dv, dtheta, dba, dbg, dmount, dlever]``, the last the sensor's
+distance ahead of the vehicle's rear axle (the point that does not slide sideways).
 
 What keeps velocity honest without aiding (after Brossard et al., AI-IMU
 and RINS-W, minus the learned parts):
@@ -38,14 +39,15 @@ from .config import EstimatorConfig
 from .health import FilterHealth, covariance_ok
 from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
 from .spike_gate import SpikeGate
-from .standstill import NoiseFloor, StillDetector
+from .standstill import NoiseFloor, StillDetector, strict_spread_threshold
 from .types import GRAVITY
 
-__all__ = ['Estimate', 'StrapdownEstimator']
+__all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator']
 
 _P, _V, _TH, _BA, _BG, _M = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15),
                               slice(15, 18))
-N_ERR = 18
+_L = 18
+N_ERR = 19
 GRAVITY_WORLD = np.array([0.0, 0.0, -GRAVITY])
 _I3 = np.eye(3)
 _I_ERR = np.eye(N_ERR)
@@ -122,6 +124,8 @@ class StrapdownEstimator:
         self.mount = np.eye(3)
         """vehicle-from-sensor rotation"""
         self.level = np.eye(3)
+        self.lever = self.config.nhc.lever_arm_m
+        """how far the sensor sits ahead of the rear axle, m"""
         self.gyro_sample_var = np.zeros(3)
         self.accel_density = 0.0
         self.gyro_density = 0.0
@@ -137,7 +141,7 @@ class StrapdownEstimator:
         self._last_still = False
         self._moving_since: float | None = None
         self._last_nhc = -math.inf
-        self._nhc_sum = np.zeros(2)
+        self._nhc_sum = np.zeros(3)
         self._nhc_count = 0
         self._history: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray, tuple]] = deque()
         self._replaying = False
@@ -147,7 +151,8 @@ class StrapdownEstimator:
         self.health = FilterHealth(self.config.health)
         self._mount_start = np.eye(3)
         self._bg_start = np.zeros(3)
-        self._restart = StillStretch(self.config.still)
+        self._standing = StillStretch(self.config.still)
+        """the current still stretch of the samples alone, whatever the filter believes"""
 
     @property
     def vehicle_from_sensor(self) -> np.ndarray:
@@ -185,6 +190,8 @@ class StrapdownEstimator:
             p0[_BG] = math.radians(1.0) ** 2
         tilt = c.nhc.mount_tilt_sigma_deg
         p0[_M] = np.radians([tilt, tilt, 10.0 if c.nhc.estimate_mount_yaw else 0.0]) ** 2
+        self.lever = c.nhc.lever_arm_m
+        p0[_L] = c.nhc.lever_arm_sigma_m**2
         self.P = np.diag(p0)
         if still and c.calibration.enabled:
             self._tilt_or_bias(accel_mean, c.noise.accel_bias_sigma)
@@ -283,17 +290,21 @@ class StrapdownEstimator:
     def _watch(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         """Judge the state (:class:`FilterHealth`); on a fault, say so in the covariance, keep the speed
         physical, and re-initialise once the samples show a standstill as long as a still start."""
+        standing = self._standing
+        standing.floor = self.noise_floor
+        standing.add(t, accel, gyro)
         speed = float(np.linalg.norm(self.v))
         shift = _rotation_angle(self.mount @ self._mount_start.T)
         was = self.health.fault
         # without a still start there is no bias to have wandered from
         bias_shift = float(np.linalg.norm(self.bg - self._bg_start)) if self.started_still else 0.0
-        self.health.check(speed, shift, bias_shift, covariance_ok(self.P))
+        # a filter that drives on through a stop the samples show cannot be rescued by that stop's updates
+        stopped = self._standing_for(beyond_doubt=True) if speed > self.config.still.max_speed else 0.0
+        self.health.check(speed, shift, bias_shift, covariance_ok(self.P), stopped)
         if self.health.fault is None:
             return
         if was is None:
             self.counters.faults += 1
-            self._restart = StillStretch(self.config.still, self.noise_floor)
             # whatever the filter believed about its speed, it does not know it
             self.P[_V, _V] = np.diag(np.maximum(np.diag(self.P[_V, _V]), max(speed, 1.0) ** 2))
         limit = self.config.health.max_speed
@@ -301,13 +312,23 @@ class StrapdownEstimator:
             self.v = self.v * (limit / speed)
         if not covariance_ok(self.P):
             self.P = np.diag(np.where(np.isfinite(np.diag(self.P)), np.abs(np.diag(self.P)), 1e6))
-        # a standstill as the samples and the detector (not the faulty state) both see it
-        finder = self._restart
-        finder.add(t, accel, gyro)
-        if not self.still_detector.is_still:
-            finder.reset()
-        elif finder.stretch.span >= self.config.calibration.duration_s:
-            self._reinitialise(t, finder)
+        if self._standing_for() >= self.config.calibration.duration_s:
+            self._reinitialise(t, standing)
+
+    def _standing_for(self, beyond_doubt: bool = False) -> float:
+        """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s;
+        ``beyond_doubt``: shaking no more than the noise floor itself (:func:`strict_spread_threshold`),
+        evidence strong enough to overrule a filter that believes it moves."""
+        stretch = self._standing.stretch
+        if stretch.n == 0:
+            return 0.0
+        if beyond_doubt and not (math.sqrt(float(stretch.var[6]))
+                                 < strict_spread_threshold(self.config.still.accel_std, self.noise_floor)):
+            # below, not at: noiseless (simulated) samples are no evidence
+            return 0.0
+        doubt = 3.0 * math.sqrt(max(float(np.trace(self.P[_BG, _BG])), 0.0))
+        turning = float(np.linalg.norm(stretch.mean[3:6] - self.bg)) > self.config.still.gyro_rate + doubt
+        return 0.0 if turning else stretch.span
 
     def _reinitialise(self, t: float, finder: StillStretch) -> None:
         """Start again from a standstill, as from a still start, where the vehicle is and facing where it was."""
@@ -316,6 +337,8 @@ class StrapdownEstimator:
         self.R = rot_z(heading) @ self.R
         self.p = position
         finder.reset()
+        # the samples before belong to the faulty state: no rollback may return to it
+        self._history.clear()
         self.counters.reinitialisations += 1
 
     def _step(self, t: float, accel: np.ndarray, gyro: np.ndarray, dt: float, doubt: np.ndarray,
@@ -345,12 +368,15 @@ class StrapdownEstimator:
         elif c.nhc.enabled and speed > c.nhc.min_speed:
             # the body rocks on its suspension: constrain the mean body velocity over the period,
             # not the instantaneous one
-            self._nhc_sum += (self.vehicle_from_sensor @ (self.R.T @ self.v))[1:3]
+            c_m = self.vehicle_from_sensor
+            self._nhc_sum[0:2] += (c_m @ (self.R.T @ self.v))[1:3]
+            self._nhc_sum[2] += (c_m @ rate)[2]
             self._nhc_count += 1
             if t - self._last_nhc >= c.nhc.period_s:
                 self._last_nhc = t
-                self._nhc(rate, self._nhc_sum / self._nhc_count)
-                self._nhc_sum = np.zeros(2)
+                mean = self._nhc_sum / self._nhc_count
+                self._nhc(mean[0:2], float(mean[2]))
+                self._nhc_sum = np.zeros(3)
                 self._nhc_count = 0
 
     @property
@@ -380,14 +406,14 @@ class StrapdownEstimator:
 
     def _snapshot(self) -> tuple:
         return (self.p.copy(), self.v.copy(), self.R.copy(), self.ba.copy(), self.bg.copy(), self.mount.copy(),
-                self.P.copy(), self._last_nhc)
+                self.P.copy(), self._last_nhc, self.lever)
 
     def _restore(self, snap: tuple) -> None:
-        self._nhc_sum = np.zeros(2)
+        self._nhc_sum = np.zeros(3)
         self._nhc_count = 0
-        self.p, self.v, self.R, self.ba, self.bg, self.mount, self.P, self._last_nhc = (
+        self.p, self.v, self.R, self.ba, self.bg, self.mount, self.P, self._last_nhc, self.lever = (
             snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(), snap[4].copy(), snap[5].copy(),
-            snap[6].copy(), snap[7])
+            snap[6].copy(), snap[7], snap[8])
 
     def _remember(self, t: float, accel: np.ndarray, gyro: np.ndarray, doubt: np.ndarray) -> None:
         """Keep the last window of samples with the filter state before each, for :meth:`_undo_late_zupts`."""
@@ -552,6 +578,7 @@ class StrapdownEstimator:
         self.ba = self.ba + dx[_BA]
         self.bg = self.bg + dx[_BG]
         self.mount = exp_so3(dx[_M]) @ self.mount
+        self.lever += float(dx[_L])
         return True
 
     def _zupt(self, gyro: np.ndarray) -> None:
@@ -564,7 +591,8 @@ class StrapdownEstimator:
         h[:, _BG] = _I3
         self._correct('zaru', gyro - self.bg, h, np.diag(self.gyro_sample_var))
 
-    def _nhc(self, rate: np.ndarray, mean_body_velocity: np.ndarray) -> None:
+    def _nhc(self, mean_body_velocity: np.ndarray, yaw_rate: float) -> None:
+        """Mean vehicle-frame (lateral, vertical) velocity and yaw rate over the last period."""
         c = self.config.nhc
         c_m = self.vehicle_from_sensor
         u = self.R.T @ self.v
@@ -573,9 +601,11 @@ class StrapdownEstimator:
         h[:, _V] = (c_m @ self.R.T)[1:3]
         h[:, _TH] = (c_m @ skew(u))[1:3]
         h[:, _M] = -skew(w)[1:3]
-        lateral = c.lateral_sigma**2 + (c.lever_arm_m * rate[2]) ** 2
+        # the rear axle does not slide: the sensor, ahead of it, slides sideways at yaw rate x lever arm
+        h[0, _L] = -yaw_rate
+        lateral = c.lateral_sigma**2
         r = np.diag([lateral, c.vertical_sigma**2])
-        innovation = -mean_body_velocity
+        innovation = -(mean_body_velocity - np.array([yaw_rate * self.lever, 0.0]))
         if c.level_tilt_sigma_deg > 0:
             # a loose prior that the car stays as level as it stood at the start: it keeps the
             # gyro's slow tilt drift from turning into forward acceleration
@@ -642,7 +672,8 @@ class StrapdownEstimator:
             position=self.p.copy(),
             heading=yaw_of(world_from_vehicle),
             velocity_world=self.v.copy(),
-            velocity_body=body_from_world @ self.v,
+            # base_link is the rear axle: the sensor ahead of it slides sideways in a turn, the axle does not
+            velocity_body=body_from_world @ self.v - np.array([0.0, (c_m @ (gyro - self.bg))[2] * self.lever, 0.0]),
             yaw_rate=float((self.R @ (gyro - self.bg))[2]),
             accel_body=self._last_accel_body.copy(),
             pose_covariance=pose_cov,

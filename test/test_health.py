@@ -63,3 +63,51 @@ def test_a_runaway_is_bounded_said_and_undone_at_the_next_standstill():
     assert est.counters.faults == 1 and est.counters.reinitialisations == 1
     assert e.fault is None
     assert np.linalg.norm(e.velocity_world) < 0.05
+
+
+def pulling_away(seconds: float, t0: float, accel_mps2: float = 1.0, rate: float = 100.0, seed: int = 5):
+    """Accelerating straight ahead on a road that shakes the sensor well above its standing floor."""
+    t, accel, gyro = standing(seconds, rate, t0, seed)
+    accel[:, 0] += accel_mps2
+    accel += np.random.default_rng(seed + 100).normal(0.0, 0.15, accel.shape)
+    return t, accel, gyro
+
+
+def feed(est: StrapdownEstimator, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray):
+    faults = set()
+    for i in range(t.size):
+        e = est.update(t[i], accel[i], gyro[i])
+        faults.add(e.fault)
+    return e, faults
+
+
+def test_a_filter_driving_on_through_a_long_stop_is_stopped_by_the_samples():
+    """A filter that reaches a stop sure it still moves (it missed the braking), so that no zero-velocity
+    update may touch it, is overruled by the samples alone once they have stood still, shaking no more
+    than the floor, for ``health.standstill_s``: a fault that says why, then a restart on that standstill."""
+    est = StrapdownEstimator()
+    t, accel, gyro = standing(5.0)
+    feed(est, t, accel, gyro)
+    t, accel, gyro = pulling_away(5.0, t[-1] + 0.01)
+    e, _ = feed(est, t, accel, gyro)
+    assert est.started_still and np.linalg.norm(e.velocity_world) > 4.0
+    limit = est.config.health.standstill_s
+    t, accel, gyro = standing(limit - 1.0, t0=t[-1] + 0.01, seed=2)
+    e, faults = feed(est, t, accel, gyro)
+    assert faults == {None} and np.linalg.norm(e.velocity_world) > 4.0  # not yet: a cruise can look like this
+    t, accel, gyro = standing(3.0, t0=t[-1] + 0.01, seed=3)
+    e, _ = feed(est, t, accel, gyro)
+    assert est.health.last_fault.startswith(f'standing {limit:.0f} s by the samples while the filter moves at 5')
+    assert est.counters.faults == 1 and est.counters.reinitialisations == 1
+    assert e.fault is None and np.linalg.norm(e.velocity_world) < 0.05
+
+
+def test_a_cruise_shaking_above_the_floor_is_never_taken_for_that_stop():
+    est = StrapdownEstimator()
+    t, accel, gyro = standing(5.0)
+    feed(est, t, accel, gyro)
+    t, accel, gyro = pulling_away(5.0, t[-1] + 0.01)
+    feed(est, t, accel, gyro)
+    t, accel, gyro = pulling_away(40.0, t[-1] + 0.01, accel_mps2=0.0, seed=7)
+    e, faults = feed(est, t, accel, gyro)
+    assert faults == {None} and est.counters.faults == 0 and np.linalg.norm(e.velocity_world) > 4.0

@@ -12,7 +12,7 @@ from imu_velocity.deadreckoning import planar_strapdown
 from imu_velocity.rotation import rot_z
 from imu_velocity.simulator import simulate
 from imu_velocity.standstill import StillDetector
-from imu_velocity.strapdown import StrapdownEstimator
+from imu_velocity.strapdown import N_ERR, StrapdownEstimator
 from imu_velocity.types import GRAVITY, ImuSeries
 
 
@@ -255,7 +255,7 @@ def test_nhc_past_the_gate_pulls_an_upset_filter_back():
     for i in range(k):
         est.update(imu.t[i], imu.accel[i], imu.gyro[i])
     est.v = est.v + est.R @ est.vehicle_from_sensor.T @ np.array([0.0, 2.0, 0.0])
-    scale = np.ones(18)
+    scale = np.ones(N_ERR)
     scale[3:9] = 1e-2  # rows and columns, so P stays a covariance
     est.P = est.P * np.outer(scale, scale)
     end = int(np.searchsorted(imu.t, 55.0))
@@ -275,10 +275,31 @@ def test_shared_state_jacobian_matches_a_perturbed_filter():
     for i in range(int(np.searchsorted(imu.t, 40.0))):
         est.update(imu.t[i], imu.accel[i], imu.gyro[i])
     q0, jac = est._shared_jacobian()
-    dx = np.random.default_rng(5).normal(0.0, 1e-4, 18)
+    dx = np.random.default_rng(5).normal(0.0, 1e-4, N_ERR)
     est.p, est.v = est.p + dx[0:3], est.v + dx[3:6]
     est.R = est.R @ exp_so3(dx[6:9])
     est.ba, est.bg = est.ba + dx[9:12], est.bg + dx[12:15]
     est.mount = exp_so3(dx[15:18]) @ est.mount
+    est.lever += dx[18]
     q1, _ = est._shared_jacobian()
     np.testing.assert_allclose(q1 - q0, jac @ dx, atol=1e-6)
+
+
+def ahead_of_the_axle(imu: ImuSeries, lever_m: float) -> ImuSeries:
+    """What a sensor ``lever_m`` ahead of the (non-sliding) reference point reads on the same drive:
+    the centripetal w^2 L backwards and the tangential dw/dt L sideways."""
+    w = imu.gyro[:, 2]
+    accel = imu.accel.copy()
+    accel[:, 0] -= w * w * lever_m
+    accel[:, 1] += np.gradient(w, imu.t) * lever_m
+    return with_accel(imu, accel)
+
+
+def test_lever_arm_is_estimated_and_costs_no_speed_in_curves():
+    imu, truth = simulate(12, ideal=True)
+    ahead = ahead_of_the_axle(imu, 2.0)
+    modelled, counters, _ = run(ahead, truth, nhc__lever_arm_m=0.0, nhc__lever_arm_sigma_m=2.0)
+    ignored, _, _ = run(ahead, truth, nhc__lever_arm_m=0.0, nhc__lever_arm_sigma_m=0.0)
+    assert counters['lever_arm_m'] == pytest.approx(2.0, abs=0.5)
+    assert abs(modelled.distance_error_pct) < 0.5 * abs(ignored.distance_error_pct)
+    assert abs(modelled.distance_error_pct) < 1.0

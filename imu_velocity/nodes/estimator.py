@@ -145,7 +145,8 @@ class VelocityEstimatorNode(Node):
         if fault:
             message = f'filter fault, re-initialising at the next standstill: {fault}'
         values = {**counters, 'resets': self.resets, 'initialised': self.estimator.initialised,
-                  'smoothed_segments': self.smoothed_segments, 'mean_nis': round(self.estimator.health.mean_nis, 3)}
+                  'smoothed_segments': self.smoothed_segments, 'mean_nis': round(self.estimator.health.mean_nis, 3),
+                  'last_fault': self.estimator.health.last_fault or ''}
         self.diagnostics.publish(diagnostic_array(self, 'imu_velocity: velocity_estimator', level, message, values))
 
     def destroy_node(self) -> None:

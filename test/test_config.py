@@ -1,0 +1,23 @@
+"""Parameter files and values: read as ROS 2 reads them, checked against each parameter's spec."""
+
+from __future__ import annotations
+
+import pytest
+
+from imu_velocity.config import EstimatorConfig, load_config, parse_parameter_yaml
+from imu_velocity.errors import ConfigError
+
+
+def test_exponent_without_a_point_is_a_number(tmp_path):
+    # ROS 2's parameter parser takes 6e-5 as a double; PyYAML alone reads it as a string
+    cfg = tmp_path / 'p.yaml'
+    cfg.write_text('velocity_estimator:\n  ros__parameters:\n    noise:\n      gyro_bias_random_walk: 6e-5\n')
+    assert load_config(EstimatorConfig, cfg, 'velocity_estimator').noise.gyro_bias_random_walk == 6e-5
+    assert parse_parameter_yaml('[1E3, -2e-1, +5e+0, 7, abc, 1.5]') == [1000.0, -0.2, 5.0, 7, 'abc', 1.5]
+
+
+def test_a_word_is_still_not_a_number(tmp_path):
+    cfg = tmp_path / 'p.yaml'
+    cfg.write_text('velocity_estimator:\n  ros__parameters:\n    noise:\n      gyro_bias_random_walk: e5\n')
+    with pytest.raises(ConfigError, match="noise.gyro_bias_random_walk: expected a number, got 'e5'"):
+        load_config(EstimatorConfig, cfg, 'velocity_estimator')
