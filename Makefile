@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test colcon bags bench-live results robustness clean
+.PHONY: venv demo test colcon bags bench-live results robustness loo clean
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -50,3 +50,14 @@ clean:
 # Issue 9's suite: every shared car drive as recorded and under each class of change (~6 min on 2 cores)
 robustness: venv
 	$(BIN)/python bench/robustness.py --data $(DATA) --readme README.md
+
+# Issue 9's leave-one-drive-out choice of the gyro bias random walk: the suite once per candidate
+# (~7 min each on 2 cores), then the README's table of left-out against in-sample scores
+GYRO_WALKS := 1.5e-5 3e-5 6e-5 1.2e-4
+loo: venv
+	mkdir -p out/loo
+	for w in $(GYRO_WALKS); do \
+	  $(BIN)/python bench/robustness.py --data $(DATA) --set noise.gyro_bias_random_walk=$$w \
+	    --json-rows out/loo/gyro_walk_$$w.json | tail -1 || exit 1; done
+	$(BIN)/python bench/loo.py $(foreach w,$(GYRO_WALKS),gyro_bias_random_walk=$(w)=out/loo/gyro_walk_$(w).json) \
+	  --method both --readme README.md

@@ -3,8 +3,9 @@
 The multi-dimensional filter the thesis asks for. Nominal state: position
 and velocity in the odometry (world, z up) frame, the sensor attitude, the
 accelerometer and gyro biases and the sensor's mounting rotation in the
-vehicle. The 19 error states are ``[dp, dv, dtheta, dba, dbg, dmount, dlever]``, the last the sensor's
-distance ahead of the vehicle's rear axle (the point that does not slide sideways).
+vehicle. The 19 error states (:mod:`imu_velocity.error_state`) are ``[dp, dv, dtheta, dba, dbg, dmount,
+dlever]``, the last the sensor's distance ahead of the vehicle's rear axle (the point that does not
+slide sideways).
 
 What keeps velocity honest without aiding (after Brossard et al., AI-IMU
 and RINS-W, minus the learned parts):
@@ -36,18 +37,17 @@ from scipy.stats import chi2
 
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
-from .health import FilterHealth, covariance_ok
+from .error_state import (BA, BG, L, M, N_ERR, P, SHARED_SIZE, SHARED_TIME_REVERSAL, TH, V, initial_covariance,
+                          shared_state)
+from .health import FilterHealth
+from .recovery import FaultRecovery, MovingStartLearner
 from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
 from .spike_gate import SpikeGate
-from .standstill import NoiseFloor, StillDetector, strict_spread_threshold
+from .standstill import NoiseFloor, StillDetector
 from .types import GRAVITY
 
 __all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator']
 
-_P, _V, _TH, _BA, _BG, _M = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15),
-                              slice(15, 18))
-_L = 18
-N_ERR = 19
 GRAVITY_WORLD = np.array([0.0, 0.0, -GRAVITY])
 _I3 = np.eye(3)
 _I_ERR = np.eye(N_ERR)
@@ -136,6 +136,7 @@ class StrapdownEstimator:
         self.t: float | None = None
         self.counters = _Counters()
         self._still_start = StillStretch(self.config.still, start=True)
+        self._learner = MovingStartLearner(self.config)
         self._calib_started: float | None = None
         self._rejections: dict[str, int] = {}
         self._last_still = False
@@ -149,10 +150,7 @@ class StrapdownEstimator:
         self.still_detector.reset()
         self.spike_gate.reset()
         self.health = FilterHealth(self.config.health)
-        self._mount_start = np.eye(3)
-        self._bg_start = np.zeros(3)
-        self._standing = StillStretch(self.config.still)
-        """the current still stretch of the samples alone, whatever the filter believes"""
+        self.recovery = FaultRecovery(self.config)
 
     @property
     def vehicle_from_sensor(self) -> np.ndarray:
@@ -176,52 +174,13 @@ class StrapdownEstimator:
             self.bg = gyro_mean.copy()
             self.ba = accel_mean / norm * (norm - GRAVITY)
         self.v = np.array([0.0 if still else c.initial_speed, 0.0, 0.0])
-        p0 = np.zeros(N_ERR)
-        p0[_P] = 1e-6
-        # a still start knows its speed; a given initial speed is known roughly; otherwise nothing is known
-        p0[_V] = 1e-4 if still else (0.5**2 if c.initial_speed > 0 else 10.0**2)
-        p0[6:8] = math.radians(0.5) ** 2 if still else math.radians(3.0) ** 2
-        p0[8] = 1e-6
-        p0[_BA] = 0.05**2 if still else 0.2**2
-        p0[11] = 0.02**2 if still else 0.2**2
-        if still:
-            p0[_BG] = self.gyro_sample_var / max(samples, 1) + math.radians(0.01) ** 2
-        else:
-            p0[_BG] = math.radians(1.0) ** 2
-        tilt = c.nhc.mount_tilt_sigma_deg
-        p0[_M] = np.radians([tilt, tilt, 10.0 if c.nhc.estimate_mount_yaw else 0.0]) ** 2
         self.lever = c.nhc.lever_arm_m
-        p0[_L] = c.nhc.lever_arm_sigma_m**2
-        self.P = np.diag(p0)
-        if still and c.calibration.enabled:
-            self._tilt_or_bias(accel_mean, c.noise.accel_bias_sigma)
+        self.P = initial_covariance(c, still, self.gyro_sample_var, samples, accel_mean, self.R)
         self.t = t
         self.initialised = True
         self.started_still = still and c.calibration.enabled
         self._last_still = self.started_still
-        self._mount_start = self.mount.copy()
-        self._bg_start = self.bg.copy()
-        self.health.reset()
-
-    def _tilt_or_bias(self, accel_mean: np.ndarray, sigma: float) -> None:
-        """A still sensor reads gravity plus the accelerometer bias: the part of the bias across gravity
-        passes for tilt. Start from tilt alone, with the bias's doubt shared by tilt, bias and mount
-        (fully correlated: only their sum was measured), so driving can tell them apart."""
-        up = accel_mean / np.linalg.norm(accel_mean)
-        across = sigma**2 * (_I3 - np.outer(up, up))
-        # a bias db shifts the reading as a tilt dtheta with skew(f) dtheta = -db would
-        j = -np.linalg.pinv(skew(accel_mean))
-        tilt = j @ across @ j.T
-        mount = self.R @ j
-        self.P[_BA, _BA] += across
-        self.P[_TH, _TH] += tilt
-        self.P[_TH, _BA] += j @ across
-        self.P[_BA, _TH] += (j @ across).T
-        self.P[_M, _M] += mount @ across @ mount.T
-        self.P[_M, _BA] += mount @ across
-        self.P[_BA, _M] += (mount @ across).T
-        self.P[_M, _TH] += mount @ across @ j.T
-        self.P[_TH, _M] += (mount @ across @ j.T).T
+        self.recovery.restart(self)
 
     # ------------------------------------------------------------ input
 
@@ -268,70 +227,25 @@ class StrapdownEstimator:
         self._remember(t, accel, gyro, doubt)
         self._step(t, accel, gyro, dt, doubt, known_still)
         if c.health.enabled:
-            self._watch(t, accel, gyro)
+            self.recovery.watch(self, t, accel, gyro)
         if self.noise_floor is None:
-            self._learn_floor(t, accel, gyro)
+            self._learn_from_a_moving_start(t, accel, gyro)
         return self._estimate(gyro)
 
-    def _learn_floor(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
-        """A start that was not still has no noise floor: take it at the first stop that looks like one
-        (a still stretch of the calibration's length, as loose as a still start may be) while the
-        filter's own speed allows standing."""
-        finder = self._still_start
-        finder.add(t, accel, gyro)
-        if float(np.linalg.norm(self.v)) >= self.config.still.max_speed:
-            finder.reset()
-        elif finder.stretch.span >= self.config.calibration.duration_s:
-            self.noise_floor = self.still_detector.floor = finder.noise_floor()
-            finder.reset()
+    def _learn_from_a_moving_start(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+        """A start that was not still learns its noise and its floor later (:class:`MovingStartLearner`)."""
+        learner = self._learner
+        learnt_noise = learner.accel_density is not None
+        learner.add(t, accel, gyro, float(np.linalg.norm(self.v)))
+        if learner.accel_density is not None and not learnt_noise:
+            self.accel_density = max(self.accel_density, learner.accel_density)
+        if learner.floor is not None:
+            self.noise_floor = self.still_detector.floor = learner.floor
 
-    # ------------------------------------------------------------ health
-
-    def _watch(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
-        """Judge the state (:class:`FilterHealth`); on a fault, say so in the covariance, keep the speed
-        physical, and re-initialise once the samples show a standstill as long as a still start."""
-        standing = self._standing
-        standing.floor = self.noise_floor
-        standing.add(t, accel, gyro)
-        speed = float(np.linalg.norm(self.v))
-        shift = _rotation_angle(self.mount @ self._mount_start.T)
-        was = self.health.fault
-        # without a still start there is no bias to have wandered from
-        bias_shift = float(np.linalg.norm(self.bg - self._bg_start)) if self.started_still else 0.0
-        # a filter that drives on through a stop the samples show cannot be rescued by that stop's updates
-        stopped = self._standing_for(beyond_doubt=True) if speed > self.config.still.max_speed else 0.0
-        self.health.check(speed, shift, bias_shift, covariance_ok(self.P), stopped)
-        if self.health.fault is None:
-            return
-        if was is None:
-            self.counters.faults += 1
-            # whatever the filter believed about its speed, it does not know it
-            self.P[_V, _V] = np.diag(np.maximum(np.diag(self.P[_V, _V]), max(speed, 1.0) ** 2))
-        limit = self.config.health.max_speed
-        if speed > limit:
-            self.v = self.v * (limit / speed)
-        if not covariance_ok(self.P):
-            self.P = np.diag(np.where(np.isfinite(np.diag(self.P)), np.abs(np.diag(self.P)), 1e6))
-        if self._standing_for() >= self.config.calibration.duration_s:
-            self._reinitialise(t, standing)
-
-    def _standing_for(self, beyond_doubt: bool = False) -> float:
-        """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s;
-        ``beyond_doubt``: shaking no more than the noise floor itself (:func:`strict_spread_threshold`),
-        evidence strong enough to overrule a filter that believes it moves."""
-        stretch = self._standing.stretch
-        if stretch.n == 0:
-            return 0.0
-        if beyond_doubt and not (math.sqrt(float(stretch.var[6]))
-                                 < strict_spread_threshold(self.config.still.accel_std, self.noise_floor)):
-            # below, not at: noiseless (simulated) samples are no evidence
-            return 0.0
-        doubt = 3.0 * math.sqrt(max(float(np.trace(self.P[_BG, _BG])), 0.0))
-        turning = float(np.linalg.norm(stretch.mean[3:6] - self.bg)) > self.config.still.gyro_rate + doubt
-        return 0.0 if turning else stretch.span
-
-    def _reinitialise(self, t: float, finder: StillStretch) -> None:
+    def reinitialise(self, t: float, finder: StillStretch) -> None:
         """Start again from a standstill, as from a still start, where the vehicle is and facing where it was."""
+        if self.noise_floor is None:  # a start that was not still: this standstill shows the floor
+            self.noise_floor = self.still_detector.floor = finder.noise_floor()
         position, heading = self.p.copy(), yaw_of(self.R)
         self._initialise_from(t, finder.stretch, still=True)
         self.R = rot_z(heading) @ self.R
@@ -449,9 +363,9 @@ class StrapdownEstimator:
         u = self.R.T @ self.v
         w = c_m @ u
         h = np.zeros((1, N_ERR))
-        h[0, _V] = (c_m @ self.R.T)[0]
-        h[0, _TH] = (c_m @ skew(u))[0]
-        h[0, _M] = -skew(w)[0]
+        h[0, V] = (c_m @ self.R.T)[0]
+        h[0, TH] = (c_m @ skew(u))[0]
+        h[0, M] = -skew(w)[0]
         used = self._correct('speed', np.array([speed - w[0]]), h, np.array([[sigma * sigma]]))
         if used:
             self.counters.speed_updates += 1
@@ -505,11 +419,11 @@ class StrapdownEstimator:
     def _noise_q(self, dt: float) -> np.ndarray:
         n = self.config.noise
         q = np.zeros(N_ERR)
-        q[_V] = max(n.accel_noise_density, self.accel_density) ** 2 * dt
-        q[_TH] = max(n.gyro_noise_density, self.gyro_density) ** 2 * dt
-        q[_BA] = n.accel_bias_random_walk**2 * dt
-        q[_BG] = n.gyro_bias_random_walk**2 * dt
-        q[_M] = 1e-12 * dt
+        q[V] = max(n.accel_noise_density, self.accel_density) ** 2 * dt
+        q[TH] = max(n.gyro_noise_density, self.gyro_density) ** 2 * dt
+        q[BA] = n.accel_bias_random_walk**2 * dt
+        q[BG] = n.gyro_bias_random_walk**2 * dt
+        q[M] = 1e-12 * dt
         return q
 
     def _inflate(self, dt: float) -> None:
@@ -526,16 +440,16 @@ class StrapdownEstimator:
         self.R = r @ d_rot
         self._last_accel_body = self.vehicle_from_sensor @ (f + r.T @ GRAVITY_WORLD)
         F = _I_ERR.copy()
-        F[_P, _V] = _I3 * dt
-        F[_V, _TH] = -(r @ skew(f)) * dt
-        F[_V, _BA] = -r * dt
-        F[_TH, _TH] = d_rot.T
-        F[_TH, _BG] = _I3 * -dt
+        F[P, V] = _I3 * dt
+        F[V, TH] = -(r @ skew(f)) * dt
+        F[V, BA] = -r * dt
+        F[TH, TH] = d_rot.T
+        F[TH, BG] = _I3 * -dt
         self.P = F @ self.P @ F.T
         self.P[np.diag_indices(N_ERR)] += self._noise_q(dt)
         if doubt.any():
-            self.P[_V, _V] += (r * (doubt[0:3] * dt) ** 2) @ r.T
-            self.P[_TH, _TH] += np.diag((doubt[3:6] * dt) ** 2)
+            self.P[V, V] += (r * (doubt[0:3] * dt) ** 2) @ r.T
+            self.P[TH, TH] += np.diag((doubt[3:6] * dt) ** 2)
 
     def _gate(self, dof: int) -> float:
         key = (dof, self.config.gating.chi2_probability)
@@ -572,23 +486,23 @@ class StrapdownEstimator:
         dx = k @ innovation
         i_kh = _I_ERR - k @ h
         self.P = i_kh @ self.P @ i_kh.T + k @ r @ k.T
-        self.p = self.p + dx[_P]
-        self.v = self.v + dx[_V]
-        self.R = self.R @ exp_so3(dx[_TH])
-        self.ba = self.ba + dx[_BA]
-        self.bg = self.bg + dx[_BG]
-        self.mount = exp_so3(dx[_M]) @ self.mount
-        self.lever += float(dx[_L])
+        self.p = self.p + dx[P]
+        self.v = self.v + dx[V]
+        self.R = self.R @ exp_so3(dx[TH])
+        self.ba = self.ba + dx[BA]
+        self.bg = self.bg + dx[BG]
+        self.mount = exp_so3(dx[M]) @ self.mount
+        self.lever += float(dx[L])
         return True
 
     def _zupt(self, gyro: np.ndarray) -> None:
         c = self.config
         h = np.zeros((3, N_ERR))
-        h[:, _V] = _I3
+        h[:, V] = _I3
         if self._correct('zupt', -self.v, h, _I3 * c.zupt.velocity_sigma**2):
             self.counters.zupt_updates += 1
         h = np.zeros((3, N_ERR))
-        h[:, _BG] = _I3
+        h[:, BG] = _I3
         self._correct('zaru', gyro - self.bg, h, np.diag(self.gyro_sample_var))
 
     def _nhc(self, mean_body_velocity: np.ndarray, yaw_rate: float) -> None:
@@ -598,11 +512,11 @@ class StrapdownEstimator:
         u = self.R.T @ self.v
         w = c_m @ u
         h = np.zeros((2, N_ERR))
-        h[:, _V] = (c_m @ self.R.T)[1:3]
-        h[:, _TH] = (c_m @ skew(u))[1:3]
-        h[:, _M] = -skew(w)[1:3]
+        h[:, V] = (c_m @ self.R.T)[1:3]
+        h[:, TH] = (c_m @ skew(u))[1:3]
+        h[:, M] = -skew(w)[1:3]
         # the rear axle does not slide: the sensor, ahead of it, slides sideways at yaw rate x lever arm
-        h[0, _L] = -yaw_rate
+        h[0, L] = -yaw_rate
         lateral = c.lateral_sigma**2
         r = np.diag([lateral, c.vertical_sigma**2])
         innovation = -(mean_body_velocity - np.array([yaw_rate * self.lever, 0.0]))
@@ -612,7 +526,7 @@ class StrapdownEstimator:
             u = c_m.T[:, 2]
             z_vehicle = self.R @ u
             h = np.vstack([h, np.zeros((2, N_ERR))])
-            h[2:4, _TH] = -(self.R @ skew(u))[0:2]
+            h[2:4, TH] = -(self.R @ skew(u))[0:2]
             sigma = math.radians(c.level_tilt_sigma_deg)
             r = np.diag([lateral, c.vertical_sigma**2, sigma**2, sigma**2])
             innovation = np.concatenate([innovation, -z_vehicle[0:2]])
@@ -623,33 +537,17 @@ class StrapdownEstimator:
 
     # ------------------------------------------------------------ smoothing
 
-    SHARED_SIZE = 11
-    SHARED_TIME_REVERSAL = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
-    """Signs of the shared state in a pass over the time-reversed recording: velocity and rates
-    change sign, gravity and the accelerometer bias do not."""
+    SHARED_SIZE = SHARED_SIZE
+    SHARED_TIME_REVERSAL = SHARED_TIME_REVERSAL
 
     def shared_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """What a forward and a time-reversed pass over one recording can be combined on, with its
-        covariance: vehicle-frame velocity (3), the gravity direction's x and y in the sensor frame,
-        the accelerometer bias (3) and the gyro bias (3). Position and heading are left out: the
-        two passes start from different places."""
+        """What the stop-by-stop smoother combines of a forward and a time-reversed pass, with its
+        covariance (:func:`imu_velocity.error_state.shared_state`)."""
         q, j = self._shared_jacobian()
         return q, j @ self.P @ j.T
 
     def _shared_jacobian(self) -> tuple[np.ndarray, np.ndarray]:
-        """The shared state and its derivative by the 18 error states."""
-        c_m = self.vehicle_from_sensor
-        u = self.R.T @ self.v
-        g = self.R.T @ np.array([0.0, 0.0, 1.0])
-        q = np.concatenate([c_m @ u, g[0:2], self.ba, self.bg])
-        j = np.zeros((self.SHARED_SIZE, N_ERR))
-        j[0:3, _V] = c_m @ self.R.T
-        j[0:3, _TH] = c_m @ skew(u)
-        j[0:3, _M] = -skew(c_m @ u)
-        j[3:5, _TH] = skew(g)[0:2]
-        j[5:8, _BA] = _I3
-        j[8:11, _BG] = _I3
-        return q, j
+        return shared_state(self.R, self.v, self.vehicle_from_sensor, self.ba, self.bg)
 
     # ------------------------------------------------------------ output
 
@@ -657,7 +555,7 @@ class StrapdownEstimator:
         c_m = self.vehicle_from_sensor
         world_from_vehicle = self.R @ c_m.T
         body_from_world = c_m @ self.R.T
-        pv = body_from_world @ self.P[_V, _V] @ body_from_world.T
+        pv = body_from_world @ self.P[V, V] @ body_from_world.T
         yaw_var = self.P[8, 8] + self.P[17, 17]
         pose_cov = np.zeros((3, 3))
         pose_cov[:2, :2] = self.P[0:2, 0:2]
@@ -683,7 +581,3 @@ class StrapdownEstimator:
             fault=self.health.fault,
         )
 
-
-def _rotation_angle(r: np.ndarray) -> float:
-    """Angle of a rotation matrix, rad."""
-    return math.acos(min(1.0, max(-1.0, (float(np.trace(r)) - 1.0) / 2.0)))

@@ -303,3 +303,22 @@ def test_lever_arm_is_estimated_and_costs_no_speed_in_curves():
     assert counters['lever_arm_m'] == pytest.approx(2.0, abs=0.5)
     assert abs(modelled.distance_error_pct) < 0.5 * abs(ignored.distance_error_pct)
     assert abs(modelled.distance_error_pct) < 1.0
+
+
+def test_a_moving_start_takes_its_noise_from_its_first_seconds():
+    """With no still start to measure it, the accelerometer's noise comes from sample-to-sample
+    differences of the first calibration time: a noisy board is not trusted like a quiet one."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 5.0, 0.01)
+    gyro = np.zeros((t.size, 3))
+    densities = {}
+    for sigma in (0.0, 0.3):
+        accel = np.array([0.2, 0.0, GRAVITY]) + rng.normal(0.0, sigma, (t.size, 3)) if sigma else \
+            np.tile([0.2, 0.0, GRAVITY], (t.size, 1))
+        est = StrapdownEstimator(EstimatorConfig(initial_speed=5.0))
+        for i in range(t.size):
+            est.update(t[i], accel[i], gyro[i])
+        densities[sigma] = max(est.config.noise.accel_noise_density, est.accel_density)
+    assert densities[0.0] == est.config.noise.accel_noise_density
+    # white noise of std s at fs spreads s * sqrt(2 / fs) per sqrt(Hz)
+    assert densities[0.3] == pytest.approx(0.3 * np.sqrt(2.0 / 100.0), rel=0.15)

@@ -1,0 +1,135 @@
+"""What the strapdown filter does about its health, and what a start that was not still learns later.
+
+:class:`FaultRecovery` acts on :class:`~imu_velocity.health.FilterHealth`'s judgement: on a fault it
+widens the velocity covariance (the odometry says it does not know), keeps the speed within the
+vehicle's limit, and re-initialises the filter at the next standstill the samples show. It also makes
+the one judgement the filter's own updates cannot: a filter sure it still moves gets no zero-velocity
+update at a stop, so a standstill the samples alone show beyond doubt for ``health.standstill_s`` is a
+fault of its own.
+
+:class:`MovingStartLearner` gives a start that was not still what a still start measures: the
+accelerometer's noise (from its first seconds) and the noise floor (at its first stop). ROS-free.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .calibration import RunningMoments, StillStretch
+from .config import EstimatorConfig
+from .error_state import BG, V, rotation_angle
+from .health import covariance_ok
+from .standstill import NoiseFloor, strict_spread_threshold
+
+if TYPE_CHECKING:
+    from .strapdown import StrapdownEstimator
+
+__all__ = ['FaultRecovery', 'MovingStartLearner']
+
+
+class FaultRecovery:
+    """Watches one :class:`StrapdownEstimator` sample by sample (:meth:`watch`)."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self.standing = StillStretch(config.still)
+        """the current still stretch of the samples alone, whatever the filter believes"""
+        self.mount_start = np.eye(3)
+        self.bg_start = np.zeros(3)
+
+    def restart(self, est: StrapdownEstimator) -> None:
+        """The filter (re-)initialised: what it starts from is what later states are judged against."""
+        self.mount_start = est.mount.copy()
+        self.bg_start = est.bg.copy()
+        est.health.reset()
+
+    def watch(self, est: StrapdownEstimator, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+        """Judge the state; on a fault, say so in the covariance, keep the speed physical, and
+        re-initialise once the samples show a standstill as long as a still start."""
+        c = self.config
+        standing = self.standing
+        standing.floor = est.noise_floor
+        standing.add(t, accel, gyro)
+        speed = float(np.linalg.norm(est.v))
+        shift = rotation_angle(est.mount @ self.mount_start.T)
+        was = est.health.fault
+        # without a still start there is no bias to have wandered from
+        bias_shift = float(np.linalg.norm(est.bg - self.bg_start)) if est.started_still else 0.0
+        beyond_doubt = self.standing_for(est, beyond_doubt=True)
+        stopped = beyond_doubt if speed > c.still.max_speed else 0.0
+        est.health.check(speed, shift, bias_shift, covariance_ok(est.P), stopped)
+        if est.health.fault is None:
+            return
+        if was is None:
+            est.counters.faults += 1
+            # whatever the filter believed about its speed, it does not know it
+            est.P[V, V] = np.diag(np.maximum(np.diag(est.P[V, V]), max(speed, 1.0) ** 2))
+        limit = c.health.max_speed
+        if speed > limit:
+            est.v = est.v * (limit / speed)
+        if not covariance_ok(est.P):
+            est.P = np.diag(np.where(np.isfinite(np.diag(est.P)), np.abs(np.diag(est.P)), 1e6))
+        if max(self.standing_for(est), beyond_doubt) >= c.calibration.duration_s:
+            est.reinitialise(t, standing)
+
+    def standing_for(self, est: StrapdownEstimator, beyond_doubt: bool = False) -> float:
+        """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s;
+        ``beyond_doubt``: shaking no more than the noise floor itself (:func:`strict_spread_threshold`),
+        evidence strong enough to overrule a filter that believes it moves."""
+        stretch = self.standing.stretch
+        if stretch.n == 0:
+            return 0.0
+        still = self.config.still
+        if beyond_doubt:
+            # below, not at: noiseless (simulated) samples are no evidence. No turning test: a filter
+            # that is this far off may have its gyro bias wrong too, and no vehicle turns steadily for
+            # that long shaking no more than it does standing
+            quiet = math.sqrt(float(stretch.var[6])) < strict_spread_threshold(still.accel_std, est.noise_floor)
+            return stretch.span if quiet else 0.0
+        doubt = 3.0 * math.sqrt(max(float(np.trace(est.P[BG, BG])), 0.0))
+        turning = float(np.linalg.norm(stretch.mean[3:6] - est.bg)) > still.gyro_rate + doubt
+        return 0.0 if turning else stretch.span
+
+
+class MovingStartLearner:
+    """Feed it the samples of a filter that did not start still (:meth:`add`); ``floor`` and
+    ``accel_density`` are set once learnt."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self.floor: NoiseFloor | None = None
+        self.accel_density: float | None = None
+        self._first_stop = StillStretch(config.still, start=True)
+        self._steps = RunningMoments()
+        self._last_accel: np.ndarray | None = None
+
+    def add(self, t: float, accel: np.ndarray, gyro: np.ndarray, speed: float) -> None:
+        if self.floor is None:
+            self._learn_floor(t, accel, gyro, speed)
+        if self.accel_density is None and self.config.noise.adapt_from_still_start:
+            self._learn_noise(t, accel)
+
+    def _learn_floor(self, t: float, accel: np.ndarray, gyro: np.ndarray, speed: float) -> None:
+        """At the first stop that looks like one (a still stretch of the calibration's length, as loose
+        as a still start may be) while the filter's own speed allows standing."""
+        finder = self._first_stop
+        finder.add(t, accel, gyro)
+        if speed >= self.config.still.max_speed:
+            finder.reset()
+        elif finder.stretch.span >= self.config.calibration.duration_s:
+            self.floor = finder.noise_floor()
+
+    def _learn_noise(self, t: float, accel: np.ndarray) -> None:
+        """From the sample-to-sample differences of the first calibration time of driving: white noise
+        and vibration pass, the vehicle's own smooth acceleration does not."""
+        if self._last_accel is not None:
+            self._steps.add(t, accel - self._last_accel, np.zeros(3))
+        self._last_accel = accel
+        steps = self._steps
+        if steps.span >= self.config.calibration.duration_s and steps.n > 1:
+            fs = (steps.n - 1) / steps.span
+            white_var = float(np.mean(steps.var[0:3])) / 2.0
+            self.accel_density = math.sqrt(white_var * 2.0 / fs)
