@@ -49,6 +49,8 @@ from .types import GRAVITY
 __all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator']
 
 GRAVITY_WORLD = np.array([0.0, 0.0, -GRAVITY])
+UNKNOWN_POSE_VARIANCE = 1e-6
+"""m², rad²: the pose variance before the filter starts (the odometry frame starts at the vehicle)"""
 _I3 = np.eye(3)
 _I_ERR = np.eye(N_ERR)
 
@@ -565,6 +567,11 @@ class StrapdownEstimator:
         twist_cov[:3, :3] = pv
         n = self.config.noise
         twist_cov[3, 3] = self.P[14, 14] + n.gyro_noise_density**2 * 100.0
+        if not self.initialised:
+            # calibrating (from the start, or after a reset): where the odometry frame starts is where the
+            # vehicle is, but how fast it moves is not known until a still start says so
+            pose_cov = np.eye(3) * UNKNOWN_POSE_VARIANCE
+            twist_cov = np.diag([self.config.health.max_speed**2] * 3 + [self.config.still.gyro_rate**2])
         return Estimate(
             t=float(self.t),
             position=self.p.copy(),
@@ -576,7 +583,8 @@ class StrapdownEstimator:
             accel_body=self._last_accel_body.copy(),
             pose_covariance=pose_cov,
             twist_covariance=twist_cov,
-            still=self._last_still or calibrating,
+            # while calibrating: still as far as the samples so far are one still stretch
+            still=self._last_still or (calibrating and self._still_start.stretch.n > 0),
             calibrating=calibrating,
             fault=self.health.fault,
         )

@@ -153,3 +153,22 @@ def test_speed_aiding_topic(ros):
             wheel.twist.twist.linear.x = float(np.interp(imu.t[i], truth.t, truth.speed))
             speed_pub.publish(wheel)
     assert ros.spin_until(lambda: est.estimator.counters.speed_updates > 100, timeout=60)
+
+
+def test_outputs_reach_default_and_best_effort_subscribers(ros):
+    """Odometry and velocity are reliable whatever the input side is: a default-QoS subscriber (Nav2,
+    robot_localization) and a sensor-data one both get every message."""
+    ros.add(VelocityEstimatorNode(context=ros.context))
+    helper = ros.node('qos_helper')
+    reliable, best_effort, twist = [], [], []
+    helper.create_subscription(Odometry, 'odom', reliable.append, 10)
+    helper.create_subscription(Odometry, 'odom', best_effort.append, imu_qos(False, 10))
+    helper.create_subscription(TwistWithCovarianceStamped, 'velocity', twist.append, 10)
+    pub = helper.create_publisher(Imu, 'imu/data_raw', imu_qos(False, 10))
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    imu, _ = simulate(4, rate_hz=50.0)
+    for i in range(300):
+        pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 1e-4, 1e-6))
+        ros.spin_until(lambda: False, timeout=0.005)
+    assert ros.spin_until(lambda: len(reliable) >= 250 and len(best_effort) >= 250 and len(twist) >= 250,
+                          timeout=30)

@@ -322,3 +322,20 @@ def test_a_moving_start_takes_its_noise_from_its_first_seconds():
     assert densities[0.0] == est.config.noise.accel_noise_density
     # white noise of std s at fs spreads s * sqrt(2 / fs) per sqrt(Hz)
     assert densities[0.3] == pytest.approx(0.3 * np.sqrt(2.0 / 100.0), rel=0.15)
+
+
+def test_calibrating_says_it_does_not_know_its_speed():
+    """Before the still start is complete (or after a reset while driving) the velocity is unknown: no
+    zero covariance a fusion node would trust, and no 'still' from samples that are not."""
+    imu, _ = simulate(4, ideal=True)
+    est = StrapdownEstimator()
+    first = est.update(imu.t[0], imu.accel[0], imu.gyro[0])
+    assert first.calibrating and first.twist_covariance[0, 0] >= 1.0 and np.all(np.diag(first.pose_covariance) > 0)
+    k = int(np.searchsorted(imu.t, 30.0))
+    for i in range(1, k):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    est.reset()
+    bumps = np.random.default_rng(2).normal(0.0, 1.5, (50, 3))  # a rough road: more than an idling engine
+    moving = [est.update(imu.t[i], imu.accel[i] + bumps[i - k], imu.gyro[i]) for i in range(k, k + 50)]
+    assert all(e.calibrating and e.twist_covariance[0, 0] >= 1.0 for e in moving)
+    assert not any(e.still for e in moving[10:])

@@ -14,7 +14,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_
 
 from ..errors import ImuVelocityError
 
-__all__ = ['diagnostic_array', 'imu_qos', 'spin_nodes']
+__all__ = ['diagnostic_array', 'imu_qos', 'output_qos', 'spin_nodes']
 
 
 def imu_qos(reliable: bool, depth: int) -> QoSProfile:
@@ -26,6 +26,13 @@ def imu_qos(reliable: bool, depth: int) -> QoSProfile:
         profile.history = HistoryPolicy.KEEP_LAST
         return profile
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
+
+
+def output_qos(depth: int) -> QoSProfile:
+    """What the nodes compute (odometry, velocity): reliable, keep last. A reliable publisher serves a
+    best-effort subscriber too; a best-effort one serves no default-QoS subscriber (Nav2,
+    robot_localization, most user code)."""
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
 def diagnostic_array(node: Node, name: str, level: bytes, message: str, values: dict[str, object]) -> DiagnosticArray:

@@ -19,7 +19,7 @@ from ..conversions import imu_from_msg, path_from_msg, planar_odometry, stamp_to
 from ..online import OnlineDeadReckoning
 from ..rotation import rotate_planar, yaw_from_quaternion
 from ..types import GroundTruth, ImuSeries, PlanarPath
-from .common import imu_qos, spin_nodes
+from .common import imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
 
 __all__ = ['IntegrationComparisonNode', 'main']
@@ -50,7 +50,8 @@ class IntegrationComparisonNode(Node):
         self.online = {m: OnlineDeadReckoning(m, triangle_points=self.config.triangle_points,
                                               triangle_area=self.config.triangle_area,
                                               still=self.estimator_config.still) for m in ONLINE_METHODS}
-        self.pubs = {m: self.create_publisher(Odometry, f'compare/{m}', qos) for m in ONLINE_METHODS}
+        out = output_qos(self.get_parameter('queue_depth').value)
+        self.pubs = {m: self.create_publisher(Odometry, f'compare/{m}', out) for m in ONLINE_METHODS}
         self.samples: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.truth: list[tuple[float, float, float, float, float]] = []
         self.kalman_forward_live: list[tuple[float, float, float, float, float, float]] = []

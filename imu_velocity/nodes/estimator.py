@@ -19,7 +19,7 @@ from ..config import EstimatorConfig
 from ..conversions import estimate_to_odometry, estimate_to_twist, imu_from_msg, planar_poses, seconds_to_stamp
 from ..smoothing import SmoothedSegment, SmootherWorker
 from ..strapdown import StrapdownEstimator
-from .common import diagnostic_array, imu_qos, spin_nodes
+from .common import diagnostic_array, imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
 
 __all__ = ['VelocityEstimatorNode', 'main']
@@ -41,8 +41,9 @@ class VelocityEstimatorNode(Node):
         self.params = ConfigParameters(self, self.config, on_change=self._on_config_change)
         self.estimator = StrapdownEstimator(self.config)
         qos = imu_qos(self.get_parameter('reliable').value, self.get_parameter('queue_depth').value)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', qos)
-        self.velocity_pub = self.create_publisher(TwistWithCovarianceStamped, 'velocity', qos)
+        out = output_qos(self.get_parameter('queue_depth').value)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', out)
+        self.velocity_pub = self.create_publisher(TwistWithCovarianceStamped, 'velocity', out)
         self.still_pub = self.create_publisher(Bool, 'still', 10)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.subscription = self.create_subscription(Imu, self.get_parameter('imu_topic').value,
