@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test colcon bags bench-live results robustness loo clean
+.PHONY: venv demo test colcon bags bench bench-live results robustness loo clean
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -40,6 +40,10 @@ results: venv
 	$(BIN)/imu-velocity compare $(DATA)/kitti_0001 --initial-speed 13.17 --out out/results/kitti
 	$(BIN)/imu-velocity table out/results/car/summary.json out/results/sim/summary.json \
 	  out/results/robot/summary.json out/results/kitti/summary.json --readme README.md
+
+# Issue 10's offline speed figures (so far: the thesis filter, compiled against filterpy)
+bench: venv
+	$(BIN)/python bench/offline.py --data $(DATA)
 
 bench-live: venv
 	$(BIN)/python bench/live.py

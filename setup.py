@@ -14,7 +14,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
-    install_requires=['setuptools', 'numpy', 'scipy', 'filterpy', 'rosbags', 'smbus2', 'matplotlib', 'pyyaml'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'filterpy', 'rosbags', 'smbus2', 'matplotlib', 'pyyaml', 'numba'],
     zip_safe=True,
     maintainer='imu_velocity maintainers',
     maintainer_email='maintainers@imu-velocity.invalid',

@@ -15,7 +15,7 @@ from filterpy.kalman import KalmanFilter
 
 from .errors import IntegrationInputError
 
-__all__ = ['AxisKalman', 'ThesisKalmanConfig', 'thesis_sigma', 'filter_axes']
+__all__ = ['AxisKalman', 'ThesisKalmanConfig', 'filter_axes', 'filter_axes_reference', 'thesis_sigma']
 
 THESIS_ACCEL_NOISE = 400e-6 * 9.81
 """400 µg/√Hz with the thesis's g = 9.81 (Listing A.2: vvar = 400*9.81*1e-6*sqrt(dT))."""
@@ -94,8 +94,34 @@ def filter_axes(t: np.ndarray, accel: np.ndarray,
     """Run an independent filter per column of ``accel``; returns (N, axes, 3) of [a, v, p].
 
     x₀ = 0 and P₀ = I as in the thesis; the first sample is an update only,
-    every later one predicts over its own Δt first.
+    every later one predicts over its own Δt first. The compiled loop
+    (:func:`imu_velocity.kernels.thesis_kalman_axes`); :func:`filter_axes_reference` is the same
+    filter, sample by sample on filterpy.
     """
+    from .kernels import thesis_kalman_axes
+
+    config = config or ThesisKalmanConfig()
+    accel = np.asarray(accel, dtype=float)
+    if accel.ndim == 1:
+        accel = accel[:, None]
+    t = np.asarray(t, dtype=float)
+    dt = np.concatenate([[0.0], np.diff(t)])
+    bad = np.flatnonzero(~(dt[1:] > 0))
+    if bad.size:
+        raise IntegrationInputError(f'dt must be positive, got {dt[bad[0] + 1]}')
+    if config.thesis_noise:
+        # the reference's order of draws: per sample, per axis, w (3) then v
+        noise = np.random.default_rng(config.seed).standard_normal((max(accel.shape[0] - 1, 0), accel.shape[1], 4))
+        noise = np.concatenate([np.zeros((1, accel.shape[1], 4)), noise]) if accel.shape[0] else noise
+    else:
+        noise = np.zeros((0, 0, 4))
+    return thesis_kalman_axes(dt, np.ascontiguousarray(accel), noise, config.accel_noise_density,
+                              thesis_sigma(1e-2, config.accel_noise_density), config.max_dt)
+
+
+def filter_axes_reference(t: np.ndarray, accel: np.ndarray,
+                          config: ThesisKalmanConfig | None = None) -> np.ndarray:
+    """:func:`filter_axes` one :class:`AxisKalman` (filterpy) step at a time: the readable reference."""
     config = config or ThesisKalmanConfig()
     accel = np.asarray(accel, dtype=float)
     if accel.ndim == 1:
@@ -108,4 +134,3 @@ def filter_axes(t: np.ndarray, accel: np.ndarray,
         for j, kf in enumerate(filters):
             out[i, j] = kf.step(float(accel[i, j]), dt)
     return out
-

@@ -80,3 +80,24 @@ def test_nonpositive_dt_is_refused():
     kf = AxisKalman()
     with pytest.raises(IntegrationInputError):
         kf.step(0.0, 0.0)
+
+
+@pytest.mark.parametrize('thesis_noise', [False, True])
+def test_compiled_loop_is_the_filterpy_filter(thesis_noise):
+    """The compiled loop (what every command runs) against filterpy, one step at a time, on a
+    simulated drive with the logger's jittered stamps and a gap: the same numbers to 1e-9."""
+    from imu_velocity.kalman import filter_axes_reference
+    from imu_velocity.kernels import thesis_kalman_axes
+    from imu_velocity.simulator import simulate
+
+    imu, _ = simulate(4)
+    t = imu.t.copy()
+    t[3000:] += 0.8  # a gap past max_dt
+    cfg = ThesisKalmanConfig(thesis_noise=thesis_noise, seed=3)
+    fast = filter_axes(t, imu.accel[:, :2], cfg)
+    reference = filter_axes_reference(t, imu.accel[:, :2], cfg)
+    assert np.max(np.abs(fast - reference)) <= 1e-9 * max(1.0, np.max(np.abs(reference)))
+    dt = np.concatenate([[0.0], np.diff(t)])
+    z = np.ascontiguousarray(imu.accel[:500, :2])
+    args = (dt[:500], z, np.zeros((0, 0, 4)), cfg.accel_noise_density, thesis_sigma(1e-2), cfg.max_dt)
+    np.testing.assert_allclose(thesis_kalman_axes(*args), thesis_kalman_axes.py_func(*args), atol=1e-12)

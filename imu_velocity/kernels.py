@@ -1,0 +1,94 @@
+"""Compiled per-sample loops (numba): the math that runs once per sample for a whole recording.
+
+Each kernel is plain Python over numpy arrays, compiled with ``@njit(cache=True)``. The same
+function uncompiled (``kernel.py_func``) is its reference; the tests hold the two, and the readable
+filterpy version in :mod:`imu_velocity.kalman`, to 1e-9. ROS-free.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ['thesis_kalman_axes']
+
+
+@njit(cache=True)
+def thesis_kalman_axes(dt: np.ndarray, z: np.ndarray, noise: np.ndarray, density: float, first_sigma: float,
+                       max_dt: float) -> np.ndarray:
+    """The thesis's per-axis [a, v, p] Kalman filter (Listing A.2) over a whole recording.
+
+    ``dt``: (N,) sample intervals, ``dt[0]`` unused (the first sample is an update only, with the
+    measurement std ``first_sigma``); ``z``: (N, axes) accelerations; ``noise``: (N, axes, 4) standard
+    normal draws for the listing's w (3) and v (1), or shape (0, 0, 4) for the deterministic filter.
+    Returns (N, axes, 3). x0 = 0, P0 = I; the update is filterpy's (Joseph form).
+    """
+    n, axes = z.shape
+    out = np.empty((n, axes, 3))
+    noisy = noise.shape[0] > 0
+    x = np.zeros(3)
+    p = np.zeros((3, 3))
+    f = np.zeros((3, 3))
+    m = np.zeros((3, 3))
+    w = np.zeros(3)
+    k = np.zeros(3)
+    for j in range(axes):
+        x[:] = 0.0
+        p[:, :] = 0.0
+        for a in range(3):
+            p[a, a] = 1.0
+        for i in range(n):
+            r = first_sigma * first_sigma
+            v_draw = 0.0
+            if i > 0:
+                d = min(dt[i], max_dt)
+                sigma = density * np.sqrt(d)
+                w[0], w[1], w[2] = sigma, sigma * d, sigma * d * d / 2.0
+                # F = [[1, 0, 0], [d, 1, 0], [d^2/2, d, 1]]
+                f[0, 0], f[1, 0], f[1, 1], f[2, 0], f[2, 1], f[2, 2] = 1.0, d, 1.0, d * d / 2.0, d, 1.0
+                x2 = f[2, 0] * x[0] + d * x[1] + x[2]
+                x[1] = d * x[0] + x[1]
+                x[2] = x2
+                _sandwich(f, p, m)
+                for a in range(3):
+                    for b in range(3):
+                        p[a, b] += w[a] * w[b] * d
+                r = sigma * sigma
+                if noisy:
+                    for a in range(3):
+                        x[a] += noise[i, j, a] * w[a]
+                    v_draw = noise[i, j, 3] * sigma
+            # update with H = [1, 0, 0], Joseph form: P = (I - K H) P (I - K H)^T + K R K^T
+            s = p[0, 0] + r
+            for a in range(3):
+                k[a] = p[a, 0] / s
+            y = z[i, j] - v_draw - x[0]
+            for a in range(3):
+                x[a] += k[a] * y
+            f[:, :] = 0.0
+            for a in range(3):
+                f[a, a] = 1.0
+                f[a, 0] -= k[a]
+            _sandwich(f, p, m)
+            for a in range(3):
+                for b in range(3):
+                    p[a, b] += k[a] * r * k[b]
+            out[i, j, 0], out[i, j, 1], out[i, j, 2] = x[0], x[1], x[2]
+    return out
+
+
+@njit(cache=True)
+def _sandwich(f: np.ndarray, p: np.ndarray, scratch: np.ndarray) -> None:
+    """p = f p f^T in place (3x3), through ``scratch``."""
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += f[a, c] * p[c, b]
+            scratch[a, b] = acc
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += scratch[a, c] * f[b, c]
+            p[a, b] = acc
