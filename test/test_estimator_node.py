@@ -128,6 +128,7 @@ def test_parameters_validated_on_set(ros, rig):
     assert est.set_parameters([Parameter('still.accel_std', value=0.3)])[0].successful
     assert est.estimator.still_detector.config.accel_std == 0.3
     assert est.config.still.accel_std == 0.3
+    assert not est.set_parameters([Parameter('time_jump_reset_s', value=-5.0)])[0].successful
 
 
 def test_diagnostics_report_counters(ros, rig):

@@ -8,7 +8,7 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu
@@ -34,7 +34,8 @@ class VelocityEstimatorNode(Node):
         self.declare_parameter('queue_depth', 100, ParameterDescriptor(
             read_only=True, description='IMU subscription depth: 100 ms of samples at 1 kHz'))
         self.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
-            description='a stamp this far behind the last one resets the filter (bag loop, clock jump)'))
+            description='a stamp this far behind the last one resets the filter (bag loop, clock jump), s',
+            floating_point_range=[FloatingPointRange(from_value=0.001, to_value=3600.0)]))
         self.declare_parameter('smoothed_path_period_s', 0.1, ParameterDescriptor(
             read_only=True, description='one pose of smoothed/path per this much time, s'))
         self.config = EstimatorConfig()
