@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -163,12 +165,24 @@ def write_bag_outputs(result: BagResult, out: Path) -> dict[str, str]:
 
 
 def write_summary(results: Sequence[BagResult], out: Path, complete: bool) -> Path:
-    payload = {'bags': [r.summary() for r in results]}
+    payload = _strict_json({'bags': [r.summary() for r in results]})
     target = out / ('summary.json' if complete else 'summary.incomplete.json')
-    _atomic_write_text(target, json.dumps(payload, indent=2) + '\n')
+    _atomic_write_text(target, json.dumps(payload, indent=2, allow_nan=False) + '\n')
     if complete:
         (out / 'summary.incomplete.json').unlink(missing_ok=True)
     return target
+
+
+def _strict_json(value: Any) -> Any:
+    """``value`` with every non-finite float as null: bare NaN / Infinity tokens are not JSON, and
+    strict parsers (browsers, jq, most languages) refuse the whole file."""
+    if isinstance(value, dict):
+        return {k: _strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict_json(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def write_report(results: Sequence[BagResult], files: dict[str, dict[str, str]], out: Path,

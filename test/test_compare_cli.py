@@ -118,3 +118,18 @@ def test_forward_pass_can_be_left_out(tmp_path):
     assert main(['compare', str(CASE2), '--out', str(tmp_path), '--no-figures', '--config', str(cfg)]) == 0
     methods = json.loads((tmp_path / 'summary.json').read_text())['bags'][0]['methods']
     assert 'kalman' in methods and 'kalman_forward' not in methods
+
+
+def test_summary_is_strict_json_when_a_score_is_not_finite(tmp_path):
+    """A truth distance of 0 leaves the error undefined: null in summary.json, never a bare NaN token."""
+    from imu_velocity.analysis import BagResult, MethodScore
+    from imu_velocity.report import write_summary
+    from imu_velocity.simulator import simulate
+
+    imu, _ = simulate(2)
+    score = MethodScore(10.0, [1.0, float('nan')], float('inf'), None, None, None)
+    result = BagResult('x', imu, None, {}, {'kalman': score})
+    text = write_summary([result], tmp_path, complete=True).read_text()
+    assert 'NaN' not in text and 'Infinity' not in text
+    methods = json.loads(text)['bags'][0]['methods']['kalman']
+    assert methods['end_xy'] == [1.0, None] and methods['final_speed_mps'] is None
