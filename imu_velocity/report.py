@@ -15,13 +15,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .analysis import BagResult  # noqa: E402
+from .analysis import BagResult
 
 __all__ = ['format_table', 'recording_folder', 'write_bag_outputs', 'write_report', 'write_summary']
 
@@ -63,7 +59,18 @@ def format_table(result: BagResult) -> str:
     return '\n'.join([head, *rows])
 
 
+def _pyplot():
+    """matplotlib, imported only when a figure is drawn (``compare --no-figures`` never pays for it)."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def _figure_signals(result: BagResult, path: Path) -> None:
+    plt = _pyplot()
     s = result.series
     t = s.t - s.t[0]
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
@@ -90,7 +97,7 @@ def _figure_signals(result: BagResult, path: Path) -> None:
 
 
 def _figure_path(result: BagResult, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(8, 8))
+    fig, ax = _pyplot().subplots(figsize=(8, 8))
     truth = result.truth
     if truth is not None and truth.has_path:
         txy = truth.xy - truth.xy[0]
@@ -104,7 +111,7 @@ def _figure_path(result: BagResult, path: Path) -> None:
 
 
 def _figure_speed(result: BagResult, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(10, 4))
+    fig, ax = _pyplot().subplots(figsize=(10, 4))
     t0 = result.series.t[0]
     truth = result.truth
     if truth is not None and truth.speed is not None and truth.has_path:
@@ -127,7 +134,7 @@ def _finish(fig, ax, xlabel: str, ylabel: str, title: str, path: Path) -> None:
 def _save(fig, path: Path) -> None:
     tmp = path.with_name(path.stem + '.partial.png')
     fig.savefig(tmp, dpi=90)
-    plt.close(fig)
+    _pyplot().close(fig)
     os.replace(tmp, path)
 
 

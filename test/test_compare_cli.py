@@ -133,3 +133,12 @@ def test_summary_is_strict_json_when_a_score_is_not_finite(tmp_path):
     assert 'NaN' not in text and 'Infinity' not in text
     methods = json.loads(text)['bags'][0]['methods']['kalman']
     assert methods['end_xy'] == [1.0, None] and methods['final_speed_mps'] is None
+
+
+def test_no_figures_never_imports_matplotlib(tmp_path):
+    code = ('import sys\nfrom imu_velocity.cli import main\n'
+            f'assert main(["compare", {str(CASE2)!r}, "--out", {str(tmp_path)!r}, "--no-figures"]) == 0\n'
+            'print("matplotlib" in sys.modules)')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == 'False'
