@@ -7,6 +7,7 @@ YAML files (``--config``, sections keyed by node name).
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import time
@@ -50,40 +51,67 @@ def _configs(args: argparse.Namespace) -> tuple[CompareConfig, EstimatorConfig]:
     return compare, estimator
 
 
-def cmd_compare(args: argparse.Namespace) -> int:
+def _compare_one(bag: str, compare: CompareConfig, estimator: EstimatorConfig, out: Path, figures: bool,
+                 odometry_bag: bool, progress: bool) -> tuple[object | None, dict[str, str], str | None]:
+    """One recording, start to finish: (result, its files, None) or (None, {}, the error)."""
     from .analysis import compare_recording
     from .bagio import read_recording_imu, read_recording_truth, write_odometry_bag
-    from .report import format_table, recording_folder, write_bag_outputs, write_report, write_summary
+    from .report import recording_folder, write_bag_outputs
     from .types import GroundTruth
     import numpy as np
 
+    name = Path(bag).name
+    try:
+        series = read_recording_imu(Path(bag), compare.imu_topic or None)
+        if compare.truth_distance > 0:
+            truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=compare.truth_distance)
+        else:
+            truth = read_recording_truth(Path(bag), compare.truth_topic or None)
+        result = compare_recording(name, series, truth, compare, estimator, _progress(name) if progress else None)
+        files = write_bag_outputs(result, out) if figures else {}
+        if odometry_bag:
+            target = out / recording_folder(name) / 'odometry'
+            if target.exists():  # an earlier run's output, like the figures it sits beside
+                shutil.rmtree(target)
+            write_odometry_bag(target, result.paths.values())
+            files['odometry'] = str(target.relative_to(out))
+    except ImuVelocityError as exc:
+        return None, {}, str(exc)
+    return result, files, None
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .report import format_table, write_report, write_summary
+
     compare, estimator = _configs(args)
+    if args.jobs is not None and args.jobs < 1:
+        raise ImuVelocityError(f'--jobs: expected 1 or more, got {args.jobs}')
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    jobs = min(args.jobs or os.cpu_count() or 1, len(args.bags))
+    work = [(bag, compare, estimator, out, not args.no_figures, args.odometry_bag, jobs == 1) for bag in args.bags]
+    if jobs == 1:
+        outcomes = (_compare_one(*w) for w in work)
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(jobs)
+        outcomes = (f.result() for f in [pool.submit(_compare_one, *w) for w in work])
     results, files, errors = [], {}, []
-    for bag in args.bags:
-        name = Path(bag).name
-        try:
-            series = read_recording_imu(Path(bag), compare.imu_topic or None)
-            if compare.truth_distance > 0:
-                truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=compare.truth_distance)
-            else:
-                truth = read_recording_truth(Path(bag), compare.truth_topic or None)
-            result = compare_recording(name, series, truth, compare, estimator, _progress(name))
-            files[name] = {} if args.no_figures else write_bag_outputs(result, out)
-            if args.odometry_bag:
-                target = out / recording_folder(name) / 'odometry'
-                if target.exists():  # an earlier run's output, like the figures it sits beside
-                    shutil.rmtree(target)
-                write_odometry_bag(target, result.paths.values())
-                files[name]['odometry'] = str(target.relative_to(out))
-        except ImuVelocityError as exc:
-            errors.append(str(exc))
-            print(f'error: {exc}', file=sys.stderr)
-            continue
-        results.append(result)
-        print(format_table(result))
-        print()
+    try:
+        # in the order given, whatever the order they finish in: the same output as one job
+        for bag, (result, bag_files, error) in zip(args.bags, outcomes):
+            if error is not None:
+                errors.append(error)
+                print(f'error: {error}', file=sys.stderr)
+                continue
+            results.append(result)
+            files[Path(bag).name] = bag_files
+            print(format_table(result))
+            print()
+    finally:
+        if jobs > 1:
+            pool.shutdown(cancel_futures=True)
     complete = not errors
     if results or complete:
         write_report(results, files, out, errors)
@@ -306,6 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-figures', action='store_true', help='skip figures and per-sample CSV')
     p.add_argument('--odometry-bag', action='store_true',
                    help='also write every method\'s path as nav_msgs/Odometry (OUT/<recording>/odometry, MCAP)')
+    p.add_argument('--jobs', type=int, metavar='N',
+                   help='recordings compared at once, each in a process of its own (default: the number of cores)')
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser('simulate', help='generate the 16 thesis cases as bags')

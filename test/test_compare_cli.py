@@ -142,3 +142,14 @@ def test_no_figures_never_imports_matplotlib(tmp_path):
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, cwd=REPO)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == 'False'
+
+
+def test_jobs_give_the_same_summary_as_one_job(tmp_path):
+    case04 = next(BAGS.glob('case04_*'))
+    bags = [str(CASE2), str(case04), str(tmp_path / 'missing')]
+    one, two = tmp_path / 'one', tmp_path / 'two'
+    assert main(['compare', *bags, '--out', str(one), '--no-figures', '--jobs', '1']) == 1
+    assert main(['compare', *bags, '--out', str(two), '--no-figures', '--jobs', '2']) == 1
+    first = json.loads((one / 'summary.incomplete.json').read_text())
+    assert first == json.loads((two / 'summary.incomplete.json').read_text())
+    assert [b['bag'] for b in first['bags']] == [CASE2.name, case04.name]
