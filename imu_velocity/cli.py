@@ -126,11 +126,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .mpu6050 import NoiseModel
     from .simulator import scenario, simulate
 
+    if not args.rate > 0:
+        raise ImuVelocityError(f'--rate: expected a sensor rate above 0 Hz, got {args.rate:g}')
+    cases = _parse_cases(args.cases)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     noise = NoiseModel()
-    for case in _parse_cases(args.cases):
+    for case in cases:
         sc = scenario(case)
         imu, truth = simulate(sc, args.rate, args.seed)
         target = out / sc.name
@@ -151,13 +154,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _parse_cases(text: str) -> list[int]:
+    """``1-16``, ``2,4,9``, ``1-3,7``: case numbers 1..16, each range low to high."""
     cases: list[int] = []
-    for part in text.split(','):
-        if '-' in part:
-            lo, hi = part.split('-')
-            cases.extend(range(int(lo), int(hi) + 1))
-        elif part.strip():
-            cases.append(int(part))
+    for part in (p.strip() for p in text.split(',')):
+        bounds = part.split('-')
+        if not part or len(bounds) > 2 or not all(b.strip().isdigit() for b in bounds):
+            raise ImuVelocityError(f'--cases: {part!r} is not a case number or a range such as 1-16 '
+                                   f'(in {text!r})')
+        lo, hi = int(bounds[0]), int(bounds[-1])
+        if lo > hi:
+            raise ImuVelocityError(f'--cases: {part!r} runs backwards; write {hi}-{lo}')
+        cases.extend(range(lo, hi + 1))
     bad = [c for c in cases if not 1 <= c <= 16]
     if bad:
         raise ImuVelocityError(f'--cases: {bad} out of range 1..16')

@@ -153,3 +153,15 @@ def test_jobs_give_the_same_summary_as_one_job(tmp_path):
     first = json.loads((one / 'summary.incomplete.json').read_text())
     assert first == json.loads((two / 'summary.incomplete.json').read_text())
     assert [b['bag'] for b in first['bags']] == [CASE2.name, case04.name]
+
+
+@pytest.mark.parametrize('cases, rate, message', [
+    ('1-x', '100', "'1-x' is not a case number"), ('-1', '100', "'-1' is not a case number"),
+    ('1-2-3', '100', "'1-2-3' is not a case number"), ('', '100', "'' is not a case number"),
+    ('3-1', '100', "'3-1' runs backwards"), ('17', '100', 'out of range 1..16'),
+    ('1', '0', '--rate: expected a sensor rate above 0 Hz'), ('1', '-5', '--rate: expected')])
+def test_simulate_refuses_what_it_cannot_generate(tmp_path, capsys, cases, rate, message):
+    assert main(['simulate', '--out', str(tmp_path / 'o'), '--cases', cases, '--rate', rate]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / 'o').exists()
