@@ -10,6 +10,7 @@ YAML under ``node_name: ros__parameters:``.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -338,6 +339,8 @@ def check_value(spec: ParamSpec, value: Any, where: str = '') -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f'{name}: expected a number, got {value!r}')
         value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f'{name}: expected a finite number, got {value}')
     elif expected is str and not isinstance(value, str):
         raise ConfigError(f'{name}: expected a string, got {value!r}')
     if spec.low is not None and value < spec.low:
@@ -394,14 +397,18 @@ def load_node_parameters(path: str | Path, node_name: str) -> dict[str, Any]:
     path = Path(path)
     try:
         data = parse_parameter_yaml(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ConfigError(f'{path}: cannot read parameter file: {exc}') from exc
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: expected a mapping of node names at the top level')
     section = data.get(node_name) or data.get(f'/{node_name}') or data.get('/**') or {}
-    if section and 'ros__parameters' not in section:
+    if not isinstance(section, dict) or (section and 'ros__parameters' not in section):
         raise ConfigError(f'{path}: {node_name}: expected a ros__parameters mapping')
-    return _flatten_mapping(section.get('ros__parameters', {}) if section else {})
+    values = section.get('ros__parameters') or {}
+    if not isinstance(values, dict):
+        raise ConfigError(f'{path}: {node_name}: ros__parameters: expected a mapping of parameter names, '
+                          f'got {values!r}')
+    return _flatten_mapping(values)
 
 
 def load_config(cls: type[T], path: str | Path | None, node_name: str,

@@ -21,3 +21,30 @@ def test_a_word_is_still_not_a_number(tmp_path):
     cfg.write_text('velocity_estimator:\n  ros__parameters:\n    noise:\n      gyro_bias_random_walk: e5\n')
     with pytest.raises(ConfigError, match="noise.gyro_bias_random_walk: expected a number, got 'e5'"):
         load_config(EstimatorConfig, cfg, 'velocity_estimator')
+
+
+@pytest.mark.parametrize('text, message', [
+    ('velocity_estimator: 5\n', 'expected a ros__parameters mapping'),
+    ('velocity_estimator:\n  ros__parameters: 5\n', 'ros__parameters: expected a mapping'),
+    ('- a\n- b\n', 'expected a mapping of node names'),
+    ('velocity_estimator: [\n', 'cannot read parameter file')])
+def test_a_malformed_parameter_file_names_itself(tmp_path, text, message):
+    cfg = tmp_path / 'p.yaml'
+    cfg.write_text(text)
+    with pytest.raises(ConfigError, match=message) as info:
+        load_config(EstimatorConfig, cfg, 'velocity_estimator')
+    assert str(cfg) in str(info.value)
+
+
+def test_a_binary_parameter_file_is_refused(tmp_path):
+    cfg = tmp_path / 'p.yaml'
+    cfg.write_bytes(bytes(range(256)))
+    with pytest.raises(ConfigError, match='cannot read parameter file'):
+        load_config(EstimatorConfig, cfg, 'velocity_estimator')
+
+
+def test_nan_is_not_a_setting(tmp_path):
+    cfg = tmp_path / 'p.yaml'
+    cfg.write_text('velocity_estimator:\n  ros__parameters:\n    still:\n      window_s: .nan\n')
+    with pytest.raises(ConfigError, match='still.window_s: expected a finite number, got nan'):
+        load_config(EstimatorConfig, cfg, 'velocity_estimator')
