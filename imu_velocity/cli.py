@@ -240,11 +240,11 @@ def results_table(summaries: Sequence[dict]) -> str:
     lines = [head, '|' + '---|' * (len(methods) + len(filters) + 3)]
     for summary in summaries:
         for bag in summary['bags']:
-            truth = bag['truth']
-            if truth is None:
-                continue
-            dist = truth['distance_m']
-            ms = bag['methods']
+            truth = bag.get('truth')
+            dist = truth.get('distance_m') if isinstance(truth, dict) else None
+            if not isinstance(dist, (int, float)) or not dist > 0:
+                continue  # nothing to score against
+            ms = bag.get('methods') or {}
             errs = [ms.get(m, {}).get('distance_error_pct') for m in methods]
             ends = []
             for m in filters:
@@ -265,9 +265,14 @@ def cmd_table(args: argparse.Namespace) -> int:
     summaries = []
     for path in args.summaries:
         try:
-            summaries.append(json.loads(Path(path).read_text()))
+            summary = json.loads(Path(path).read_text())
         except (OSError, ValueError) as exc:
             raise ImuVelocityError(f'{path}: cannot read a summary.json: {exc}') from exc
+        bags = summary.get('bags') if isinstance(summary, dict) else None
+        if not isinstance(bags, list) or not all(isinstance(b, dict) and 'bag' in b for b in bags):
+            raise ImuVelocityError(f'{path}: not a summary.json of imu-velocity compare: expected "bags", a list '
+                                   'of recordings each with its "bag" name')
+        summaries.append(summary)
     table = results_table(summaries)
     if not args.readme:
         print(table)

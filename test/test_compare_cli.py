@@ -165,3 +165,17 @@ def test_simulate_refuses_what_it_cannot_generate(tmp_path, capsys, cases, rate,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
     assert not (tmp_path / 'o').exists()
+
+
+def test_table_skips_what_it_cannot_score_and_refuses_what_is_not_a_summary(tmp_path, capsys):
+    good = {'bags': [{'bag': 'a', 'truth': None, 'methods': {}},
+                     {'bag': 'b', 'truth': {'distance_m': 0.0}, 'methods': {}},
+                     {'bag': 'c', 'truth': {'distance_m': None}},
+                     {'bag': 'd', 'truth': {'distance_m': 100.0}, 'methods': {'kalman': {'distance_error_pct': 1.5}}}]}
+    (tmp_path / 's.json').write_text(json.dumps(good))
+    assert main(['table', str(tmp_path / 's.json')]) == 0
+    rows = [r for r in capsys.readouterr().out.splitlines() if r.startswith('| ') and '---' not in r][1:]
+    assert len(rows) == 1 and rows[0].startswith('| d | 100 |') and '+1.5' in rows[0]
+    (tmp_path / 'x.json').write_text(json.dumps({'results': []}))
+    assert main(['table', str(tmp_path / 'x.json')]) != 0
+    assert 'not a summary.json of imu-velocity compare' in capsys.readouterr().err
