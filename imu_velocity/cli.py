@@ -80,14 +80,25 @@ def _compare_one(bag: str, compare: CompareConfig, estimator: EstimatorConfig, o
     return result, files, None
 
 
+def _writable_folder(out: Path, option: str) -> Path:
+    """``out``, created if need be, once a file could be written there: before any work, not after it."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f'.write-test-{os.getpid()}'
+        probe.write_bytes(b'')
+        probe.unlink()
+    except OSError as exc:
+        raise ImuVelocityError(f'{option} {out}: cannot write there: {exc.strerror or exc}') from exc
+    return out
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from .report import format_table, write_report, write_summary
 
     compare, estimator = _configs(args)
     if args.jobs is not None and args.jobs < 1:
         raise ImuVelocityError(f'--jobs: expected 1 or more, got {args.jobs}')
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _writable_folder(Path(args.out), '--out')
     jobs = min(args.jobs or os.cpu_count() or 1, len(args.bags))
     work = [(bag, compare, estimator, out, not args.no_figures, args.odometry_bag, jobs == 1) for bag in args.bags]
     if jobs == 1:

@@ -179,3 +179,12 @@ def test_table_skips_what_it_cannot_score_and_refuses_what_is_not_a_summary(tmp_
     (tmp_path / 'x.json').write_text(json.dumps({'results': []}))
     assert main(['table', str(tmp_path / 'x.json')]) != 0
     assert 'not a summary.json of imu-velocity compare' in capsys.readouterr().err
+
+
+def test_an_out_that_cannot_be_written_fails_before_any_work(tmp_path, capsys):
+    blocker = tmp_path / 'taken'
+    blocker.write_text('a file, not a folder')
+    for out in (blocker, blocker / 'below'):
+        assert main(['compare', str(CASE2), '--out', str(out)]) != 0
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f'error: --out {out}: cannot write there')
