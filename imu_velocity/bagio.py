@@ -7,6 +7,7 @@ bag that looks whole.
 
 from __future__ import annotations
 
+import re
 import shutil
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -207,6 +208,9 @@ def odometry_message(stamp: float, x: float, y: float, yaw: float, speed: float,
                             twist=types[g + 'TwistWithCovariance'](twist=twist, covariance=np.zeros(36)))
 
 
+_TOPIC_NAME = re.compile(r'/?[A-Za-z_~][A-Za-z0-9_/]*')
+
+
 class BagWriter:
     """Writes a rosbag2 (MCAP by default) atomically: into ``OUT.partial``, renamed on close.
 
@@ -234,6 +238,9 @@ class BagWriter:
         self.count = 0
 
     def add_topic(self, topic: str, msgtype: str) -> None:
+        if not _TOPIC_NAME.fullmatch(topic) or '//' in topic or topic.endswith('/'):
+            raise BagError(f'{self.path}: {topic!r} is not a ROS 2 topic name (letters, digits, _ and /, not starting '
+                           'with a digit, no empty parts), e.g. /imu/data_raw')
         self.connections[topic] = self.writer.add_connection(topic, msgtype, typestore=TYPESTORE)
 
     def write(self, topic: str, stamp: float, msg) -> None:

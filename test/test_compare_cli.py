@@ -188,3 +188,10 @@ def test_an_out_that_cannot_be_written_fails_before_any_work(tmp_path, capsys):
         assert main(['compare', str(CASE2), '--out', str(out)]) != 0
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith(f'error: --out {out}: cannot write there')
+
+
+@pytest.mark.parametrize('topic', ['bad topic!!', '/imu//raw', '/imu/', '9imu'])
+def test_convert_refuses_a_topic_ros_would_not_take(tmp_path, capsys, topic):
+    assert main(['convert', str(CASE2), str(tmp_path / 'b'), '--topic', topic]) != 0
+    assert 'is not a ROS 2 topic name' in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
