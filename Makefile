@@ -55,13 +55,16 @@ clean:
 robustness: venv
 	$(BIN)/python bench/robustness.py --data $(DATA) --readme README.md
 
-# Issue 9's leave-one-drive-out choice of the gyro bias random walk: the suite once per candidate
-# (~7 min each on 2 cores), then the README's table of left-out against in-sample scores
-GYRO_WALKS := 1.5e-5 3e-5 6e-5 1.2e-4
+# Issue 9's leave-one-drive-out choice of one estimator setting: the suite once per candidate value
+# (~7 min each on 2 cores; the other settings as configured), then the README's table of left-out
+# against in-sample scores. `make loo` chooses the gyro bias random walk;
+# `make loo LOO_PARAM=health.standstill_s LOO_VALUES="8 15 30"` another setting
+LOO_PARAM ?= noise.gyro_bias_random_walk
+LOO_VALUES ?= 1.5e-5 3e-5 6e-5 1.2e-4
 loo: venv
 	mkdir -p out/loo
-	for w in $(GYRO_WALKS); do \
-	  $(BIN)/python bench/robustness.py --data $(DATA) --set noise.gyro_bias_random_walk=$$w \
-	    --json-rows out/loo/gyro_walk_$$w.json | tail -1 || exit 1; done
-	$(BIN)/python bench/loo.py $(foreach w,$(GYRO_WALKS),gyro_bias_random_walk=$(w)=out/loo/gyro_walk_$(w).json) \
-	  --method both --readme README.md
+	for v in $(LOO_VALUES); do \
+	  $(BIN)/python bench/robustness.py --data $(DATA) --set $(LOO_PARAM)=$$v \
+	    --json-rows out/loo/$(LOO_PARAM)__$$v.json | tail -1 || exit 1; done
+	$(BIN)/python bench/loo.py $(foreach v,$(LOO_VALUES),$(v)=out/loo/$(LOO_PARAM)__$(v).json) \
+	  --method both --readme README.md --block $(LOO_PARAM)

@@ -1,7 +1,7 @@
 """Leave-one-drive-out choice of a setting, from robustness runs (bench/robustness.py --json-rows).
 
     python bench/loo.py NAME=rows.json [NAME=rows.json ...] [--method kalman|kalman_forward|both]
-                        [--readme README.md]
+                        [--readme README.md [--block NAME]]
 
 Each file holds one setting's rows (every drive × change). For each drive left out, the setting with the
 lowest score on the *other* drives is chosen, and the left-out drive's score under that choice is
@@ -72,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('runs', nargs='+', metavar='NAME=ROWS.json')
     parser.add_argument('--method', default='both', choices=('kalman', 'kalman_forward', 'both'))
     parser.add_argument('--readme', default=None, help=f'fill the {TABLE_START} block of this file')
+    parser.add_argument('--block', default=None, help='fill <!-- loo:NAME:start --> instead (one block per setting)')
     args = parser.parse_args(argv)
     settings: dict[str, dict[str, float]] = {}
     for item in args.runs:
@@ -80,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     text, summary = loo_table(settings)
     print(text)
     if args.readme:
-        fill_block(Path(args.readme), TABLE_START, TABLE_END,
+        start, end = (TABLE_START, TABLE_END) if args.block is None else (f'<!-- loo:{args.block}:start -->',
+                                                                        f'<!-- loo:{args.block}:end -->')
+        fill_block(Path(args.readme), start, end,
                    f'Scored on `{args.method}`; chosen: **{summary["chosen"]}**.\n\n{text}')
     print(json.dumps(summary))
     return 0
