@@ -10,6 +10,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from imu_velocity.config import EstimatorConfig
@@ -173,3 +174,19 @@ def test_outputs_reach_default_and_best_effort_subscribers(ros):
         ros.spin_until(lambda: False, timeout=0.005)
     assert ros.spin_until(lambda: len(reliable) >= 250 and len(best_effort) >= 250 and len(twist) >= 250,
                           timeout=30)
+
+
+def test_still_is_latched_for_a_late_subscriber(ros):
+    ros.add(VelocityEstimatorNode(context=ros.context))
+    helper = ros.node('still_helper')
+    pub = helper.create_publisher(Imu, 'imu/data_raw', imu_qos(False, 10))
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    imu, _ = simulate(4, rate_hz=50.0)
+    for i in range(50):  # the still start: one 'still' message, then nothing until it changes
+        pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 1e-4, 1e-6))
+        ros.spin_until(lambda: False, timeout=0.005)
+    ros.spin_until(lambda: False, timeout=0.3)
+    late = []
+    helper.create_subscription(Bool, 'still', late.append, QoSProfile(
+        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    assert ros.spin_until(lambda: len(late) == 1, timeout=10) and late[0].data is True

@@ -10,7 +10,7 @@ from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -45,7 +45,9 @@ class VelocityEstimatorNode(Node):
         out = output_qos(self.get_parameter('queue_depth').value)
         self.odom_pub = self.create_publisher(Odometry, 'odom', out)
         self.velocity_pub = self.create_publisher(TwistWithCovarianceStamped, 'velocity', out)
-        self.still_pub = self.create_publisher(Bool, 'still', 10)
+        # published on change, latched: a subscriber that comes late still learns the current state
+        self.still_pub = self.create_publisher(Bool, 'still', QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.subscription = self.create_subscription(Imu, self.get_parameter('imu_topic').value,
                                                      self._on_imu, qos)
