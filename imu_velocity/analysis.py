@@ -54,6 +54,7 @@ class BagResult:
             truth = {'distance_m': _finite(self.truth.distance),
                      'end_xy': [float(end[0]), float(end[1])] if end is not None else None}
         return {'bag': self.bag, 'samples': len(self.series), 'duration_s': float(self.series.duration),
+                'skipped': list(self.series.skipped),
                 'truth': truth, 'methods': {name: s.as_dict() for name, s in self.scores.items()}}
 
 

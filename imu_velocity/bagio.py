@@ -131,11 +131,19 @@ def read_imu(path: Path, topic: str | None = None) -> ImuSeries:
         frame = msg.header.frame_id or frame
     if not t:
         raise BagError(f'{path}: the IMU topic has no messages')
-    series = ImuSeries(np.array(t), np.array(acc), np.array(gyr), frame_id=frame, source=str(path))
-    series.validate()
-    bad = ~np.all(np.isfinite(series.accel), axis=1) | ~np.all(np.isfinite(series.gyro), axis=1)
+    t, acc, gyr = np.array(t), np.array(acc), np.array(gyr)
+    bad = ~np.all(np.isfinite(acc), axis=1) | ~np.all(np.isfinite(gyr), axis=1)
+    skipped: tuple[str, ...] = ()
+    if bad.all():
+        raise BagError(f'{path}: every IMU message has a NaN or infinite reading')
     if bad.any():
-        raise BagError(f'{path}: IMU message {int(np.flatnonzero(bad)[0])} has a NaN or infinite reading')
+        # one bad reading is one lost sample, as the estimator node skips it live; not a lost recording
+        first = int(np.flatnonzero(bad)[0])
+        skipped = (f'{int(bad.sum())} IMU message(s) with a NaN or infinite reading skipped (the first: '
+                   f'message {first})',)
+        t, acc, gyr = t[~bad], acc[~bad], gyr[~bad]
+    series = ImuSeries(t, acc, gyr, frame_id=frame, source=str(path), skipped=skipped)
+    series.validate()
     return series
 
 

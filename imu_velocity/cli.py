@@ -63,6 +63,8 @@ def _compare_one(bag: str, compare: CompareConfig, estimator: EstimatorConfig, o
     name = Path(bag).name
     try:
         series = read_recording_imu(Path(bag), compare.imu_topic or None)
+        for line in series.skipped:
+            print(f'warning: {bag}: {line}', file=sys.stderr)
         if compare.truth_distance > 0:
             truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=compare.truth_distance)
         else:

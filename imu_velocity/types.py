@@ -71,6 +71,8 @@ class ImuSeries:
     """Full-scale accelerometer range in m/s^2 when known (for saturation detection)."""
     gyro_range: float | None = None
     """Full-scale gyro range in rad/s when known."""
+    skipped: tuple[str, ...] = ()
+    """what reading the recording left out, one line each (say, samples with a NaN reading)"""
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float)

@@ -24,7 +24,7 @@ def test_compare_writes_summary_figures_csv_and_report(tmp_path, capsys):
     summary = json.loads((tmp_path / 'summary.json').read_text())
     assert list(summary) == ['bags']
     bag = summary['bags'][0]
-    assert set(bag) == {'bag', 'samples', 'duration_s', 'truth', 'methods'}
+    assert set(bag) == {'bag', 'samples', 'duration_s', 'skipped', 'truth', 'methods'} and bag['skipped'] == []
     assert bag['samples'] == 6043
     assert set(bag['truth']) == {'distance_m', 'end_xy'}
     assert bag['truth']['distance_m'] == pytest.approx(556.0, rel=1e-3)
@@ -195,3 +195,17 @@ def test_convert_refuses_a_topic_ros_would_not_take(tmp_path, capsys, topic):
     assert main(['convert', str(CASE2), str(tmp_path / 'b'), '--topic', topic]) != 0
     assert 'is not a ROS 2 topic name' in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_a_nan_sample_is_skipped_and_said_not_the_recording_lost(tmp_path, capsys):
+    from imu_velocity.bagio import read_recording_imu, write_bag
+
+    series = read_recording_imu(CASE2)
+    accel = series.accel.copy()
+    accel[100, 1] = np.nan
+    write_bag(tmp_path / 'nan', ImuSeries(series.t, accel, series.gyro))
+    assert main(['compare', str(tmp_path / 'nan'), '--out', str(tmp_path / 'o'), '--no-figures']) == 0
+    err = capsys.readouterr().err
+    assert '1 IMU message(s) with a NaN or infinite reading skipped (the first: message 100)' in err
+    bag = json.loads((tmp_path / 'o' / 'summary.json').read_text())['bags'][0]
+    assert bag['samples'] == len(series) - 1 and bag['skipped'] and bag['methods']['kalman']['distance_m'] > 0
