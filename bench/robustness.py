@@ -37,6 +37,8 @@ CAR_DRIVES = ('rtklib_drive0708', 'wid_trial02', 'wid_trial03', 'wid_trial04', '
 FILTERS = ('kalman', 'kalman_forward')
 TABLE_START = '<!-- robustness:start -->'
 TABLE_END = '<!-- robustness:end -->'
+BAR_START = '<!-- robustness-bar:start -->'
+BAR_END = '<!-- robustness-bar:end -->'
 
 
 def _load(data: Path, drive: str):
@@ -102,6 +104,36 @@ def summary(rows: list[dict]) -> dict:
             'diverged': sum(bool(r['diverged']) for r in rows)}
 
 
+MOVING_START = ('neu_aaronpan_drive',)
+"""shared drives that start moving: their as-recorded bar is 5 %, not 3 %"""
+
+
+def bar_lines(rows: list[dict]) -> str:
+    """The suite read against issue 9's bar, one line per clause (what the table shows, counted)."""
+    s = summary(rows)
+    recorded = [r for r in rows if r['change'] == 'as_recorded']
+
+    def verdict(ok: bool) -> str:
+        return 'met' if ok else '**not met**'
+
+    lines = []
+    for drive_set, limit in ((lambda d: d not in MOVING_START, 3.0), (lambda d: d in MOVING_START, 5.0)):
+        chosen = [r for r in recorded if drive_set(r['drive'])]
+        if chosen:
+            cells = ', '.join(f'{r["drive"]} {_fmt(r["kalman"])} %' for r in chosen)
+            ok = all(r['kalman'] is not None and abs(r['kalman']) <= limit for r in chosen)
+            lines.append(f'- as recorded, `kalman` ≤ {limit:g} % each: {cells} — {verdict(ok)}')
+    lines.append(f'- all {s["cases"]} cases, `kalman` median ≤ 3 %: {s["kalman_median_pct"]:.2f} % — '
+                 f'{verdict(s["kalman_median_pct"] <= 3.0)}; maximum ≤ 10 %: {s["kalman_max_pct"]:.1f} % — '
+                 f'{verdict(s["kalman_max_pct"] <= 10.0)}')
+    lines.append(f'- `kalman_forward` (the live `odom`) median ≤ 6 %: {s["forward_median_pct"]:.2f} % — '
+                 f'{verdict(s["forward_median_pct"] <= 6.0)} (maximum {s["forward_max_pct"]:.1f} %)')
+    diverged = [f'{r["drive"]}/{r["change"]}' for r in rows if r['diverged']]
+    lines.append(f'- no speed above twice the truth\'s maximum + 5 m/s: {len(diverged)} case(s)'
+                 + (f' ({", ".join(diverged)})' if diverged else '') + f' — {verdict(not diverged)}')
+    return '\n'.join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--data', default=str(ROOT.parent / 'shared' / 'data'))
@@ -141,6 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.readme:
         try:
             fill_block(Path(args.readme), TABLE_START, TABLE_END, text)
+            fill_block(Path(args.readme), BAR_START, BAR_END, bar_lines(rows))
         except ImuVelocityError as exc:
             parser.error(str(exc))
     print(json.dumps(summary(rows)))
