@@ -1,13 +1,13 @@
-# Estimator settings for every car drive (one config, not tuned per recording).
-# Chosen by the rule stated in the README: of the settings tried, the one that misses the fewest
-# issue-4 targets on the three-drive IMU-only accuracy set (rtklib_drive0708, wid_trial02,
-# wid_trial04), ties broken by the worst distance error. These are also the built-in defaults.
+# Estimator settings for every car drive (one config, not tuned per recording); they are also the
+# built-in defaults. Those the README's Robustness section names were chosen leave-one-drive-out over
+# the six shared car drives and the robustness suite (make loo); the rest earlier, as the settings
+# that missed the fewest issue-4 targets on rtklib_drive0708, wid_trial02 and wid_trial04.
 velocity_estimator:
   ros__parameters:
     noise:
       accel_noise_density: 0.005
       gyro_noise_density: 0.0003
-      gyro_bias_random_walk: 1.5e-5
+      gyro_bias_random_walk: 6.0e-5
     still:
       window_s: 0.3
       accel_std: 0.17

@@ -11,7 +11,7 @@ import yaml
 
 from .config import StillConfig
 from .errors import ConfigError
-from .standstill import MEAN_SIGMAS, NoiseFloor, mean_threshold, spread_threshold
+from .standstill import MEAN_SIGMAS, NoiseFloor, mean_threshold, spread_threshold, strict_spread_threshold
 from .types import GRAVITY
 
 __all__ = ['RunningMoments', 'StillCalibration', 'StillStretch', 'find_still_start', 'is_still_stretch',
@@ -131,11 +131,15 @@ class StillStretch:
     against that floor. With neither (a start that was not still), the thresholds are the configured ones.
     """
 
-    def __init__(self, config: StillConfig, floor: NoiseFloor | None = None, start: bool = False) -> None:
+    def __init__(self, config: StillConfig, floor: NoiseFloor | None = None, start: bool = False,
+                 strict: bool = False) -> None:
         self.config = config
         self.floor = floor
         """the noise floor a still start showed"""
         self.start = start
+        self.strict = strict
+        """a standstill beyond doubt: shaking less than the floor itself (:func:`strict_spread_threshold`),
+        with no configured minimum; noiseless (simulated) samples are no evidence"""
         self.stretch = RunningMoments()
         self.block_means = RunningMoments()
         """the means of the stretch's blocks (their spread is the noise of a window mean)"""
@@ -185,6 +189,8 @@ class StillStretch:
 
     def _quiet(self, moments: RunningMoments) -> bool:
         c = self.config
+        if self.strict:
+            return math.sqrt(float(moments.var[6])) < strict_spread_threshold(c.accel_std, self.floor)
         if self.floor is not None:
             limit = spread_threshold(c.accel_std, self.floor)
         else:

@@ -71,7 +71,8 @@ class NoiseConfig:
     accel_bias_random_walk: float = param(
         0.002, 'accelerometer bias random walk, m/s^3/sqrt(Hz)', low=0.0, high=1.0)
     gyro_bias_random_walk: float = param(
-        1.5e-5, 'gyro bias random walk, rad/s^2/sqrt(Hz)', low=0.0, high=1.0)
+        6e-5, 'gyro bias random walk, rad/s^2/sqrt(Hz): what real drives show (a tilt 1-2 deg off after two '
+        'minutes without a stop), chosen leave-one-drive-out (make loo)', low=0.0, high=1.0)
     accel_bias_sigma: float = param(
         0.3, 'prior std of the accelerometer bias across gravity at a still start, m/s^2: a still sensor cannot '
         'tell it from tilt, so it starts as tilt with this doubt (MPU-6050 zero-g offset: up to 0.5)',
@@ -171,6 +172,9 @@ class HealthConfig:
         15.0, 'the samples alone showing a standstill this long while the filter says it moves is a fault, s '
         '(long: a sensor far noisier than its vehicle\'s vibration shows a steady cruise as standing for seconds)',
         low=0.5, high=3600.0)
+    clear_standstill_s: float = param(
+        5.0, 'as standstill_s, where a standstill shakes the sensor less than half what the quietest tenth of '
+        'the driving so far did, s', low=0.5, high=3600.0)
     nis_window: int = param(200, 'updates the innovation consistency is averaged over', low=10, high=100000)
     max_mean_nis: float = param(
         25.0, 'mean normalised innovation squared per degree of freedom above which the filter is inconsistent',

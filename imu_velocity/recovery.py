@@ -14,6 +14,7 @@ accelerometer's noise (from its first seconds) and the noise floor (at its first
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,6 +30,11 @@ if TYPE_CHECKING:
 
 __all__ = ['FaultRecovery', 'MovingStartLearner']
 
+DRIVING_BLOCK_S = 1.0
+DRIVING_BLOCKS = 600
+"""the seconds of driving remembered (the latest ten minutes)"""
+MIN_DRIVING_BLOCKS = 20
+
 
 class FaultRecovery:
     """Watches one :class:`StrapdownEstimator` sample by sample (:meth:`watch`)."""
@@ -37,8 +43,13 @@ class FaultRecovery:
         self.config = config
         self.standing = StillStretch(config.still)
         """the current still stretch of the samples alone, whatever the filter believes"""
+        self.beyond_doubt = StillStretch(config.still, strict=True)
+        """the same, shaking no more than the noise floor itself"""
         self.mount_start = np.eye(3)
         self.bg_start = np.zeros(3)
+        self._block = RunningMoments()
+        self.driving_spread: deque[float] = deque(maxlen=DRIVING_BLOCKS)
+        """std of |a| in each of the last seconds the filter took for driving"""
 
     def restart(self, est: StrapdownEstimator) -> None:
         """The filter (re-)initialised: what it starts from is what later states are judged against."""
@@ -50,16 +61,23 @@ class FaultRecovery:
         """Judge the state; on a fault, say so in the covariance, keep the speed physical, and
         re-initialise once the samples show a standstill as long as a still start."""
         c = self.config
-        standing = self.standing
-        standing.floor = est.noise_floor
-        standing.add(t, accel, gyro)
+        for stretch in (self.standing, self.beyond_doubt):
+            stretch.floor = est.noise_floor
+            stretch.add(t, accel, gyro)
         speed = float(np.linalg.norm(est.v))
         shift = rotation_angle(est.mount @ self.mount_start.T)
         was = est.health.fault
         # without a still start there is no bias to have wandered from
         bias_shift = float(np.linalg.norm(est.bg - self.bg_start)) if est.started_still else 0.0
         beyond_doubt = self.standing_for(est, beyond_doubt=True)
-        stopped = beyond_doubt if speed > c.still.max_speed else 0.0
+        stopped = 0.0
+        if speed > c.still.max_speed:
+            if beyond_doubt < DRIVING_BLOCK_S:  # the samples do not show a standstill either
+                self._driving(t, accel, gyro)
+            # the samples overrule the filter sooner where driving has shaken the sensor far harder than
+            # standing does
+            needed = c.health.clear_standstill_s if self._clearly_quieter(est) else c.health.standstill_s
+            stopped = beyond_doubt if beyond_doubt >= needed else 0.0
         est.health.check(speed, shift, bias_shift, covariance_ok(est.P), stopped)
         if est.health.fault is None:
             return
@@ -72,23 +90,40 @@ class FaultRecovery:
             est.v = est.v * (limit / speed)
         if not covariance_ok(est.P):
             est.P = np.diag(np.where(np.isfinite(np.diag(est.P)), np.abs(np.diag(est.P)), 1e6))
-        if max(self.standing_for(est), beyond_doubt) >= c.calibration.duration_s:
-            est.reinitialise(t, standing)
+        if beyond_doubt >= c.calibration.duration_s:
+            est.reinitialise(t, self.beyond_doubt)
+            self.standing.reset()
+        elif self.standing_for(est) >= c.calibration.duration_s:
+            est.reinitialise(t, self.standing)
+            self.beyond_doubt.reset()
+
+    def _driving(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+        """One sample of what the filter takes for driving: the spread of |a| per second of it."""
+        block = self._block
+        block.add(t, accel, gyro)
+        if block.span >= DRIVING_BLOCK_S:
+            self.driving_spread.append(math.sqrt(float(block.var[6])))
+            block.reset()
+
+    def _clearly_quieter(self, est: StrapdownEstimator) -> bool:
+        """Whether a standstill beyond doubt shakes less than half what the quietest tenth of driving did."""
+        if len(self.driving_spread) < MIN_DRIVING_BLOCKS:
+            return False
+        quiet_driving = float(np.percentile(self.driving_spread, 10))
+        return strict_spread_threshold(self.config.still.accel_std, est.noise_floor) < 0.5 * quiet_driving
 
     def standing_for(self, est: StrapdownEstimator, beyond_doubt: bool = False) -> float:
         """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s;
         ``beyond_doubt``: shaking no more than the noise floor itself (:func:`strict_spread_threshold`),
         evidence strong enough to overrule a filter that believes it moves."""
+        if beyond_doubt:
+            # no turning test: a filter that is this far off may have its gyro bias wrong too, and no
+            # vehicle turns steadily for that long shaking no more than it does standing
+            return self.beyond_doubt.stretch.span
         stretch = self.standing.stretch
         if stretch.n == 0:
             return 0.0
         still = self.config.still
-        if beyond_doubt:
-            # below, not at: noiseless (simulated) samples are no evidence. No turning test: a filter
-            # that is this far off may have its gyro bias wrong too, and no vehicle turns steadily for
-            # that long shaking no more than it does standing
-            quiet = math.sqrt(float(stretch.var[6])) < strict_spread_threshold(still.accel_std, est.noise_floor)
-            return stretch.span if quiet else 0.0
         doubt = 3.0 * math.sqrt(max(float(np.trace(est.P[BG, BG])), 0.0))
         turning = float(np.linalg.norm(stretch.mean[3:6] - est.bg)) > still.gyro_rate + doubt
         return 0.0 if turning else stretch.span

@@ -111,3 +111,21 @@ def test_a_cruise_shaking_above_the_floor_is_never_taken_for_that_stop():
     t, accel, gyro = pulling_away(40.0, t[-1] + 0.01, accel_mps2=0.0, seed=7)
     e, faults = feed(est, t, accel, gyro)
     assert faults == {None} and est.counters.faults == 0 and np.linalg.norm(e.velocity_world) > 4.0
+
+
+def test_after_plenty_of_shaky_driving_a_standstill_overrules_the_filter_sooner():
+    """Where driving has shaken the sensor far harder than standing does, a standstill beyond doubt
+    overrules the filter after ``health.clear_standstill_s``, not the long ``health.standstill_s``."""
+    est = StrapdownEstimator()
+    t, accel, gyro = standing(5.0)
+    feed(est, t, accel, gyro)
+    t, accel, gyro = pulling_away(5.0, t[-1] + 0.01)
+    feed(est, t, accel, gyro)
+    t, accel, gyro = pulling_away(30.0, t[-1] + 0.01, accel_mps2=0.0, seed=8)  # a rough road
+    feed(est, t, accel, gyro)
+    c = est.config.health
+    assert c.clear_standstill_s < c.standstill_s
+    t, accel, gyro = standing(c.clear_standstill_s + 2.0, t0=t[-1] + 0.01, seed=9)
+    e, _ = feed(est, t, accel, gyro)
+    assert est.counters.reinitialisations == 1 and est.health.last_fault.startswith('standing 5 s')
+    assert np.linalg.norm(e.velocity_world) < 0.05
