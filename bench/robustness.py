@@ -1,7 +1,8 @@
 """Robustness suite (issue 9): every shared car drive, as recorded and under each class of change.
 
     python bench/robustness.py [--data ../shared/data] [--drives A,B] [--changes X,Y] [--jobs N]
-                               [--config YAML] [--readme README.md] [--seed 1]
+                               [--config YAML] [--set NAME=VALUE] [--readme README.md] [--seed 1]
+                               [--json-rows ROWS.json | --from-rows ROWS.json]
 
 Runs `kalman` (smoothed) and `kalman_forward` (causal, the node's odom) on each case with one
 configuration for all cars, prints a table of distance errors and, last, one line of JSON:
@@ -146,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
                         help='an estimator parameter over the config (YAML value), e.g. still.window_s=0.5')
     parser.add_argument('--json-rows', default=None, help='also write every row to this JSON file')
     parser.add_argument('--readme', default=None, help=f'fill the {TABLE_START} block of this file')
+    parser.add_argument('--from-rows', default=None, metavar='ROWS.json',
+                        help='run nothing: table, bar and JSON from the rows of an earlier --json-rows run')
     args = parser.parse_args(argv)
     drives = [d for d in args.drives.split(',') if d]
     changes = [c for c in args.changes.split(',') if c]
@@ -160,7 +163,9 @@ def main(argv: list[str] | None = None) -> int:
         name, _, value = item.partition('=')
         overrides[name] = parse_parameter_yaml(value)
     cases = [(args.data, d, c, args.seed, args.config, overrides) for d in drives for c in changes]
-    if args.jobs > 1:
+    if args.from_rows:
+        rows = json.loads(Path(args.from_rows).read_text())
+    elif args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as pool:
             rows = list(pool.map(run_case, cases))
     else:
