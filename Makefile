@@ -33,13 +33,17 @@ DATA := ../shared/data
 # The README's results table: every bundled case, every real recording, then the table itself.
 results: venv
 	$(BIN)/imu-velocity compare bags/case*/ --out out/results/sim --no-figures
-	$(BIN)/imu-velocity compare $(DATA)/rtklib_drive0708 $(DATA)/wid_trial02 $(DATA)/wid_trial04 \
-	  $(DATA)/wid_trial06 $(DATA)/thesis_format/G0A0R1.txt --out out/results/car --config config/car.yaml
+	$(BIN)/imu-velocity compare $(DATA)/rtklib_drive0708 $(DATA)/wid_trial02 $(DATA)/wid_trial03 \
+	  $(DATA)/wid_trial04 $(DATA)/wid_trial07 $(DATA)/wid_trial06 $(DATA)/thesis_format/G0A0R1.txt \
+	  --out out/results/car --config config/car.yaml --no-figures
+	# neu_aaronpan_drive starts rolling at 0.71 m/s (its first truth sample)
+	$(BIN)/imu-velocity compare $(DATA)/neu_aaronpan_drive --initial-speed 0.71 --out out/results/neu \
+	  --config config/car.yaml --no-figures
 	$(BIN)/imu-velocity compare $(DATA)/rl_jackal_test2 --out out/results/robot --config config/robot.yaml
 	# KITTI starts at 13.17 m/s (its first truth sample); not IMU-only, kept out of the headline figures
 	$(BIN)/imu-velocity compare $(DATA)/kitti_0001 --initial-speed 13.17 --out out/results/kitti
-	$(BIN)/imu-velocity table out/results/car/summary.json out/results/sim/summary.json \
-	  out/results/robot/summary.json out/results/kitti/summary.json --readme README.md
+	$(BIN)/imu-velocity table out/results/car/summary.json out/results/neu/summary.json \
+	  out/results/sim/summary.json out/results/robot/summary.json out/results/kitti/summary.json --readme README.md
 
 # Issue 10's offline speed figures (so far: the thesis filter, compiled against filterpy)
 bench: venv
