@@ -231,10 +231,13 @@ def test_smoother_removes_the_drift_the_causal_filter_cannot_see():
     assert smoothed.end_error_m < causal.end_error_m
 
 
-@pytest.mark.parametrize('case', [11, 13])
+@pytest.mark.parametrize('case', [11, 13, pytest.param(9, marks=pytest.mark.xfail(strict=True, reason=(
+    'the gyro bias random walk real drives need (6e-5, chosen leave-one-drive-out) gives the smoother a '
+    'freedom the simulator\'s constant gyro bias does not use: -1.7 % (-0.6 % at 1.5e-5); issue 13 gives '
+    'the simulated MPU-6050 its bias instability')))])
 def test_smoother_on_the_cases_nearest_the_bar(case):
-    """The two bundled cases closest to the 1 % line (a slow curve at the 2000 deg/s range, slow
-    straight dirt): a change that costs the smoother accuracy shows here first."""
+    """The bundled cases closest to the 1 % line (a slow curve at the 2000 deg/s range, slow straight
+    dirt, slow straight asphalt): a change that costs the smoother accuracy shows here first."""
     from imu_velocity.deadreckoning import planar_strapdown_smoothed
 
     imu, truth = simulate(case)
