@@ -64,7 +64,7 @@ robustness: venv
 # against in-sample scores. `make loo` chooses the gyro bias random walk;
 # `make loo LOO_PARAM=health.standstill_s LOO_VALUES="8 15 30"` another setting
 LOO_PARAM ?= noise.gyro_bias_random_walk
-LOO_VALUES ?= 1.5e-5 3e-5 6e-5 1.2e-4
+LOO_VALUES ?= 1.5e-5 3e-5 6e-5
 loo: venv
 	mkdir -p out/loo
 	for v in $(LOO_VALUES); do \

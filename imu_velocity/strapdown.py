@@ -553,6 +553,13 @@ class StrapdownEstimator:
 
     # ------------------------------------------------------------ output
 
+    def _slide(self, c_m: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+        """The sensor's sideways velocity that base_link (the rear axle) does not have: yaw rate x lever
+        arm in a turn; none while standing or calibrating (the rate is then gyro noise)."""
+        if not self.initialised or self._last_still:
+            return np.zeros(3)
+        return np.array([0.0, (c_m @ (gyro - self.bg))[2] * self.lever, 0.0])
+
     def _estimate(self, gyro: np.ndarray, calibrating: bool = False) -> Estimate:
         c_m = self.vehicle_from_sensor
         world_from_vehicle = self.R @ c_m.T
@@ -577,8 +584,7 @@ class StrapdownEstimator:
             position=self.p.copy(),
             heading=yaw_of(world_from_vehicle),
             velocity_world=self.v.copy(),
-            # base_link is the rear axle: the sensor ahead of it slides sideways in a turn, the axle does not
-            velocity_body=body_from_world @ self.v - np.array([0.0, (c_m @ (gyro - self.bg))[2] * self.lever, 0.0]),
+            velocity_body=body_from_world @ self.v - self._slide(c_m, gyro),
             yaw_rate=float((self.R @ (gyro - self.bg))[2]),
             accel_body=self._last_accel_body.copy(),
             pose_covariance=pose_cov,
