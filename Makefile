@@ -55,7 +55,7 @@ bench-live: venv
 clean:
 	rm -rf out build install log *.egg-info
 
-# Issue 9's suite: every shared car drive as recorded and under each class of change (~6 min on 2 cores)
+# Issue 9's suite: every shared car drive as recorded and under each class of change (~11 min on 2 cores)
 robustness: venv
 	$(BIN)/python bench/robustness.py --data $(DATA) --readme README.md
 

@@ -75,7 +75,7 @@ def test_the_worker_process_smooths_exactly_as_in_process():
         for i in range(len(imu)):
             worker.add(imu.t[i], imu.accel[i], imu.gyro[i])
             live += worker.results()
-        live += worker.finish()
+        live += worker.finish(timeout_s=300.0)  # the worker is niced: on a busy machine it runs last
     finally:
         worker.close()
     offline = smooth_samples(imu.t, imu.accel, imu.gyro, EstimatorConfig()).segments
