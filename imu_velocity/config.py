@@ -347,6 +347,9 @@ def check_value(spec: ParamSpec, value: Any, where: str = '') -> Any:
             raise ConfigError(f'{name}: expected a finite number, got {value}')
     elif expected is str and not isinstance(value, str):
         raise ConfigError(f'{name}: expected a string, got {value!r}')
+    elif expected is str and spec.default and not value.strip():
+        # a frame or topic name that has a default must have some value (empty is no frame at all)
+        raise ConfigError(f'{name}: expected a name, got an empty string (the default is {spec.default!r})')
     if spec.low is not None and value < spec.low:
         raise ConfigError(f'{name}: {value} is below the minimum {spec.low}')
     if spec.high is not None and value > spec.high:

@@ -48,3 +48,15 @@ def test_nan_is_not_a_setting(tmp_path):
     cfg.write_text('velocity_estimator:\n  ros__parameters:\n    still:\n      window_s: .nan\n')
     with pytest.raises(ConfigError, match='still.window_s: expected a finite number, got nan'):
         load_config(EstimatorConfig, cfg, 'velocity_estimator')
+
+
+def test_a_frame_name_cannot_be_empty(tmp_path):
+    from imu_velocity.config import DriverConfig
+
+    cfg = tmp_path / 'p.yaml'
+    cfg.write_text("imu_driver:\n  ros__parameters:\n    frame_id: ''\n")
+    with pytest.raises(ConfigError, match="frame_id: expected a name, got an empty string"):
+        load_config(DriverConfig, cfg, 'imu_driver')
+    optional = tmp_path / 'q.yaml'
+    optional.write_text("velocity_estimator:\n  ros__parameters:\n    aiding:\n      speed_topic: ''\n")
+    assert load_config(EstimatorConfig, optional, 'velocity_estimator').aiding.speed_topic == ''
