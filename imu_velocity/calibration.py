@@ -153,6 +153,15 @@ class StillStretch:
         self._block.reset()
         self.broken = 0
 
+    def still_span(self, gyro_bias: np.ndarray, rate_tolerance: float) -> float:
+        """How long the stretch has stood, s; 0 if its mean rate is further than ``rate_tolerance`` (rad/s)
+        from ``gyro_bias``: a steady turn, not a standstill."""
+        stretch = self.stretch
+        if stretch.n == 0:
+            return 0.0
+        turning = float(np.linalg.norm(stretch.mean[3:6] - gyro_bias)) > rate_tolerance
+        return 0.0 if turning else stretch.span
+
     @property
     def block_s(self) -> float:
         return self.config.window_s if self.floor is None else self.floor.window_s(self.config)

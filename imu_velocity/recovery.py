@@ -44,7 +44,8 @@ class FaultRecovery:
         self.standing = StillStretch(config.still)
         """the current still stretch of the samples alone, whatever the filter believes"""
         self.beyond_doubt = StillStretch(config.still, strict=True)
-        """the same, shaking no more than the noise floor itself"""
+        """the same, shaking no more than the noise floor itself (:func:`strict_spread_threshold`): evidence
+        strong enough to overrule a filter that believes it moves"""
         self.mount_start = np.eye(3)
         self.bg_start = np.zeros(3)
         self._block = RunningMoments()
@@ -69,15 +70,18 @@ class FaultRecovery:
         was = est.health.fault
         # without a still start there is no bias to have wandered from
         bias_shift = float(np.linalg.norm(est.bg - self.bg_start)) if est.started_still else 0.0
-        beyond_doubt = self.standing_for(est, beyond_doubt=True)
+        # no turning test here: a filter that is this far off may have its gyro bias wrong too, and no
+        # vehicle turns steadily for that long shaking no more than it does standing
+        beyond_doubt = self.beyond_doubt.stretch.span
         stopped = 0.0
         if speed > c.still.max_speed:
             if beyond_doubt < DRIVING_BLOCK_S:  # the samples do not show a standstill either
                 self._driving(t, accel, gyro)
-            # the samples overrule the filter sooner where driving has shaken the sensor far harder than
-            # standing does
-            needed = c.health.clear_standstill_s if self._clearly_quieter(est) else c.health.standstill_s
-            stopped = beyond_doubt if beyond_doubt >= needed else 0.0
+            if beyond_doubt >= min(c.health.clear_standstill_s, c.health.standstill_s):
+                # the samples overrule the filter sooner where driving has shaken the sensor far harder
+                # than standing does
+                needed = c.health.clear_standstill_s if self._clearly_quieter(est) else c.health.standstill_s
+                stopped = beyond_doubt if beyond_doubt >= needed else 0.0
         est.health.check(speed, shift, bias_shift, covariance_ok(est.P), stopped)
         if est.health.fault is None:
             return
@@ -112,21 +116,10 @@ class FaultRecovery:
         quiet_driving = float(np.percentile(self.driving_spread, 10))
         return strict_spread_threshold(self.config.still.accel_std, est.noise_floor) < 0.5 * quiet_driving
 
-    def standing_for(self, est: StrapdownEstimator, beyond_doubt: bool = False) -> float:
-        """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s;
-        ``beyond_doubt``: shaking no more than the noise floor itself (:func:`strict_spread_threshold`),
-        evidence strong enough to overrule a filter that believes it moves."""
-        if beyond_doubt:
-            # no turning test: a filter that is this far off may have its gyro bias wrong too, and no
-            # vehicle turns steadily for that long shaking no more than it does standing
-            return self.beyond_doubt.stretch.span
-        stretch = self.standing.stretch
-        if stretch.n == 0:
-            return 0.0
-        still = self.config.still
+    def standing_for(self, est: StrapdownEstimator) -> float:
+        """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s."""
         doubt = 3.0 * math.sqrt(max(float(np.trace(est.P[BG, BG])), 0.0))
-        turning = float(np.linalg.norm(stretch.mean[3:6] - est.bg)) > still.gyro_rate + doubt
-        return 0.0 if turning else stretch.span
+        return self.standing.still_span(est.bg, self.config.still.gyro_rate + doubt)
 
 
 class MovingStartLearner:

@@ -8,6 +8,7 @@ otherwise the finished recordings go to ``summary.incomplete.json``.
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import os
@@ -59,6 +60,7 @@ def format_table(result: BagResult) -> str:
     return '\n'.join([head, *rows])
 
 
+@functools.cache
 def _pyplot():
     """matplotlib, imported only when a figure is drawn (``compare --no-figures`` never pays for it)."""
     import matplotlib

@@ -35,6 +35,7 @@ import numpy as np
 
 from .calibration import StillStretch
 from .config import EstimatorConfig
+from .error_state import SHARED_SIZE, SHARED_TIME_REVERSAL
 from .integration import cumulative_trapezoid
 from .rotation import rotate_planar
 from .strapdown import Estimate, StrapdownEstimator
@@ -183,11 +184,7 @@ class StopSmoother:
 
     def _standing_for(self) -> float:
         """How long the samples have been one still stretch, not turning (s)."""
-        stretch = self._standing.stretch
-        if stretch.n == 0:
-            return 0.0
-        turning = float(np.linalg.norm(stretch.mean[3:6] - self.forward.bg)) > self.config.still.gyro_rate
-        return 0.0 if turning else stretch.span
+        return self._standing.still_span(self.forward.bg, self.config.still.gyro_rate)
 
     def finish(self) -> SmoothedSegment | None:
         """The end of the data: smooth what is left if it ends standing long enough for the backward
@@ -219,7 +216,7 @@ class StopSmoother:
         rows = everything[:upto]
         index = np.array(self._shared_index, dtype=int)
         inside = index < upto
-        m = StrapdownEstimator.SHARED_SIZE
+        m = SHARED_SIZE
         q_f = np.array(self._shared).reshape(-1, m)
         c_f = np.array(self._shared_covariance).reshape(-1, m, m)
         at = index[inside]
@@ -257,7 +254,7 @@ class StopSmoother:
         config = replace(c, initial_speed=0.0, calibration=replace(
             c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._standing.block_s))
         estimator = StrapdownEstimator(config)
-        m = StrapdownEstimator.SHARED_SIZE
+        m = SHARED_SIZE
         shared = np.full((at.size, m), np.nan)
         covariance = np.full((at.size, m, m), np.nan)
         slot = np.full(n, -1)
@@ -294,7 +291,7 @@ class StopSmoother:
 def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_started_still: bool) -> np.ndarray:
     """Vehicle-frame (forward, lateral) velocity at the shared-state instants: the two passes'
     shared states combined by their covariances (NaN where neither pass has one)."""
-    flip = StrapdownEstimator.SHARED_TIME_REVERSAL
+    flip = SHARED_TIME_REVERSAL
     q_b = backward.shared * flip
     c_b = backward.covariance * np.outer(flip, flip)
     fused = np.full((q_f.shape[0], 2), np.nan)

@@ -37,8 +37,7 @@ from scipy.stats import chi2
 
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
-from .error_state import (BA, BG, L, M, N_ERR, P, SHARED_SIZE, SHARED_TIME_REVERSAL, TH, V, initial_covariance,
-                          shared_state)
+from .error_state import BA, BG, L, M, N_ERR, P, TH, V, initial_covariance, shared_state
 from .health import FilterHealth
 from .recovery import FaultRecovery, MovingStartLearner
 from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
@@ -237,9 +236,8 @@ class StrapdownEstimator:
     def _learn_from_a_moving_start(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         """A start that was not still learns its noise and its floor later (:class:`MovingStartLearner`)."""
         learner = self._learner
-        learnt_noise = learner.accel_density is not None
         learner.add(t, accel, gyro, float(np.linalg.norm(self.v)))
-        if learner.accel_density is not None and not learnt_noise:
+        if learner.accel_density is not None:
             self.accel_density = max(self.accel_density, learner.accel_density)
         if learner.floor is not None:
             self.noise_floor = self.still_detector.floor = learner.floor
@@ -538,9 +536,6 @@ class StrapdownEstimator:
             self.counters.nhc_updates += 1
 
     # ------------------------------------------------------------ smoothing
-
-    SHARED_SIZE = SHARED_SIZE
-    SHARED_TIME_REVERSAL = SHARED_TIME_REVERSAL
 
     def shared_state(self) -> tuple[np.ndarray, np.ndarray]:
         """What the stop-by-stop smoother combines of a forward and a time-reversed pass, with its
