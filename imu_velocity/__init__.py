@@ -3,7 +3,7 @@
 The package is split into ROS-free modules (``types``, ``integration``,
 ``kalman``, ``strapdown``, ``deadreckoning``, ``calibration``, ``mpu6050``,
 ``simulator``, ``importers``, ``analysis``, ``config``) and the ROS-facing
-ones (``conversions`` for messages, ``bagio`` for rosbags, ``nodes`` for rclpy).
+ones (``conversions`` for messages, ``bagio`` and ``bagwriter`` for rosbags, ``nodes`` for rclpy).
 """
 
 from __future__ import annotations

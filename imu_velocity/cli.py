@@ -55,7 +55,8 @@ def _compare_one(bag: str, compare: CompareConfig, estimator: EstimatorConfig, o
                  odometry_bag: bool, progress: bool) -> tuple[object | None, dict[str, str], str | None]:
     """One recording, start to finish: (result, its files, None) or (None, {}, the error)."""
     from .analysis import compare_recording
-    from .bagio import read_recording_imu, read_recording_truth, write_odometry_bag
+    from .bagio import read_recording_imu, read_recording_truth
+    from .bagwriter import write_odometry_bag
     from .report import recording_folder, write_bag_outputs
     from .types import GroundTruth
     import numpy as np
@@ -135,7 +136,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .bagio import write_bag
+    from .bagwriter import write_bag
     from .mpu6050 import NoiseModel
     from .simulator import scenario, simulate
 
@@ -203,7 +204,8 @@ def _write_bags_readme(path: Path, rows, rate: float, seed: int) -> None:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    from .bagio import read_recording_imu, write_bag
+    from .bagio import read_recording_imu
+    from .bagwriter import write_bag
 
     series = read_recording_imu(Path(args.input), args.imu_topic)
     write_bag(Path(args.output), series, imu_topic=args.topic, storage=args.storage)

@@ -5,15 +5,8 @@ import pytest
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.typesys import Stores, get_typestore
 
-from imu_velocity.bagio import (
-    IMU_TYPE,
-    BagWriter,
-    imu_message,
-    list_topics,
-    read_imu,
-    read_truth,
-    write_bag,
-)
+from imu_velocity.bagio import IMU_TYPE, list_topics, read_imu, read_truth
+from imu_velocity.bagwriter import BagWriter, imu_message, write_bag
 from imu_velocity.errors import BagError, TimestampError
 from imu_velocity.types import GroundTruth, ImuSeries
 

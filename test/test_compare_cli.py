@@ -7,7 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from imu_velocity.bagio import IMU_TYPE, BagWriter, imu_message, write_bag
+from imu_velocity.bagio import IMU_TYPE
+from imu_velocity.bagwriter import BagWriter, imu_message, write_bag
 from imu_velocity.cli import main
 from imu_velocity.types import ImuSeries
 
@@ -198,7 +199,8 @@ def test_convert_refuses_a_topic_ros_would_not_take(tmp_path, capsys, topic):
 
 
 def test_a_nan_sample_is_skipped_and_said_not_the_recording_lost(tmp_path, capsys):
-    from imu_velocity.bagio import read_recording_imu, write_bag
+    from imu_velocity.bagio import read_recording_imu
+    from imu_velocity.bagwriter import write_bag
 
     series = read_recording_imu(CASE2)
     accel = series.accel.copy()

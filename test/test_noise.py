@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import yaml
 
-from imu_velocity.bagio import write_bag
+from imu_velocity.bagwriter import write_bag
 from imu_velocity.cli import main
 from imu_velocity.errors import ImuVelocityError
 from imu_velocity.noise import allan_deviation, estimate_noise

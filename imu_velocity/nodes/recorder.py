@@ -12,7 +12,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
 
-from ..bagio import BagWriter
+from ..bagwriter import BagWriter
 
 __all__ = ['DEFAULT_TOPICS', 'RecorderNode']
 

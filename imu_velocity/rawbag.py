@@ -1,0 +1,265 @@
+"""Raw message bytes from a bag file, read the fast way, and IMU messages decoded into columns.
+
+rosbags builds one Python object per message; a drive is hundreds of thousands of IMU messages whose
+CDR layout is fixed after the frame_id string. Here the messages of one topic come out of the file as
+bytes (:func:`scan`) and :func:`decode_imu` turns them into numpy columns at once.
+
+An MCAP file is read record by record from the start, not through its summary at the end: a file
+a killed recorder left (no summary, a cut last chunk) gives every message before the cut, and the
+scan says where and why it stopped (:attr:`RawTopics.problem`). A sqlite3 (``.db3``) file is read
+with one query per topic. Anything this reader does not handle (file-compressed bags, big-endian
+CDR, unknown compression) raises :class:`NotHandled`, and the caller reads with rosbags instead.
+ROS-free: no rclpy, no rosbags.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ['ImuColumns', 'NotHandled', 'RawTopics', 'decode_imu', 'scan', 'scan_mcap', 'scan_sqlite']
+
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END, _OP_FOOTER = 0x03, 0x04, 0x05, 0x06, 0x0F, 0x02
+_MAX_OPCODE = 0x0F
+_IMU_DOUBLES = 37
+"""orientation (4), its covariance (9), angular velocity (3), its covariance (9), linear acceleration (3),
+its covariance (9)"""
+_CDR_LE = b'\x00\x01'
+
+
+class NotHandled(Exception):
+    """The fast reader does not handle this file or message layout; read it with rosbags."""
+
+
+@dataclass
+class RawTopics:
+    """What a scan found: topic name → message type, and the raw CDR messages of the wanted topics."""
+
+    types: dict[str, str]
+    counts: dict[str, int]
+    """messages per topic"""
+    messages: dict[str, list[bytes]] = field(default_factory=dict)
+    """in log-time order (the order rosbags reads them in)"""
+    problem: str | None = None
+    """what of the file could not be read, and why (None: it read all of it)"""
+
+
+def _zstd():
+    try:
+        from compression import zstd  # type: ignore[import-not-found]
+    except ImportError:
+        from backports import zstd  # type: ignore[import-not-found,no-redef]
+    return zstd
+
+
+def _decompress(name: str, data: bytes, partial: bool = False) -> bytes:
+    """A chunk's records; ``partial``: of a chunk cut off, as much as its compressed part holds."""
+    if name == '':
+        return data
+    if name == 'zstd':
+        zstd = _zstd()
+        return zstd.ZstdDecompressor().decompress(data) if partial else zstd.decompress(data)
+    if name == 'lz4':
+        import lz4.frame  # type: ignore[import-untyped]
+        return lz4.frame.LZ4FrameDecompressor().decompress(data) if partial else lz4.frame.decompress(data)
+    raise NotHandled(f'MCAP chunk compression {name!r}')
+
+
+class _McapScan:
+    """One pass over the records of an MCAP file (and of the chunks in it)."""
+
+    def __init__(self, wanted: Callable[[str, str], bool]) -> None:
+        self.wanted = wanted
+        self.schemas: dict[int, str] = {}
+        self.channels: dict[int, tuple[str, str]] = {}
+        self.keep: dict[int, list[bytes]] = {}
+        self.log_time: dict[int, list[int]] = {}
+        self.counts: dict[int, int] = {}
+        self.damaged: list[str] = []
+        """chunks that could not be read to their end (the file's records go on after them)"""
+
+    @staticmethod
+    def _string(buf: memoryview, at: int) -> tuple[str, int]:
+        (n,) = struct.unpack_from('<I', buf, at)
+        end = at + 4 + n
+        if end > len(buf):
+            raise ValueError('a string runs past its record')
+        return bytes(buf[at + 4:end]).decode(), end
+
+    def records(self, buf: memoryview, start: int, in_chunk: bool) -> tuple[int, str | None]:
+        """Read records from ``start``; returns where reading stopped and why (None: a clean end)."""
+        at, end = start, len(buf)
+        while at < end:
+            if end - at < 9:
+                return at, f'{end - at} stray bytes where a record should start'
+            op = buf[at]
+            (length,) = struct.unpack_from('<Q', buf, at + 1)
+            body = at + 9
+            if op == 0 or op > _MAX_OPCODE and op < 0x80:
+                return at, f'no MCAP record starts here (opcode {op:#04x})'
+            if body + length > end:
+                if op == _OP_CHUNK and not in_chunk:
+                    self._cut_chunk(buf[body:end])
+                return at, f'a record of {length} bytes runs past the end of the {"chunk" if in_chunk else "file"}'
+            content = buf[body:body + length]
+            try:
+                if op == _OP_MESSAGE:
+                    (channel,) = struct.unpack_from('<H', content, 0)
+                    self.counts[channel] = self.counts.get(channel, 0) + 1
+                    if channel in self.keep:
+                        self.keep[channel].append(bytes(content[22:]))
+                        self.log_time[channel].append(struct.unpack_from('<Q', content, 6)[0])
+                elif op == _OP_CHUNK and not in_chunk:
+                    try:
+                        self._chunk(content)
+                    except (ValueError, struct.error, UnicodeDecodeError) as exc:
+                        self.damaged.append(f'the chunk at byte {at} is damaged ({exc}); the rest of it is lost')
+                elif op == _OP_CHANNEL:
+                    self._channel(content)
+                elif op == _OP_SCHEMA:
+                    (schema,) = struct.unpack_from('<H', content, 0)
+                    self.schemas[schema], _ = self._string(content, 2)
+                elif op in (_OP_DATA_END, _OP_FOOTER) and not in_chunk:
+                    return body + length, None
+            except (ValueError, struct.error, UnicodeDecodeError) as exc:
+                return at, f'a damaged record (opcode {op:#04x}): {exc}'
+            at = body + length
+        return at, None
+
+    def _channel(self, content: memoryview) -> None:
+        channel, schema = struct.unpack_from('<HH', content, 0)
+        topic, at = self._string(content, 4)
+        encoding, _ = self._string(content, at)
+        msgtype = self.schemas.get(schema, '')
+        self.channels[channel] = (topic, msgtype)
+        if encoding == 'cdr' and self.wanted(topic, msgtype):
+            self.keep.setdefault(channel, [])
+            self.log_time.setdefault(channel, [])
+
+    def _chunk(self, content: memoryview) -> None:
+        compression, at = self._string(content, 28)
+        (n,) = struct.unpack_from('<Q', content, at)
+        if at + 8 + n > len(content):
+            raise ValueError('the chunk is cut short')
+        try:
+            records = _decompress(compression, bytes(content[at + 8:at + 8 + n]))
+        except NotHandled:
+            raise
+        except Exception as exc:  # noqa: BLE001 - each codec raises its own error type
+            raise ValueError(f'cannot decompress its {compression} data ({exc})') from exc
+        stopped, problem = self.records(memoryview(records), 0, in_chunk=True)
+        if problem is not None:
+            raise ValueError(f'inside a chunk, at byte {stopped}: {problem}')
+
+    def _cut_chunk(self, content: memoryview) -> None:
+        """The whole records in what is left of a chunk the file's end cut off."""
+        try:
+            compression, at = self._string(content, 28)
+            records = _decompress(compression, bytes(content[at + 8:]), partial=True)
+        except Exception:  # noqa: BLE001 - what cannot be read of a cut chunk is lost with the cut
+            return
+        self.records(memoryview(records), 0, in_chunk=True)
+
+
+def scan_mcap(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
+    """Every channel's type, and the raw messages of the channels ``wanted(topic, msgtype)`` keeps."""
+    data = Path(path).read_bytes()
+    if not data.startswith(MCAP_MAGIC):
+        raise NotHandled('not an MCAP file')
+    scan = _McapScan(wanted)
+    stopped, problem = scan.records(memoryview(data), len(MCAP_MAGIC), in_chunk=False)
+    if problem is None and stopped >= len(data):
+        problem = 'the file ends without an MCAP footer (a recording that was cut off)'
+    if problem is not None:
+        problem = f'stopped at byte {stopped} of {len(data)}: {problem}'
+    problem = '; '.join(scan.damaged + ([problem] if problem else [])) or None
+    types = {topic: msgtype for topic, msgtype in scan.channels.values()}
+    counts = dict.fromkeys(types, 0)
+    for channel, n in scan.counts.items():
+        if channel in scan.channels:
+            counts[scan.channels[channel][0]] += n
+    messages: dict[str, list[bytes]] = {}
+    for channel, kept in scan.keep.items():
+        order = np.argsort(np.asarray(scan.log_time[channel], dtype=np.uint64), kind='stable')
+        messages.setdefault(scan.channels[channel][0], []).extend(kept[i] for i in order)
+    return RawTopics(types, counts, messages, problem)
+
+
+def scan_sqlite(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
+    """The same from a rosbag2 sqlite3 file (messages in timestamp order)."""
+    try:
+        db = sqlite3.connect(f'file:{Path(path)}?mode=ro', uri=True)
+        try:
+            rows = db.execute('SELECT id, name, type, serialization_format FROM topics ORDER BY id').fetchall()
+            types = {name: msgtype for _, name, msgtype, _ in rows}
+            counts = {name: n for name, n in db.execute(
+                'SELECT name, COUNT(messages.id) FROM topics LEFT JOIN messages ON messages.topic_id = topics.id '
+                'GROUP BY topics.id')}
+            messages = {}
+            for topic_id, name, msgtype, encoding in rows:
+                if encoding == 'cdr' and wanted(name, msgtype):
+                    messages[name] = [bytes(r[0]) for r in db.execute(
+                        'SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp, id', (topic_id,))]
+        finally:
+            db.close()
+    except sqlite3.Error as exc:
+        raise NotHandled(f'sqlite3: {exc}') from exc
+    return RawTopics(types, counts, messages)
+
+
+def scan(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
+    """:func:`scan_mcap` or :func:`scan_sqlite` by the file's suffix; :class:`NotHandled` for any other."""
+    suffix = Path(path).suffix.lower()
+    if suffix == '.mcap':
+        return scan_mcap(path, wanted)
+    if suffix == '.db3':
+        return scan_sqlite(path, wanted)
+    raise NotHandled(f'file type {suffix!r}')
+
+
+@dataclass(frozen=True)
+class ImuColumns:
+    stamp: np.ndarray
+    """header stamps, s"""
+    accel: np.ndarray
+    gyro: np.ndarray
+    frame_id: str
+
+
+def decode_imu(messages: list[bytes]) -> ImuColumns:
+    """sensor_msgs/Imu messages (little-endian CDR) as columns. The doubles start after the frame_id
+    string, 8-aligned; messages are grouped by that offset, each group decoded in one numpy view."""
+    n = len(messages)
+    if n == 0:
+        raise NotHandled('no messages')
+    head = np.frombuffer(b''.join(m[:16] for m in messages), dtype=np.uint8)
+    if head.size != 16 * n:
+        raise NotHandled('a message shorter than an Imu header')
+    head = head.reshape(n, 16)
+    if not (np.all(head[:, 0] == 0) and np.all(head[:, 1] == 1)):
+        raise NotHandled('not little-endian CDR')
+    sec = head[:, 4:8].copy().view('<i4').ravel()
+    nanosec = head[:, 8:12].copy().view('<u4').ravel()
+    name_len = head[:, 12:16].copy().view('<u4').ravel().astype(np.int64)
+    # offsets count from after the 4-byte encapsulation header
+    doubles_at = 4 + ((12 + name_len + 7) // 8) * 8
+    values = np.empty((n, _IMU_DOUBLES))
+    for offset in np.unique(doubles_at):
+        rows = np.flatnonzero(doubles_at == offset)
+        end = int(offset) + 8 * _IMU_DOUBLES
+        block = b''.join(messages[i][offset:end] for i in rows)
+        if len(block) != 8 * _IMU_DOUBLES * rows.size:
+            raise NotHandled('a message shorter than its Imu layout')
+        values[rows] = np.frombuffer(block, dtype='<f8').reshape(rows.size, _IMU_DOUBLES)
+    first = messages[0]
+    frame_id = ''
+    if name_len[0] > 0:
+        frame_id = bytes(first[16:16 + int(name_len[0]) - 1]).decode(errors='replace')
+    stamp = sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+    return ImuColumns(stamp, values[:, 25:28].copy(), values[:, 13:16].copy(), frame_id)

@@ -1,0 +1,98 @@
+"""The columnar IMU reader against rosbags' deserialiser, and what it recovers from damaged files."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from imu_velocity import bagio, rawbag
+from imu_velocity.bagio import IMU_TYPE, read_imu
+from imu_velocity.bagwriter import BagWriter, imu_message
+
+FRAMES = ('a', 'imu_link', 'a_much_longer_frame_name_x', '')
+
+
+def _bag(path, storage='mcap', compress=True, n=3000):
+    rng = np.random.default_rng(1)
+    with BagWriter(path, storage=storage, compress=compress) as writer:
+        writer.add_topic('/imu', IMU_TYPE)
+        writer.add_topic('/other_imu', IMU_TYPE)
+        for i in range(n):
+            # frame ids of every length modulo 8 put the doubles at different offsets
+            msg = imu_message(1_700_000_000.0 + i * 0.01, rng.normal(size=3), rng.normal(size=3),
+                              FRAMES[i % len(FRAMES)] + 'x' * (i % 9))
+            writer.write('/imu', 1_700_000_000.0 + i * 0.01, msg)
+            if i % 10 == 0:
+                writer.write('/other_imu', 1_700_000_000.0 + i * 0.01, msg)
+    return path
+
+
+def _file(bag):
+    return next(f for f in bag.iterdir() if f.suffix in ('.mcap', '.db3'))
+
+
+@pytest.mark.parametrize('storage,compress', [('mcap', True), ('mcap', False), ('sqlite3', False)])
+def test_columns_equal_rosbags(tmp_path, storage, compress):
+    bag = _bag(tmp_path / 'bag', storage, compress)
+    fast, notes = bagio._read_imu_columns(bag, '/imu')
+    slow = bagio._read_imu_objects(bag, '/imu')
+    assert notes == []
+    assert fast.stamp.size == 3000
+    for a, b in ((fast.stamp, slow.stamp), (fast.accel, slow.accel), (fast.gyro, slow.gyro)):
+        assert np.array_equal(a, b)
+    assert fast.frame_id == slow.frame_id == 'a'
+
+
+def test_file_compressed_bag_falls_back_to_rosbags(tmp_path):
+    bag = _bag(tmp_path / 'bag', 'sqlite3', compress=True, n=200)
+    with pytest.raises(rawbag.NotHandled):
+        bagio._read_imu_columns(bag, '/imu')
+    assert len(read_imu(bag, '/imu')) == 200
+
+
+@pytest.mark.parametrize('compress', [True, False])
+def test_a_cut_off_mcap_gives_what_comes_before_the_cut(tmp_path, compress):
+    whole = read_imu(_bag(tmp_path / 'bag', compress=compress, n=20000), '/imu')
+    data = _file(tmp_path / 'bag').read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:int(len(data) * 0.6)])
+    part = read_imu(cut, '/imu')
+    assert 0.3 * len(whole) < len(part) < len(whole)
+    assert np.array_equal(part.accel, whole.accel[:len(part)])
+    assert len(part.skipped) == 1 and 'cut.mcap: stopped at byte' in part.skipped[0]
+    assert f'{len(part)} IMU messages read from it' in part.skipped[0]
+
+
+def test_garbage_in_a_record_length_loses_only_the_rest_of_its_chunk(tmp_path):
+    bag = _bag(tmp_path / 'bag', compress=False, n=5000)
+    data = bytearray(_file(bag).read_bytes())
+    # the length field of the message record found a third of the way in
+    at = data.index(b'\x05', len(data) // 3)
+    while struct.unpack_from('<Q', data, at + 1)[0] > 1000:
+        at = data.index(b'\x05', at + 1)
+    data[at + 1:at + 9] = b'\xff' * 8
+    damaged = tmp_path / 'damaged.mcap'
+    damaged.write_bytes(bytes(data))
+    series = read_imu(damaged, '/imu')
+    whole = read_imu(bag, '/imu')
+    assert 0.7 * len(whole) < len(series) < len(whole)
+    assert set(series.t) <= set(whole.t)
+    assert len(series.skipped) == 1 and 'is damaged' in series.skipped[0] and 'the rest of it is lost' in series.skipped[0]
+
+
+def test_a_file_cut_before_any_message_names_the_cut(tmp_path):
+    data = _file(_bag(tmp_path / 'bag', n=500)).read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:30])
+    with pytest.raises(bagio.BagError, match=r'no sensor_msgs/msg/Imu topic.*cut\.mcap: stopped at byte'):
+        read_imu(cut)
+
+
+def test_decode_refuses_what_it_does_not_know():
+    msg = bytes(imu_message(1.0, (0, 0, 9.8), (0, 0, 0), 'imu_link').__class__.__name__, 'ascii')
+    with pytest.raises(rawbag.NotHandled):
+        rawbag.decode_imu([b'\x00\x00\x00\x00' + msg])  # big-endian CDR
+    with pytest.raises(rawbag.NotHandled):
+        rawbag.decode_imu([b'\x00\x01\x00\x00' + b'\x00' * 20])  # shorter than an Imu
