@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test colcon bags bench bench-live results robustness loo clean
+.PHONY: venv demo test colcon tf2-overlay bags bench bench-live results robustness loo clean
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,8 +19,27 @@ demo: venv
 	$(BIN)/imu-velocity compare bags/case*/ --out out/demo
 	@echo "report: out/demo/report.md"
 
-test: venv
-	$(BIN)/python -m pytest -q test
+# tf2_msgs has no wheel: its interface package (interfaces/tf2_msgs) is built against the venv's ROS
+# wheels into an overlay (~15 s), which the tests put on the nodes' paths to exercise /tf over DDS.
+TF2_OVERLAY := out/tf2_overlay
+TF2_PREFIX = $(abspath $(TF2_OVERLAY))/install/tf2_msgs
+TF2_STAMP := $(TF2_OVERLAY)/.built
+TF2_ENV = PYTHONPATH=$$(ls -d $(TF2_PREFIX)/lib/python3*/site-packages)$${PYTHONPATH:+:$$PYTHONPATH} \
+  LD_LIBRARY_PATH=$(TF2_PREFIX)/lib$${LD_LIBRARY_PATH:+:$$LD_LIBRARY_PATH} IMU_VELOCITY_REQUIRE_TF2=1
+
+$(TF2_STAMP): $(STAMP) interfaces/tf2_msgs/package.xml interfaces/tf2_msgs/CMakeLists.txt interfaces/tf2_msgs/msg/TFMessage.msg
+	rm -rf $(TF2_OVERLAY) && mkdir -p $(TF2_OVERLAY)
+	cd $(TF2_OVERLAY) && VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(BIN)):$$PATH \
+	  AMENT_PREFIX_PATH=$(abspath $(VENV)) CMAKE_PREFIX_PATH=$(abspath $(VENV)) \
+	  $(abspath $(BIN))/colcon build --base-paths ../../interfaces \
+	  --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE=$(abspath $(BIN))/python > build.log 2>&1 \
+	  || { tail -30 build.log; exit 1; }
+	touch $(TF2_STAMP)
+
+tf2-overlay: $(TF2_STAMP)
+
+test: venv tf2-overlay
+	$(TF2_ENV) $(BIN)/python -m pytest -q test
 
 colcon: venv
 	rm -rf out/colcon && mkdir -p out/colcon

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, TwistWithCovarianceStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped, TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import Imu
 
@@ -15,6 +15,8 @@ from .strapdown import Estimate
 from .types import split_stamp
 
 __all__ = [
+    'mount_transform',
+    'odometry_transform',
     'estimate_to_odometry',
     'estimate_to_twist',
     'imu_from_msg',
@@ -94,6 +96,36 @@ def _fill_twist(twist_with_covariance, e: Estimate) -> None:
     twist[3, 3] = twist[4, 4] = 1e6
     twist[5, 5] = e.twist_covariance[3, 3]
     twist_with_covariance.covariance = twist.ravel()
+
+
+def odometry_transform(odom: Odometry, msg: TransformStamped | None = None) -> TransformStamped:
+    """The transform an Odometry message states (``header.frame_id`` → ``child_frame_id``), for /tf:
+    the same stamp and pose, so a TF lookup and the odometry always agree."""
+    msg = msg if msg is not None else TransformStamped()
+    msg.header.stamp = odom.header.stamp
+    msg.header.frame_id = odom.header.frame_id
+    msg.child_frame_id = odom.child_frame_id
+    p, t = odom.pose.pose.position, msg.transform.translation
+    t.x, t.y, t.z = p.x, p.y, p.z
+    msg.transform.rotation = odom.pose.pose.orientation
+    return msg
+
+
+def mount_transform(t: float, parent: str, child: str, rotation: np.ndarray,
+                    translation: np.ndarray) -> TransformStamped:
+    """Where the sensor (``child``) sits in the vehicle (``parent``): ``rotation`` takes sensor-frame
+    vectors into the vehicle frame; ``translation`` is the sensor's position there, m."""
+    from scipy.spatial.transform import Rotation
+
+    msg = TransformStamped()
+    msg.header.stamp = seconds_to_stamp(t)
+    msg.header.frame_id = parent
+    msg.child_frame_id = child
+    tr = msg.transform.translation
+    tr.x, tr.y, tr.z = (float(v) for v in translation)
+    q = msg.transform.rotation
+    q.x, q.y, q.z, q.w = (float(v) for v in Rotation.from_matrix(rotation).as_quat())
+    return msg
 
 
 def estimate_to_twist(e: Estimate, child_frame_id: str,

@@ -7,7 +7,6 @@ timer and publishes what they return.
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -19,29 +18,7 @@ from .errors import DeviceError
 from .mpu6050 import Mpu6050, NoiseModel, accel_range, gyro_range
 from .types import ImuSample, ImuSeries
 
-__all__ = ['I2cSource', 'RateStats', 'ReplaySource']
-
-
-class RateStats:
-    """Achieved rate and stamp jitter over the last ``window`` samples."""
-
-    def __init__(self, window: int = 500) -> None:
-        self.stamps: deque[float] = deque(maxlen=window)
-
-    def add(self, t: float) -> None:
-        self.stamps.append(t)
-
-    @property
-    def rate_hz(self) -> float:
-        if len(self.stamps) < 2 or self.stamps[-1] <= self.stamps[0]:
-            return 0.0
-        return (len(self.stamps) - 1) / (self.stamps[-1] - self.stamps[0])
-
-    @property
-    def jitter_s(self) -> float:
-        if len(self.stamps) < 3:
-            return 0.0
-        return float(np.std(np.diff(np.asarray(self.stamps))))
+__all__ = ['I2cSource', 'ReplaySource']
 
 
 class ReplaySource:

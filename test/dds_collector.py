@@ -2,7 +2,8 @@
 
 usage: dds_collector.py OUT.npz COUNT TIMEOUT_S
 Writes OUT.npz.ready once an odometry publisher is discovered, then OUT.npz
-with stamps and positions when COUNT messages arrived (or on timeout).
+with stamps and positions when COUNT messages arrived (or on timeout); with
+tf2_msgs installed, the same of /tf (``tf``) and the /tf_static frames (``static``).
 """
 from __future__ import annotations
 
@@ -28,6 +29,23 @@ def main() -> int:
         rows.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, p.x, p.y))
 
     node.create_subscription(Odometry, 'odom', on_odom, imu_qos(True, 100))
+    tf_rows: list[tuple[float, float, float]] = []
+    static: list[str] = []
+    try:
+        from tf2_msgs.msg import TFMessage
+
+        from imu_velocity.nodes.tf import TF_QOS, TF_STATIC_QOS
+    except ImportError:
+        TFMessage = None
+    if TFMessage is not None:
+        def on_tf(msg) -> None:
+            for t in msg.transforms:
+                tr = t.transform.translation
+                tf_rows.append((t.header.stamp.sec + t.header.stamp.nanosec * 1e-9, tr.x, tr.y))
+
+        node.create_subscription(TFMessage, '/tf', on_tf, TF_QOS)
+        node.create_subscription(TFMessage, '/tf_static', lambda m: static.extend(
+            f'{t.header.frame_id}>{t.child_frame_id}' for t in m.transforms), TF_STATIC_QOS)
     end = time.monotonic() + timeout
     ready = False
     while time.monotonic() < end and len(rows) < count:
@@ -35,7 +53,12 @@ def main() -> int:
         if not ready and node.count_publishers('odom') > 0:
             Path(str(out) + '.ready').write_text('ok')
             ready = True
-    np.savez(out, rows=np.array(rows).reshape(-1, 3))
+    for _ in range(30):  # the last /tf messages, and the static transform (the estimator's 1 Hz timer)
+        if TFMessage is None or (static and len(tf_rows) >= len(rows)):
+            break
+        rclpy.spin_once(node, timeout_sec=0.1)
+    np.savez(out, rows=np.array(rows).reshape(-1, 3), tf=np.array(tf_rows).reshape(-1, 3),
+             static=np.array(sorted(set(static)), dtype=str), tf_available=TFMessage is not None)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

@@ -139,6 +139,44 @@ def test_diagnostics_report_counters(ros, rig):
     assert {'samples', 'gaps', 'bad_values', 'zupt_updates', 'gated_nhc', 'spikes_clipped', 'saturated'} <= keys
 
 
+def _status(diags):
+    status = diags[-1].status[0]
+    return status.level, status.message, {kv.key: kv.value for kv in status.values}
+
+
+def test_diagnostics_recover_count_over_resets_and_see_a_stalled_input(ros, rig):
+    """One bad sample warns for one period, not forever; counters survive a reset; arrival rate
+    beside stamp rate; no input for longer than stale_after_s is a warning that clears with input."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    est, helper, pub, odom, _, diags = rig
+    imu, _ = simulate(2, rate_hz=50.0)
+    send(pub, imu, 0, 300)
+    pub.publish(imu_to_msg(imu.t[300], np.array([np.nan, 0.0, 9.8]), imu.gyro[300], 'imu_link', 1e-4, 1e-6))
+    assert ros.spin_until(lambda: est.estimator.counters.bad_values == 1)
+    n = len(diags)
+    assert ros.spin_until(lambda: len(diags) > n, timeout=3)
+    level, message, values = _status(diags)
+    assert level == DiagnosticStatus.WARN and 'bad samples' in message
+    assert float(values['input_rate_hz']) > 0 and float(values['stamp_rate_hz']) == pytest.approx(50.0, rel=0.05)
+    n = len(diags)
+    send(pub, imu, 301, 400)
+    assert ros.spin_until(lambda: any(d.status[0].level == DiagnosticStatus.OK for d in diags[n:]), timeout=4)
+    est._reset()
+    send(pub, imu, 400, 420)
+    assert ros.spin_until(lambda: len(odom) >= 419)
+    n = len(diags)
+    assert ros.spin_until(lambda: len(diags) > n, timeout=3)
+    values = _status(diags)[2]
+    assert int(values['bad_values']) == 1 and int(values['samples']) >= 419
+    # nothing comes for longer than stale_after_s (1 s)
+    assert ros.spin_until(lambda: 'no IMU input for' in _status(diags)[1], timeout=5)
+    assert _status(diags)[0] == DiagnosticStatus.WARN
+    n = len(diags)
+    send(pub, imu, 420, 470)
+    assert ros.spin_until(lambda: any(d.status[0].level == DiagnosticStatus.OK for d in diags[n:]), timeout=4)
+
+
 def test_speed_aiding_topic(ros):
     est = ros.add(VelocityEstimatorNode(context=ros.context, parameter_overrides=[
         Parameter('reliable', value=True), Parameter('aiding.speed_topic', value='wheel/odom')]))
@@ -190,3 +228,47 @@ def test_still_is_latched_for_a_late_subscriber(ros):
     helper.create_subscription(Bool, 'still', late.append, QoSProfile(
         depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     assert ros.spin_until(lambda: len(late) == 1, timeout=10) and late[0].data is True
+
+
+def _tf_message():
+    import os
+
+    from imu_velocity.nodes.tf import tf_available
+
+    if not tf_available():
+        if os.environ.get('IMU_VELOCITY_REQUIRE_TF2') == '1':
+            pytest.fail('tf2_msgs is not importable although make test built its overlay')
+        pytest.skip('tf2_msgs not installed (make tf2-overlay; make test puts it on the path)')
+    from tf2_msgs.msg import TFMessage
+    return TFMessage
+
+
+def test_tf_states_the_odometry_and_the_mount(ros, rig):
+    """/tf: odom -> base_link with each odom, the same stamp and pose; /tf_static (latched): base_link ->
+    the IMU frame, the estimated mount and lever arm."""
+    tf_message = _tf_message()
+    from imu_velocity.nodes.tf import TF_QOS, TF_STATIC_QOS
+
+    est, helper, pub, odom, _, _ = rig
+    tf = []
+    helper.create_subscription(tf_message, '/tf', tf.append, TF_QOS)
+    imu, _ = simulate(4, rate_hz=50.0)
+    send(pub, imu)
+    assert ros.spin_until(lambda: len(odom) == len(imu) and len(tf) == len(imu), timeout=60)
+    for o, m in zip(odom[-50:], tf[-50:]):
+        (t,) = m.transforms
+        assert (t.header.frame_id, t.child_frame_id) == ('odom', 'base_link')
+        assert t.header.stamp == o.header.stamp
+        assert (t.transform.translation.x, t.transform.translation.y) == (o.pose.pose.position.x,
+                                                                          o.pose.pose.position.y)
+        assert t.transform.rotation == o.pose.pose.orientation
+    # a listener that comes late still gets the static transform
+    static = []
+    late = ros.node('late_listener')
+    late.create_subscription(tf_message, '/tf_static', static.append, TF_STATIC_QOS)
+    assert ros.spin_until(lambda: static, timeout=10)
+    (mount,) = static[-1].transforms
+    assert (mount.header.frame_id, mount.child_frame_id) == ('base_link', 'imu_link')
+    assert mount.transform.translation.x == pytest.approx(est.estimator.lever, abs=0.05)
+    q = mount.transform.rotation
+    assert q.x**2 + q.y**2 + q.z**2 + q.w**2 == pytest.approx(1.0)

@@ -68,8 +68,18 @@ def test_replay_parity_over_dds(isolated_ros, tmp_path):
             if proc is not None:
                 stop(proc)
         log.close()
-    rows = np.load(result)['rows']
+    saved = np.load(result)
+    rows = saved['rows']
     assert len(rows) == len(imu), f'{len(rows)} of {len(imu)} odometry messages arrived'
+    if saved['tf_available']:  # make test puts the tf2_msgs overlay on the path
+        # /tf is keep-last 100, as tf2_ros has it: a busy machine may lose a few; those that come are the odometry's
+        tf = saved['tf']
+        assert len(tf) >= 0.95 * len(rows)
+        at = {row[0]: tuple(row[1:]) for row in rows}
+        assert all(at[stamp] == (x, y) for stamp, x, y in tf)
+        assert list(saved['static']) == ['base_link>imu_link']
+    else:
+        assert os.environ.get('IMU_VELOCITY_REQUIRE_TF2') != '1', 'tf2_msgs not importable in the collector'
     xy = rows[:, 1:3]
     offline, _ = planar_strapdown(imu, EstimatorConfig())
     assert path_length(xy) == pytest.approx(path_length(offline.xy), rel=1e-3)
@@ -96,3 +106,39 @@ def test_run_records_and_sigterm_closes_the_bag(isolated_ros, tmp_path):
     topics = {t.name: t.count for t in list_topics(out)}
     assert topics['/imu/data_raw'] > 100 and topics['/odom'] > 100
     assert len(read_imu(out)) == topics['/imu/data_raw']
+
+
+def test_sigint_delivers_the_last_smoothed_path(isolated_ros, tmp_path):
+    """The estimator in its own process, smoothing live: SIGINT ends it cleanly (exit 0, no traceback,
+    no rosout error) after it has published the smoothed path up to the drive's last sample."""
+    from nav_msgs.msg import Path as PathMsg
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    imu = read_imu(CASE)
+    node = isolated_ros.node('path_listener')
+    paths = []
+    node.create_subscription(PathMsg, 'smoothed/path', paths.append, QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    log_path = tmp_path / 'nodes.log'
+    log = open(log_path, 'w')
+    estimator = start([str(BIN / 'velocity_estimator'), '--ros-args', '-p', 'reliable:=true',
+                       '-p', 'smoothing.live:=true'], log)
+    driver = None
+    try:
+        assert isolated_ros.spin_until(lambda: node.count_publishers('smoothed/path') > 0, timeout=30)
+        driver = start([str(BIN / 'imu_driver'), '--ros-args', '-p', 'source:=bag', '-p', f'bag.path:={CASE}',
+                        '-p', 'bag.rate:=10.0', '-p', 'reliable:=true', '-p', 'bag.wait_for_subscribers:=1'], log)
+        assert driver.wait(timeout=120) == 0, 'the driver did not end with its replay'
+        time.sleep(2.0)  # the last samples through the estimator
+        code = stop(estimator, signal.SIGINT, timeout=30)
+        assert isolated_ros.spin_until(
+            lambda: paths and paths[-1].poses[-1].header.stamp.sec + paths[-1].poses[-1].header.stamp.nanosec * 1e-9
+            > imu.t[-1] - 0.2, timeout=10), 'the final smoothed path did not arrive'
+    finally:
+        for proc in (driver, estimator):
+            if proc is not None:
+                stop(proc)
+        log.close()
+    text = log_path.read_text()
+    assert code == 0, text
+    assert 'Traceback' not in text and 'Failed to publish log message to rosout' not in text, text

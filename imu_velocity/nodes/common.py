@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 
@@ -11,6 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
 
 from ..errors import ImuVelocityError
 
@@ -44,24 +47,33 @@ def diagnostic_array(node: Node, name: str, level: bytes, message: str, values: 
     return array
 
 
+FLUSH_S = 0.5
+"""after the nodes' close(), how long the executor keeps spinning so their last messages go out"""
+
+
 def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
                stop_when: Callable[[Sequence[Node]], bool] | None = None, linger_s: float = 1.0) -> int:
     """Init rclpy, build the nodes, spin them on one executor until Ctrl-C / SIGTERM (or ``stop_when``).
 
-    One single-threaded executor (rclpy's multi-threaded one costs far more
-    per callback than it gains here). On the way out every node's ``close()`` runs (a recorder finishes its bag,
-    the comparison writes its report), then the nodes are destroyed.
+    One single-threaded executor (rclpy's multi-threaded one costs far more per callback than it gains
+    here). SIGINT and SIGTERM only ask the loop to stop (rclpy's own handlers would invalidate the
+    context first): on the way out every node's ``close()`` runs while the context is still valid (a
+    recorder finishes its bag, the estimator publishes its last smoothed path, the comparison writes its
+    report), each followed by a moment of spinning so those messages reach their subscribers, then the
+    nodes are destroyed. A second signal while closing changes nothing.
     """
-    rclpy.init(args=args)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
+    executor = SingleThreadedExecutor()
     code = 0
     try:
-        nodes = [f() for f in factories]
-        executor = SingleThreadedExecutor()
-        for n in nodes:
-            executor.add_node(n)
+        for f in factories:
+            nodes.append(f())
+            executor.add_node(nodes[-1])
         stop_at = None
-        while rclpy.ok():
+        while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.05)
             if stop_when is not None and stop_when(nodes):
                 stop_at = stop_at or time.monotonic()
@@ -72,16 +84,29 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     except ImuVelocityError as exc:
         print(f'error: {exc}', file=sys.stderr)
         code = 1
-    except Exception:
-        if rclpy.ok():  # a callback failing after SIGTERM invalidated the context is part of shutting down
-            raise
     finally:
-        for n in reversed(nodes):
+        _close(nodes, executor)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code
+
+
+def _close(nodes: Sequence[Node], executor: SingleThreadedExecutor) -> None:
+    """Close the nodes in pipeline order (driver, estimator, comparison, recorder), spinning after each,
+    so what one publishes as it closes (the last smoothed path) reaches the next before it closes."""
+    try:
+        for n in nodes:
             close = getattr(n, 'close', None)
-            if close is not None:
-                result = close()
-                if result is not None:
-                    print(f'wrote {result}', file=sys.stderr)
+            if close is None:
+                continue
+            result = close()
+            if result is not None:
+                print(f'wrote {result}', file=sys.stderr)
+            end = time.monotonic() + FLUSH_S
+            while rclpy.ok() and time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        for n in reversed(nodes):
             n.destroy_node()
         rclpy.try_shutdown()
-    return code

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -15,7 +16,8 @@ from ..config import DriverConfig
 from ..conversions import imu_to_msg
 from ..errors import ConfigError
 from ..mpu6050 import NoiseModel
-from ..sources import I2cSource, RateStats, ReplaySource
+from ..input_monitor import InputMonitor
+from ..sources import I2cSource, ReplaySource
 from ..types import ImuSample
 from .common import diagnostic_array, imu_qos, spin_nodes
 from .params import ConfigParameters
@@ -44,7 +46,8 @@ class ImuDriverNode(Node):
         c = self.config
         self.publisher = self.create_publisher(Imu, c.topic, imu_qos(c.reliable, c.queue_depth))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.stats = RateStats()
+        self.stats = InputMonitor()
+        """what was published: at what wall-clock rate, with what stamps"""
         self.published = 0
         self.saturated = 0
         self.noise = NoiseModel()
@@ -120,7 +123,7 @@ class ImuDriverNode(Node):
             if limit and max(abs(v) for v in s.accel) >= 0.999 * limit:
                 self.saturated += 1
             self.publisher.publish(imu_to_msg(s.t, s.accel, s.gyro, c.frame_id, self.accel_var, self.gyro_var))
-            self.stats.add(s.t)
+            self.stats.add(s.t, time.time())
             self.published += 1
 
     @property
@@ -129,8 +132,7 @@ class ImuDriverNode(Node):
 
     def _publish_diagnostics(self) -> None:
         values: dict[str, object] = {'source': self.config.source, 'published': self.published,
-                                     'rate_hz': f'{self.stats.rate_hz:.2f}',
-                                     'stamp_jitter_ms': f'{1e3 * self.stats.jitter_s:.3f}'}
+                                     **self.stats.values(time.time(), 'publish')}
         level, message = DiagnosticStatus.OK, 'ok'
         if self.i2c is not None:
             s = self.i2c.status
@@ -147,7 +149,10 @@ class ImuDriverNode(Node):
 
 
 def main(args=None) -> int:
-    return spin_nodes([ImuDriverNode], args if args is not None else sys.argv)
+    """Spin the driver; a replay that is not looping ends the process a second after its last sample
+    (as ``ros2 bag play`` does), with the 'replay finished' diagnostics sent."""
+    return spin_nodes([ImuDriverNode], args if args is not None else sys.argv,
+                      stop_when=lambda nodes: nodes[0].finished, linger_s=1.5)
 
 
 if __name__ == '__main__':

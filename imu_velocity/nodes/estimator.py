@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
+import time
+
+import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistWithCovarianceStamped
@@ -16,11 +20,22 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from ..config import EstimatorConfig
-from ..conversions import estimate_to_odometry, estimate_to_twist, imu_from_msg, planar_poses, seconds_to_stamp
+from ..error_state import rotation_angle
+from ..input_monitor import InputMonitor
+from ..conversions import (
+    estimate_to_odometry,
+    estimate_to_twist,
+    imu_from_msg,
+    mount_transform,
+    odometry_transform,
+    planar_poses,
+    seconds_to_stamp,
+)
 from ..smoothing import SmoothedSegment, SmootherWorker
 from ..strapdown import StrapdownEstimator
 from .common import diagnostic_array, imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
+from .tf import TfPublisher, tf_available
 
 __all__ = ['VelocityEstimatorNode', 'main']
 
@@ -38,6 +53,12 @@ class VelocityEstimatorNode(Node):
             floating_point_range=[FloatingPointRange(from_value=0.001, to_value=3600.0)]))
         self.declare_parameter('smoothed_path_period_s', 0.1, ParameterDescriptor(
             read_only=True, description='one pose of smoothed/path per this much time, s'))
+        self.declare_parameter('stale_after_s', 1.0, ParameterDescriptor(
+            description='no IMU message for this long is a warning in /diagnostics, s',
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0)]))
+        self.declare_parameter('publish_tf', True, ParameterDescriptor(
+            read_only=True, description='odom -> base_link on /tf with every odom, base_link -> the IMU frame '
+            '(the estimated mount and lever arm) on /tf_static; needs tf2_msgs'))
         self.config = EstimatorConfig()
         self.params = ConfigParameters(self, self.config, on_change=self._on_config_change)
         self.estimator = StrapdownEstimator(self.config)
@@ -67,12 +88,27 @@ class VelocityEstimatorNode(Node):
             self.smooth_timer = self.create_timer(0.2, self._collect_smoothed)
         self._odom_msg = Odometry()
         self._twist_msg = TwistWithCovarianceStamped()
+        self.tf: TfPublisher | None = None
+        if self.get_parameter('publish_tf').value:
+            if tf_available():
+                self.tf = TfPublisher(self)
+            else:
+                self.get_logger().warning('publish_tf: tf2_msgs is not installed, so no /tf (README: TF)')
+        self._tf_msg = None
+        self._imu_frame = 'imu_link'
+        self._mount_sent: tuple[np.ndarray, float] | None = None
         self.resets = 0
         self.rejected = 0
         self.last_still: bool | None = None
+        self.monitor = InputMonitor()
+        self._started = time.time()
+        self._earlier_counters: dict[str, int] = {}
+        """the counters of the filters before the last reset: /diagnostics counts over the node's life"""
+        self._bad_reported = 0
 
     def _on_imu(self, msg: Imu) -> None:
         t, accel, gyro = imu_from_msg(msg)
+        self.monitor.add(t, time.time())
         last = self.estimator.t
         if last is not None and t < last - self.get_parameter('time_jump_reset_s').value:
             self.get_logger().warning(f'time jumped back {last - t:.3f} s: resetting the filter')
@@ -86,6 +122,10 @@ class VelocityEstimatorNode(Node):
         c = self.config
         self.odom_pub.publish(estimate_to_odometry(estimate, c.frame_id, c.child_frame_id, self._odom_msg))
         self.velocity_pub.publish(estimate_to_twist(estimate, c.child_frame_id, self._twist_msg))
+        if self.tf is not None:
+            self._tf_msg = odometry_transform(self._odom_msg, self._tf_msg)
+            self.tf.send(self._tf_msg)
+            self._imu_frame = msg.header.frame_id or self._imu_frame
         if estimate.still != self.last_still:
             self.still_pub.publish(Bool(data=estimate.still))
             self.last_still = estimate.still
@@ -126,6 +166,7 @@ class VelocityEstimatorNode(Node):
         self.path_pub.publish(self._path_msg)
 
     def _reset(self) -> None:
+        self._earlier_counters = self.life_counters()
         self.estimator.reset()
         self.resets += 1
         self.last_still = None
@@ -140,16 +181,49 @@ class VelocityEstimatorNode(Node):
         response.message = 'filter reset: calibrating from the next samples'
         return response
 
+    def _publish_mount(self) -> None:
+        """base_link -> the IMU frame on /tf_static, when the estimated mount or lever arm has moved
+        (1 deg, 5 cm) since it was last sent."""
+        est = self.estimator
+        if self.tf is None or not est.initialised:
+            return
+        rotation, lever = est.vehicle_from_sensor.copy(), float(est.lever)
+        if self._mount_sent is not None:
+            sent_rotation, sent_lever = self._mount_sent
+            if rotation_angle(rotation @ sent_rotation.T) < math.radians(1.0) and abs(lever - sent_lever) < 0.05:
+                return
+        self._mount_sent = (rotation, lever)
+        self.tf.send_static(mount_transform(float(est.t), self.config.child_frame_id, self._imu_frame, rotation,
+                                            np.array([lever, 0.0, 0.0])))
+
+    def life_counters(self) -> dict[str, int]:
+        """The filter's counters summed over every reset of the node's life."""
+        now = self.estimator.counters.as_dict()
+        return {k: now[k] + self._earlier_counters.get(k, 0) for k in now}
+
     def _publish_diagnostics(self) -> None:
-        counters = self.estimator.counters.as_dict()
+        self._publish_mount()
+        counters = self.life_counters()
         bad = counters['bad_values'] + counters['nonpositive_dt'] + counters['gaps']
+        new_bad, self._bad_reported = bad - self._bad_reported, bad
         fault = self.estimator.health.fault
-        level = DiagnosticStatus.WARN if bad or fault else DiagnosticStatus.OK
-        message = 'calibrating' if not self.estimator.initialised else ('bad samples skipped' if bad else 'ok')
-        if fault:
+        now = time.time()
+        age = self.monitor.age_s(now)
+        silent = now - self._started if age is None else age
+        stale = silent > self.get_parameter('stale_after_s').value
+        level = DiagnosticStatus.WARN if new_bad or fault or stale else DiagnosticStatus.OK
+        if stale:
+            message = (f'no IMU input for {silent:.1f} s' if age is not None else
+                       f'no IMU input yet ({silent:.1f} s)')
+        elif fault:
             message = f'filter fault, re-initialising at the next standstill: {fault}'
-        values = {**counters, 'resets': self.resets, 'initialised': self.estimator.initialised,
-                  'smoothed_segments': self.smoothed_segments, 'mean_nis': round(self.estimator.health.mean_nis, 3),
+        elif new_bad:
+            message = f'{new_bad} bad samples skipped in the last period'
+        else:
+            message = 'calibrating' if not self.estimator.initialised else 'ok'
+        values = {**counters, **self.monitor.values(now), 'resets': self.resets,
+                  'initialised': self.estimator.initialised, 'smoothed_segments': self.smoothed_segments,
+                  'mean_nis': round(self.estimator.health.mean_nis, 3),
                   'last_fault': self.estimator.health.last_fault or ''}
         self.diagnostics.publish(diagnostic_array(self, 'imu_velocity: velocity_estimator', level, message, values))
 
