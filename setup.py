@@ -24,9 +24,9 @@ setup(
     entry_points={
         'console_scripts': [
             'imu-velocity = imu_velocity.cli:main',
-            'imu_driver = imu_velocity.nodes.driver:main',
-            'velocity_estimator = imu_velocity.nodes.estimator:main',
-            'integration_comparison = imu_velocity.nodes.comparison:main',
+            'imu_driver = imu_velocity.nodes.entry:driver',
+            'velocity_estimator = imu_velocity.nodes.entry:estimator',
+            'integration_comparison = imu_velocity.nodes.entry:comparison',
         ],
     },
 )

@@ -142,3 +142,15 @@ def test_sigint_delivers_the_last_smoothed_path(isolated_ros, tmp_path):
     text = log_path.read_text()
     assert code == 0, text
     assert 'Traceback' not in text and 'Failed to publish log message to rosout' not in text, text
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_starting_up_ends_quietly(isolated_ros, tmp_path, sig):
+    log_path = tmp_path / 'node.log'
+    with open(log_path, 'w') as log:
+        proc = start([str(BIN / 'velocity_estimator')], log)
+        time.sleep(0.3)  # still importing rclpy and numpy
+        code = stop(proc, sig)
+    text = log_path.read_text()
+    assert code in (0, 128 + sig), text
+    assert 'Traceback' not in text, text
