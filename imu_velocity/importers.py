@@ -99,22 +99,33 @@ def read_csv(path: str | Path) -> ImuSeries:
                                f'expected {",".join(CSV_COLUMNS)}')
     index = [names.index(c) for c in CSV_COLUMNS]
     rows = []
+    skipped: tuple[str, ...] = ()
     for number, line in lines[1:]:
-        fields = next(csv.reader([line]))
-        if len(fields) != len(names):
-            raise InputFormatError(f'{path}:{number}: expected {len(names)} fields, got {len(fields)}')
         try:
-            values = [float(fields[i]) for i in index]
-        except ValueError:
-            raise InputFormatError(f'{path}:{number}: not a number in {line.strip()!r}') from None
-        if not np.all(np.isfinite(values)):
-            raise InputFormatError(f'{path}:{number}: NaN or infinite value')
-        rows.append(values)
+            rows.append(_csv_row(path, number, line, names, index))
+        except InputFormatError as exc:
+            # a last line without its newline is what a writer killed mid-line leaves: only it is lost
+            if number != lines[-1][0] or text.endswith('\n'):
+                raise
+            skipped = (f'{exc} (an unfinished last line, skipped)',)
     if not rows:
         raise InputFormatError(f'{path}: header but no samples')
     data = np.array(rows)
     check_timestamps(data[:, 0], str(path))
-    return ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path))
+    return ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path), skipped=skipped)
+
+
+def _csv_row(path: Path, number: int, line: str, names: list[str], index: list[int]) -> list[float]:
+    fields = next(csv.reader([line]))
+    if len(fields) != len(names):
+        raise InputFormatError(f'{path}:{number}: expected {len(names)} fields, got {len(fields)}')
+    try:
+        values = [float(fields[i]) for i in index]
+    except ValueError:
+        raise InputFormatError(f'{path}:{number}: not a number in {line.strip()!r}') from None
+    if not np.all(np.isfinite(values)):
+        raise InputFormatError(f'{path}:{number}: NaN or infinite value')
+    return values
 
 
 def write_csv(path: str | Path, series: ImuSeries) -> Path:

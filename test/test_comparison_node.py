@@ -30,14 +30,54 @@ def test_publishes_baselines_and_writes_the_cli_report(ros, tmp_path):
     live_x = trap[-1].pose.pose.position.x
     assert abs(live_x - truth.xy[-1, 0]) / truth.xy[-1, 0] < 0.05
     client = helper.create_client(Trigger, '/integration_comparison/write_report')
-    response = ros.call(client, Trigger.Request(), timeout=60)
-    assert response.success, response.message
+    response = ros.call(client, Trigger.Request(), timeout=10)
+    assert response.success and 'writing the report' in response.message, response.message
+    # the report is written by a worker: the executor takes samples meanwhile
+    assert ros.spin_until(lambda: (tmp_path / 'summary.json').exists() and node._worker is None, timeout=120)
     summary = json.loads((tmp_path / 'summary.json').read_text())
     bag = summary['bags'][0]
     assert bag['samples'] == len(imu)
     assert bag['truth']['distance_m'] == 556.0
     assert {'trapezoidal', 'triangles', 'kalman', 'kalman_thesis'} <= set(bag['methods'])
     assert (tmp_path / 'report.md').exists() and (tmp_path / 'live' / 'path.png').exists()
+
+
+def test_bad_samples_time_jumps_and_a_kill_lose_nothing(ros, tmp_path):
+    """A NaN sample is skipped and counted (the baselines stay finite); a 5 s backward jump starts a
+    second recording, reported beside the first; every sample is on disk as it comes (live*.csv), so
+    a report that does not finish in report_timeout_s at shutdown loses nothing."""
+    import numpy as np
+
+    from imu_velocity.importers import read_csv
+
+    node = ros.add(IntegrationComparisonNode(context=ros.context, parameter_overrides=[
+        Parameter('reliable', value=True), Parameter('report_dir', value=str(tmp_path)),
+        Parameter('report_timeout_s', value=0.0)]))
+    helper = ros.node('helper_bad')
+    trap = []
+    helper.create_subscription(Odometry, 'compare/trapezoidal', trap.append, imu_qos(True, 100))
+    pub = helper.create_publisher(Imu, 'imu/data_raw', imu_qos(True, 100))
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    imu, _ = simulate(2, rate_hz=50.0)
+    n = 800
+    for i in range(n):
+        accel = imu.accel[i] if i != 400 else np.array([np.nan, 0.0, 9.8])
+        pub.publish(imu_to_msg(imu.t[i], accel, imu.gyro[i], 'imu_link', 0.0, 0.0))
+        if i % 100 == 0:
+            ros.spin_until(lambda: len(trap) >= i - 20, timeout=10)
+    for i in range(200):  # a bag that loops: the stamps go back to the start
+        pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0.0, 0.0))
+    assert ros.spin_until(lambda: len(trap) == n - 1 + 200, timeout=60)
+    assert node.skipped_bad == 1 and len(node.parts) == 1
+    assert all(np.isfinite(m.pose.pose.position.x) for m in trap)
+    node.close()  # shutdown with no time for the report
+    first = read_csv(tmp_path / 'live.csv')
+    assert np.array_equal(first.t, [sample[0] for sample in node.parts[0]])  # exact, as received
+    np.testing.assert_allclose(first.t, np.delete(imu.t[:n], 400), atol=1e-9)
+    assert len(read_csv(tmp_path / 'live-2.csv')) == 200
+    node.write_report()
+    bags = json.loads((tmp_path / 'summary.json').read_text())['bags']
+    assert [b['samples'] for b in bags] == [n - 1, 200]
 
 
 def test_report_holds_what_the_estimator_node_published(ros, tmp_path):

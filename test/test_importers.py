@@ -73,6 +73,16 @@ def test_csv_round_trip_and_errors(tmp_path):
         read_csv(bad)
 
 
+def test_csv_cut_mid_line_keeps_every_whole_line(tmp_path):
+    path = tmp_path / 'live.csv'
+    path.write_text('t,ax,ay,az,gx,gy,gz\n' + ''.join(f'{i * 0.01},0,0,9.8,0,0,0\n' for i in range(10)) + '0.1,0,0')
+    s = read_csv(path)
+    assert len(s) == 10 and len(s.skipped) == 1 and 'unfinished last line' in s.skipped[0]
+    path.write_text(path.read_text() + '\n')  # a short line that the file goes on after is an error
+    with pytest.raises(InputFormatError, match=r'live.csv:12: expected 7 fields, got 3'):
+        read_csv(path)
+
+
 def test_convert_to_bag(tmp_path):
     txt = write_thesis_txt(tmp_path / 'G0A0R2.txt', sample_series(), 0, 0)
     assert main(['convert', str(txt), str(tmp_path / 'bag')]) == 0

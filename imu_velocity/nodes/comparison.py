@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu
@@ -18,6 +21,7 @@ from ..config import CompareConfig, EstimatorConfig
 from ..conversions import imu_from_msg, path_from_msg, planar_odometry, stamp_to_seconds
 from ..online import OnlineDeadReckoning
 from ..rotation import rotate_planar, yaw_from_quaternion
+from ..sample_log import SampleLog
 from ..types import GroundTruth, ImuSeries, PlanarPath
 from .common import imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
@@ -37,9 +41,17 @@ class IntegrationComparisonNode(Node):
         self.declare_parameter('odom_topic', 'odom', ro)
         self.declare_parameter('smoothed_path_topic', 'smoothed/path', ro)
         self.declare_parameter('report_dir', '', ParameterDescriptor(
-            description='where summary.json, figures and report.md go on shutdown / ~/write_report (empty = not)'))
+            read_only=True, description='where summary.json, figures and report.md go on shutdown / '
+            '~/write_report (empty = not), and where the samples are logged as they come (live*.csv)'))
         self.declare_parameter('reliable', False, ro)
-        self.declare_parameter('queue_depth', 10, ro)
+        self.declare_parameter('queue_depth', 100, ro)
+        self.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
+            description='a stamp this far behind the last one starts a new recording (bag loop, clock jump), s',
+            floating_point_range=[FloatingPointRange(from_value=0.001, to_value=3600.0)]))
+        self.declare_parameter('report_timeout_s', 8.0, ParameterDescriptor(
+            description='shutdown waits this long for the last report (ros2 launch kills a node 10 s after '
+            'SIGINT); the logged samples are kept either way, s',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)]))
         self.config = CompareConfig()
         self.params = ConfigParameters(self, self.config)
         # the offline kalman runs with the estimator's settings: give the estimator node's section
@@ -53,6 +65,14 @@ class IntegrationComparisonNode(Node):
         out = output_qos(self.get_parameter('queue_depth').value)
         self.pubs = {m: self.create_publisher(Odometry, f'compare/{m}', out) for m in ONLINE_METHODS}
         self.samples: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self.parts: list[list[tuple[float, np.ndarray, np.ndarray]]] = []
+        """earlier recordings of this run, each ended by a backward time jump"""
+        self.skipped_bad = 0
+        self.skipped_stamps = 0
+        report_dir = self.get_parameter('report_dir').value
+        self.log = SampleLog(Path(report_dir)) if report_dir else None
+        self._worker: threading.Thread | None = None
+        self._worker_outcome: str | None = None
         self.truth: list[tuple[float, float, float, float, float]] = []
         self.kalman_forward_live: list[tuple[float, float, float, float, float, float]] = []
         self.kalman_live: PathMsg | None = None
@@ -64,12 +84,23 @@ class IntegrationComparisonNode(Node):
         self.create_subscription(PathMsg, self.get_parameter('smoothed_path_topic').value, self._on_smoothed_path,
                                  QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.create_service(Trigger, '~/write_report', self._on_write_report)
+        self.create_timer(1.0, self._tick)
 
     def _on_imu(self, msg: Imu) -> None:
         t, accel, gyro = imu_from_msg(msg)
-        if self.samples and t <= self.samples[-1][0]:
+        if not (math.isfinite(t) and np.all(np.isfinite(accel)) and np.all(np.isfinite(gyro))):
+            self.skipped_bad += 1
+            self.get_logger().warning('IMU sample with a NaN or infinite value skipped', throttle_duration_sec=5.0)
             return
+        if self.samples and t <= self.samples[-1][0]:
+            if t >= self.samples[-1][0] - self.get_parameter('time_jump_reset_s').value:
+                self.skipped_stamps += 1
+                return
+            self.get_logger().warning(f'time jumped back {self.samples[-1][0] - t:.3f} s: a new recording starts')
+            self._new_part()
         self.samples.append((t, accel, gyro))
+        if self.log is not None:
+            self.log.add(len(self.parts), t, accel, gyro)
         for method, integrator in self.online.items():
             xy, heading, velocity = integrator.update(t, accel, gyro)
             self.pubs[method].publish(planar_odometry(t, xy, heading, velocity, 'odom', 'base_link'))
@@ -87,44 +118,86 @@ class IntegrationComparisonNode(Node):
     def _on_smoothed_path(self, msg: PathMsg) -> None:
         self.kalman_live = msg
 
+    def _new_part(self) -> None:
+        self.parts.append(self.samples)
+        self.samples = []
+        for integrator in self.online.values():
+            integrator.reset()
+
+    def _tick(self) -> None:
+        if self.log is not None:
+            self.log.flush()
+        if self._worker is not None and not self._worker.is_alive():
+            self._worker = None
+            if self._worker_outcome:
+                self.get_logger().info(self._worker_outcome)
+
     def _on_write_report(self, _request, response):
-        try:
-            path = self.write_report()
-        except Exception as exc:  # noqa: BLE001 - reported to the caller, the node keeps running
-            response.success, response.message = False, f'report failed: {exc}'
-            return response
-        response.success = path is not None
-        response.message = f'report written to {path}' if path else 'no report_dir set or no samples yet'
+        started = self.start_report()
+        response.success = started is not None
+        response.message = (f'writing the report to {started} (the log says when it is done)' if started else
+                            'no report_dir set, no samples yet, or a report is being written')
         return response
 
+    def start_report(self) -> Path | None:
+        """Write the report of everything received so far in a worker thread (the executor goes on
+        taking samples); returns the folder, or None when there is nothing to do or a report is running."""
+        out = self.get_parameter('report_dir').value
+        parts = [p for p in self.parts + [self.samples] if len(p) >= 3]
+        if not out or not parts or self._worker is not None:
+            return None
+        inputs = ([list(p) for p in parts], list(self.truth), self._forward_live_path(), self._smoothed_live_path())
+        self._worker_outcome = None
+        self._worker = threading.Thread(target=self._report_worker, args=(Path(out), *inputs), daemon=True)
+        self._worker.start()
+        return Path(out)
+
+    def _report_worker(self, out: Path, *inputs) -> None:
+        started = time.monotonic()
+        try:
+            self._write_report(out, *inputs)
+        except Exception as exc:  # noqa: BLE001 - said in the log, the node keeps running
+            self._worker_outcome = f'report failed: {type(exc).__name__}: {exc}'
+        else:
+            self._worker_outcome = f'report written to {out} in {time.monotonic() - started:.1f} s'
+
     def write_report(self) -> Path | None:
-        """The offline comparison on everything received so far; returns the report folder."""
+        """The report of everything received so far, here and now; returns the report folder."""
+        if self.start_report() is None and self._worker is None:
+            return None
+        worker = self._worker
+        worker.join()
+        self._worker = None
+        if self._worker_outcome and self._worker_outcome.startswith('report failed'):
+            raise RuntimeError(self._worker_outcome)
+        return Path(self.get_parameter('report_dir').value)
+
+    def _write_report(self, out_dir: Path, parts, truth_rows, forward_live, smoothed_live) -> None:
         from ..analysis import add_path, compare_recording
         from ..report import write_bag_outputs, write_report, write_summary
 
-        out = self.get_parameter('report_dir').value
-        if not out or len(self.samples) < 3:
-            return None
-        t = np.array([s[0] for s in self.samples])
-        series = ImuSeries(t, np.array([s[1] for s in self.samples]), np.array([s[2] for s in self.samples]),
-                           source='live')
         truth = None
-        if len(self.truth) > 1:
-            arr = np.array(self.truth)
+        if len(truth_rows) > 1:
+            arr = np.array(truth_rows)
             truth = GroundTruth(arr[:, 0], arr[:, 1:3], arr[:, 3], arr[:, 4])
         elif self.config.truth_distance > 0:
             truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=self.config.truth_distance)
-        result = compare_recording('live', series, truth, self.config, self.estimator_config)
-        for live in (self._forward_live_path(), self._smoothed_live_path()):
-            if live is not None:
-                add_path(result, live, self.config.align_distance_m)
-        out_dir = Path(out)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        files = {'live': write_bag_outputs(result, out_dir)}
-        write_report([result], files, out_dir)
-        write_summary([result], out_dir, complete=True)
-        self.get_logger().info(f'report written to {out_dir}')
-        return out_dir
+        results, files = [], {}
+        for k, part in enumerate(parts):
+            name = SampleLog.part_name(k)
+            t = np.array([s[0] for s in part])
+            series = ImuSeries(t, np.array([s[1] for s in part]), np.array([s[2] for s in part]), source='live')
+            result = compare_recording(name, series, truth if len(parts) == 1 else None, self.config,
+                                       self.estimator_config)
+            if k == len(parts) - 1:  # what the estimator node published belongs to the latest recording
+                for live in (forward_live, smoothed_live):
+                    if live is not None:
+                        add_path(result, live, self.config.align_distance_m)
+            out_dir.mkdir(parents=True, exist_ok=True)
+            files[name] = write_bag_outputs(result, out_dir)
+            results.append(result)
+        write_report(results, files, out_dir)
+        write_summary(results, out_dir, complete=True)
 
     def _forward_live_path(self) -> PlanarPath | None:
         """What the estimator node published on ``odom_topic``: method ``kalman_forward_live``."""
@@ -144,8 +217,19 @@ class IntegrationComparisonNode(Node):
         return PlanarPath('kalman_live', t, xy, np.gradient(xy, t, axis=0), heading)
 
     def close(self) -> None:
-        if self.get_parameter('report_dir').value:
-            self.write_report()
+        """The last report, waited for up to ``report_timeout_s``; the logged samples stay either way."""
+        if self.log is not None:
+            self.log.close()
+        if self._worker is None and self.start_report() is None:
+            return
+        timeout = self.get_parameter('report_timeout_s').value
+        self._worker.join(timeout)
+        if self._worker.is_alive():
+            self.get_logger().error(
+                f'the report was not done in {timeout:g} s (report_timeout_s); the samples are in '
+                f'{self.log.folder}: imu-velocity compare {self.log.folder}/live*.csv --out {self.log.folder}')
+        elif self._worker_outcome:
+            self.get_logger().info(self._worker_outcome)
 
 
 def main(args=None) -> int:
