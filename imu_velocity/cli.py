@@ -51,9 +51,11 @@ def _configs(args: argparse.Namespace) -> tuple[CompareConfig, EstimatorConfig]:
     return compare, estimator
 
 
-def _compare_one(bag: str, compare: CompareConfig, estimator: EstimatorConfig, out: Path, figures: bool,
-                 odometry_bag: bool, progress: bool) -> tuple[object | None, dict[str, str], str | None]:
-    """One recording, start to finish: (result, its files, None) or (None, {}, the error)."""
+def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: EstimatorConfig, out: Path,
+                 figures: bool, odometry_bag: bool,
+                 progress: bool) -> tuple[object | None, dict[str, str], str | None]:
+    """One recording, start to finish: (result, its files, None) or (None, {}, the error). Nothing it
+    raises stops the other recordings: an error this package does not expect is reported as one."""
     from .analysis import compare_recording
     from .bagio import read_recording_imu, read_recording_truth
     from .bagwriter import write_odometry_bag
@@ -61,7 +63,6 @@ def _compare_one(bag: str, compare: CompareConfig, estimator: EstimatorConfig, o
     from .types import GroundTruth
     import numpy as np
 
-    name = Path(bag).name
     try:
         series = read_recording_imu(Path(bag), compare.imu_topic or None)
         for line in series.skipped:
@@ -80,7 +81,48 @@ def _compare_one(bag: str, compare: CompareConfig, estimator: EstimatorConfig, o
             files['odometry'] = str(target.relative_to(out))
     except ImuVelocityError as exc:
         return None, {}, str(exc)
+    except Exception as exc:  # noqa: BLE001 - one recording's failure must not lose the others
+        return None, {}, (f'{bag}: unexpected {type(exc).__name__}: {exc} (a bug in imu_velocity: please '
+                          'report it with this recording)')
     return result, files, None
+
+
+def _recording_names(bags: Sequence[str]) -> list[str]:
+    """Each recording's name in the report: its file name, with -2, -3, ... on repeats (two folders'
+    ``drive.mcap`` must not write over each other's figures)."""
+    names: list[str] = []
+    for bag in bags:
+        name = base = Path(bag).name
+        k = 1
+        while name in names:
+            k += 1
+            name = f'{base}-{k}'
+        names.append(name)
+    return names
+
+
+class _OutLock:
+    """One ``compare`` at a time per ``--out`` folder (an advisory lock on ``DIR/.lock``)."""
+
+    def __init__(self, out: Path) -> None:
+        import fcntl
+
+        self.file = (out / '.lock').open('a+')
+        try:
+            fcntl.flock(self.file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.file.seek(0)
+            holder = self.file.read().strip() or '?'
+            self.file.close()
+            raise ImuVelocityError(f'--out {out}: another imu-velocity compare (pid {holder}) is writing there; '
+                                   'wait for it or choose another folder') from None
+        self.file.seek(0)
+        self.file.truncate()
+        self.file.write(str(os.getpid()))
+        self.file.flush()
+
+    def release(self) -> None:
+        self.file.close()
 
 
 def _writable_folder(out: Path, option: str) -> Path:
@@ -95,34 +137,57 @@ def _writable_folder(out: Path, option: str) -> Path:
     return out
 
 
-def cmd_compare(args: argparse.Namespace) -> int:
-    from .report import format_table, write_report, write_summary
+def _outcome(future, bag: str) -> tuple[object | None, dict[str, str], str | None]:
+    """A worker's result; a worker that died (killed, out of memory) is that recording's error."""
+    try:
+        return future.result()
+    except Exception as exc:  # noqa: BLE001 - BrokenProcessPool and whatever the pickling raises
+        return None, {}, f'{bag}: its worker process failed ({type(exc).__name__}: {exc})'
 
+
+def cmd_compare(args: argparse.Namespace) -> int:
     compare, estimator = _configs(args)
     if args.jobs is not None and args.jobs < 1:
         raise ImuVelocityError(f'--jobs: expected 1 or more, got {args.jobs}')
     out = _writable_folder(Path(args.out), '--out')
+    lock = _OutLock(out)
+    try:
+        return _compare_all(args, compare, estimator, out)
+    finally:
+        lock.release()
+
+
+def _compare_all(args: argparse.Namespace, compare: CompareConfig, estimator: EstimatorConfig, out: Path) -> int:
+    from .report import format_table, write_report, write_summary
+
     jobs = min(args.jobs or os.cpu_count() or 1, len(args.bags))
-    work = [(bag, compare, estimator, out, not args.no_figures, args.odometry_bag, jobs == 1) for bag in args.bags]
+    names = _recording_names(args.bags)
+    work = [(bag, name, compare, estimator, out, not args.no_figures, args.odometry_bag, jobs == 1)
+            for bag, name in zip(args.bags, names)]
     if jobs == 1:
         outcomes = (_compare_one(*w) for w in work)
     else:
         from concurrent.futures import ProcessPoolExecutor
 
         pool = ProcessPoolExecutor(jobs)
-        outcomes = (f.result() for f in [pool.submit(_compare_one, *w) for w in work])
+        outcomes = (_outcome(f, bag) for f, bag in zip([pool.submit(_compare_one, *w) for w in work], args.bags))
     results, files, errors = [], {}, []
+    interrupted = False
     try:
         # in the order given, whatever the order they finish in: the same output as one job
-        for bag, (result, bag_files, error) in zip(args.bags, outcomes):
+        for name, (result, bag_files, error) in zip(names, outcomes):
             if error is not None:
                 errors.append(error)
                 print(f'error: {error}', file=sys.stderr)
                 continue
             results.append(result)
-            files[Path(bag).name] = bag_files
+            files[name] = bag_files
             print(format_table(result))
             print()
+    except KeyboardInterrupt:
+        interrupted = True
+        errors.append(f'interrupted after {len(results) + len(errors)} of {len(args.bags)} recordings')
+        print('interrupted: writing what is done', file=sys.stderr)
     finally:
         if jobs > 1:
             pool.shutdown(cancel_futures=True)
@@ -132,6 +197,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         summary = write_summary(results, out, complete)
         print(f'summary: {summary}')
         print(f'report: {out / "report.md"}')
+    if interrupted:
+        return 130
     return 0 if complete else 1
 
 

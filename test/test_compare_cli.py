@@ -211,3 +211,49 @@ def test_a_nan_sample_is_skipped_and_said_not_the_recording_lost(tmp_path, capsy
     assert '1 IMU message(s) with a NaN or infinite reading skipped (the first: message 100)' in err
     bag = json.loads((tmp_path / 'o' / 'summary.json').read_text())['bags'][0]
     assert bag['samples'] == len(series) - 1 and bag['skipped'] and bag['methods']['kalman']['distance_m'] > 0
+
+
+def test_an_unexpected_error_in_one_recording_keeps_the_others(tmp_path, capsys, monkeypatch):
+    import imu_velocity.analysis as analysis
+
+    real = analysis.compare_recording
+
+    def flaky(name, *args, **kwargs):
+        if name == 'case02_straight_asphalt_fast_low-2':
+            raise ZeroDivisionError('somewhere deep')
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(analysis, 'compare_recording', flaky)
+    out = tmp_path / 'out'
+    code = main(['compare', str(CASE2), str(CASE2), '--out', str(out), '--no-figures', '--jobs', '1'])
+    assert code == 1
+    assert 'unexpected ZeroDivisionError: somewhere deep (a bug in imu_velocity' in capsys.readouterr().err
+    kept = json.loads((out / 'summary.incomplete.json').read_text())
+    assert [b['bag'] for b in kept['bags']] == [CASE2.name]
+
+
+def test_two_recordings_of_one_name_keep_their_own_outputs(tmp_path):
+    other = tmp_path / 'elsewhere' / CASE2.name
+    other.parent.mkdir()
+    import shutil
+
+    shutil.copytree(CASE2, other)
+    out = tmp_path / 'out'
+    assert main(['compare', str(CASE2), str(other), '--out', str(out), '--jobs', '1']) == 0
+    bags = [b['bag'] for b in json.loads((out / 'summary.json').read_text())['bags']]
+    assert bags == [CASE2.name, f'{CASE2.name}-2']
+    assert (out / CASE2.name / 'path.png').exists() and (out / f'{CASE2.name}-2' / 'path.png').exists()
+
+
+def test_a_second_compare_into_the_same_out_is_refused_while_the_first_runs(tmp_path, capsys):
+    from imu_velocity.cli import _OutLock
+
+    out = tmp_path / 'out'
+    out.mkdir()
+    held = _OutLock(out)
+    try:
+        assert main(['compare', str(CASE2), '--out', str(out), '--no-figures']) == 1
+        assert f'another imu-velocity compare (pid ' in capsys.readouterr().err
+    finally:
+        held.release()
+    assert main(['compare', str(CASE2), '--out', str(out), '--no-figures']) == 0
