@@ -21,7 +21,7 @@ imu_driver:
       topic: ""
       rate: 1.0
       loop: false
-      restamp: false
+      restamp: true
     sim:
       case: 2
       seed: 1

@@ -162,6 +162,9 @@ class HealthConfig:
     enabled: bool = param(True, 'watch the filter for runaway states and inconsistency; re-initialise at the next '
                           'standstill after a fault')
     max_speed: float = param(70.0, 'the vehicle cannot go faster than this, m/s', low=0.1, high=1000.0)
+    max_reverse_speed: float = param(
+        3.0, 'the vehicle cannot back up faster than this (a robot that reverses at full speed: its max_speed); a '
+        'filter that does is held to it and re-initialises at the next standstill, m/s', low=0.0, high=1000.0)
     max_mount_shift_deg: float = param(
         10.0, 'the sensor mounting cannot turn further than this from where the start put it, deg', low=0.1,
         high=180.0)
@@ -243,7 +246,9 @@ class BagSourceConfig:
     topic: str = param('', 'IMU topic in the bag (empty = the only sensor_msgs/Imu topic)', read_only=True)
     rate: float = param(1.0, 'replay speed factor (0 = as fast as possible)', low=0.0, high=1000.0)
     loop: bool = param(False, 'start again at the end')
-    restamp: bool = param(False, 'stamp messages with the current time instead of the recorded one')
+    restamp: bool = param(
+        True, 'stamp messages on the node clock (the recorded spacing from the replay start) instead of the '
+        'recorded stamps, which other live nodes, TF and RViz would take for the past; false for analysis')
     wait_for_subscribers: int = param(
         0, 'start the replay only once this many subscribers are matched (lossless replays)', low=0, high=100)
 

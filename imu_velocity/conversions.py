@@ -137,8 +137,14 @@ def estimate_to_twist(e: Estimate, child_frame_id: str,
     return msg
 
 
-def planar_odometry(t: float, xy, heading: float, velocity_xy, frame_id: str, child_frame_id: str) -> Odometry:
-    """Odometry of a baseline method: pose and body velocity; no noise model, so covariances stay 0 (unknown)."""
+UNKNOWN_VARIANCE = 1e6
+"""the variance a baseline's odometry states: double integration has no noise model, so unknown (not 0)"""
+
+
+def planar_odometry(t: float, xy, heading: float, velocity_xy, frame_id: str, child_frame_id: str,
+                    yaw_rate: float = 0.0) -> Odometry:
+    """Odometry of a baseline method: pose, body velocity and yaw rate. Its covariances are
+    :data:`UNKNOWN_VARIANCE` on the diagonal: a fusion node must not trust it."""
     msg = Odometry()
     msg.header.stamp = seconds_to_stamp(t)
     msg.header.frame_id = frame_id
@@ -148,6 +154,10 @@ def planar_odometry(t: float, xy, heading: float, velocity_xy, frame_id: str, ch
     c, s = math.cos(heading), math.sin(heading)
     msg.twist.twist.linear.x = float(c * velocity_xy[0] + s * velocity_xy[1])
     msg.twist.twist.linear.y = float(-s * velocity_xy[0] + c * velocity_xy[1])
+    msg.twist.twist.angular.z = float(yaw_rate)
+    unknown = (np.eye(6) * UNKNOWN_VARIANCE).ravel()
+    msg.pose.covariance = unknown
+    msg.twist.covariance = unknown
     return msg
 
 

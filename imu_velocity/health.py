@@ -65,16 +65,19 @@ class FilterHealth:
             self._dof -= k
 
     def check(self, speed: float, mount_shift: float, gyro_bias_shift: float, covariance_ok: bool,
-              stopped_s: float = 0.0) -> str | None:
+              stopped_s: float = 0.0, backing_speed: float = 0.0) -> str | None:
         """The first bound the state breaks, or None; a fault stays (``fault``) until :meth:`reset`.
         Angles in rad, rates in rad/s; ``stopped_s``: how long the samples alone have shown a standstill
-        while the filter says it moves, once that is long enough to overrule it (else 0)."""
+        while the filter says it moves, once that is long enough to overrule it (else 0);
+        ``backing_speed``: how fast the filter has the vehicle drive backwards, m/s."""
         c = self.config
         reason = None
         if not covariance_ok:
             reason = 'covariance not finite or negative'
         elif speed > c.max_speed:
             reason = f'speed {speed:.1f} m/s past the vehicle limit {c.max_speed:g} m/s'
+        elif backing_speed > c.max_reverse_speed:
+            reason = f'backing up at {backing_speed:.1f} m/s, past the vehicle limit {c.max_reverse_speed:g} m/s'
         elif stopped_s > 0:
             reason = f'standing {stopped_s:.0f} s by the samples while the filter moves at {speed:.1f} m/s'
         elif mount_shift > math.radians(c.max_mount_shift_deg):

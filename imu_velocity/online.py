@@ -36,6 +36,8 @@ class OnlineDeadReckoning:
         self._calib: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.prev: tuple[float, np.ndarray, float, np.ndarray] | None = None
         self.heading = 0.0
+        self.yaw_rate = 0.0
+        """the bias-corrected z rate of the last sample, rad/s"""
         self.velocity = np.zeros(2)
         self.xy = np.zeros(2)
 
@@ -61,6 +63,7 @@ class OnlineDeadReckoning:
             self._calib = []
         accel = accel - self.offsets[0]
         gyro = gyro - self.offsets[1]
+        self.yaw_rate = float(gyro[2])
         if self.prev is None:
             self.prev = (t, accel, float(gyro[2]), self._ground(accel))
             return self.xy, self.heading, self.velocity

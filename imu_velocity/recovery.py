@@ -82,7 +82,8 @@ class FaultRecovery:
                 # than standing does
                 needed = c.health.clear_standstill_s if self._clearly_quieter(est) else c.health.standstill_s
                 stopped = beyond_doubt if beyond_doubt >= needed else 0.0
-        est.health.check(speed, shift, bias_shift, covariance_ok(est.P), stopped)
+        backing = est.backing_speed
+        est.health.check(speed, shift, bias_shift, covariance_ok(est.P), stopped, backing)
         if est.health.fault is None:
             return
         if was is None:
@@ -92,6 +93,8 @@ class FaultRecovery:
         limit = c.health.max_speed
         if speed > limit:
             est.v = est.v * (limit / speed)
+        if backing > c.health.max_reverse_speed:
+            est.hold_backing_speed(c.health.max_reverse_speed)
         if not covariance_ok(est.P):
             est.P = np.diag(np.where(np.isfinite(np.diag(est.P)), np.abs(np.diag(est.P)), 1e6))
         if beyond_doubt >= c.calibration.duration_s:

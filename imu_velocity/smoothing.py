@@ -253,7 +253,7 @@ class StopSmoother:
         c = self.config
         config = replace(c, initial_speed=0.0, calibration=replace(
             c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._standing.block_s))
-        estimator = StrapdownEstimator(config)
+        estimator = StrapdownEstimator(config, time_reversed=True)
         m = SHARED_SIZE
         shared = np.full((at.size, m), np.nan)
         covariance = np.full((at.size, m, m), np.nan)

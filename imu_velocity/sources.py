@@ -24,8 +24,9 @@ __all__ = ['I2cSource', 'ReplaySource']
 class ReplaySource:
     """Plays a recorded series back in time: at recorded speed × ``rate`` (0 = all at once), optionally looping.
 
-    ``restamp`` gives each sample the wall time it is played at instead of
-    its recorded stamp.
+    ``restamp`` stamps each sample with the time it is due at (the replay's start on the caller's
+    clock plus its recorded offset / ``rate``: the recorded spacing, on today's clock) instead of its
+    recorded stamp. ``rate``, ``loop`` and ``restamp`` may change while it plays (:meth:`set_rate`).
     """
 
     def __init__(self, series: ImuSeries, rate: float = 1.0, loop: bool = False, restamp: bool = False,
@@ -41,6 +42,16 @@ class ReplaySource:
         self.laps = 0
         self.start: float | None = None
         self.finished = False
+
+    def set_rate(self, rate: float, now: float) -> None:
+        """Play on at ``rate`` from the sample due next, without a jump in its schedule."""
+        if self.start is not None and self.rate > 0 and rate > 0 and self.index < len(self.series):
+            offset = float(self.series.t[self.index] - self.series.t[0])
+            due_at = self.start + offset / self.rate
+            self.start = due_at - offset / rate
+        elif self.start is not None and rate > 0 and self.index < len(self.series):
+            self.start = now - float(self.series.t[self.index] - self.series.t[0]) / rate
+        self.rate = rate
 
     def due(self, now: float) -> list[ImuSample]:
         """Samples whose replay time has come; each at most once per lap."""
@@ -65,7 +76,7 @@ class ReplaySource:
             elif len(out) >= self.batch:
                 break
             i = self.index
-            stamp = now if self.restamp else float(s.t[i])
+            stamp = self.start + rel[i] / (self.rate if self.rate > 0 else 1.0) if self.restamp else float(s.t[i])
             out.append(ImuSample(stamp, s.accel[i], s.gyro[i]))
             self.index += 1
         return out

@@ -102,8 +102,10 @@ class _Counters:
 class StrapdownEstimator:
     """Sample-by-sample estimator; public ``x`` (nominal pieces), ``P``; per-call ``dt`` from stamps."""
 
-    def __init__(self, config: EstimatorConfig | None = None) -> None:
+    def __init__(self, config: EstimatorConfig | None = None, time_reversed: bool = False) -> None:
         self.config = config or EstimatorConfig()
+        self.driving_sign = -1.0 if time_reversed else 1.0
+        """+1, or -1 in a pass over the time-reversed samples (the vehicle then drives backwards)"""
         c = self.config
         self.still_detector = StillDetector(c.still)
         self.spike_gate = SpikeGate(c.gating)
@@ -156,6 +158,17 @@ class StrapdownEstimator:
     @property
     def vehicle_from_sensor(self) -> np.ndarray:
         return self.mount
+
+    @property
+    def backing_speed(self) -> float:
+        """How fast the filter has the vehicle drive backwards (``driving_sign`` applied), m/s."""
+        return -self.driving_sign * float((self.vehicle_from_sensor @ (self.R.T @ self.v))[0])
+
+    def hold_backing_speed(self, limit: float) -> None:
+        """Take the velocity's backwards part down to ``limit`` (the rest of it stays)."""
+        w = self.vehicle_from_sensor @ (self.R.T @ self.v)
+        w[0] = -self.driving_sign * min(-self.driving_sign * w[0], limit)
+        self.v = self.R @ (self.vehicle_from_sensor.T @ w)
 
     @property
     def mount_yaw(self) -> float:

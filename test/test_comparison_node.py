@@ -28,6 +28,8 @@ def test_publishes_baselines_and_writes_the_cli_report(ros, tmp_path):
         pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0.0, 0.0))
     assert ros.spin_until(lambda: len(trap) == len(imu) and len(tri) == len(imu), timeout=60)
     live_x = trap[-1].pose.pose.position.x
+    assert trap[-1].pose.covariance[0] == trap[-1].twist.covariance[35] == 1e6  # no noise model: unknown
+    assert any(abs(m.twist.twist.angular.z) > 0.01 for m in tri)  # case 2 turns
     assert abs(live_x - truth.xy[-1, 0]) / truth.xy[-1, 0] < 0.05
     client = helper.create_client(Trigger, '/integration_comparison/write_report')
     response = ros.call(client, Trigger.Request(), timeout=10)

@@ -89,12 +89,37 @@ def test_bag_replay_is_fast_and_keeps_recorded_stamps(ros):
     got = collect(ros, reliable=True)
     driver = ros.add(ImuDriverNode(context=ros.context, parameter_overrides=params(
         source='bag', bag__path=str(BAGS / 'case02_straight_asphalt_fast_low'), bag__rate=0.0, reliable=True,
-        queue_depth=10000)))
+        queue_depth=10000, bag__restamp=False)))
     assert ros.spin_until(lambda: driver.finished and len(got) >= 6043, timeout=30)
     assert len(got) == 6043
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got])
     assert stamps[0] == pytest.approx(driver.replay.series.t[0])
     assert np.all(np.diff(stamps) > 0)
+
+
+def test_replay_stamps_on_the_node_clock_and_takes_its_speed_live(ros):
+    """By default a replay is stamped on the node's clock with the recorded spacing (TF and RViz take
+    recorded stamps for the past); bag.rate set while it plays changes its speed from then on."""
+    import time
+
+    got = collect(ros, reliable=True)
+    driver = ros.add(ImuDriverNode(context=ros.context, parameter_overrides=params(
+        source='bag', bag__path=str(BAGS / 'case02_straight_asphalt_fast_low'), bag__rate=1.0, reliable=True,
+        queue_depth=1000)))
+    assert ros.spin_until(lambda: len(got) >= 100, timeout=10)
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got[:100]])
+    assert abs(stamps[-1] - time.time()) < 2.0
+    recorded = driver.replay.series.t[:100]
+    np.testing.assert_allclose(np.diff(stamps), np.diff(recorded), atol=1e-6)
+    n, start = len(got), time.monotonic()
+    assert ros.spin_until(lambda: len(got) >= n + 100, timeout=10)
+    slow = (len(got) - n) / (time.monotonic() - start)
+    assert driver.set_parameters([Parameter('bag.rate', value=10.0)])[0].successful
+    n, start = len(got), time.monotonic()
+    assert ros.spin_until(lambda: len(got) >= n + 1000, timeout=10)
+    assert (len(got) - n) / (time.monotonic() - start) > 4 * slow
+    late = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got])
+    assert np.all(np.diff(late) > 0)
 
 
 def test_sim_source_and_invalid_parameter_is_refused(ros):

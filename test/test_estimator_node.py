@@ -50,6 +50,8 @@ def test_odometry_matches_the_offline_estimator(ros, rig):
     offline, _ = planar_strapdown(imu, EstimatorConfig())
     last = odom[-1]
     assert last.header.frame_id == 'odom' and last.child_frame_id == 'base_link'
+    sent = [imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0, 0).header.stamp for i in range(len(imu))]
+    assert [m.header.stamp for m in odom] == sent and [m.header.stamp for m in twist] == sent  # exact
     assert (last.pose.pose.position.x, last.pose.pose.position.y) == pytest.approx(tuple(offline.xy[-1]), abs=1e-6)
     yaw = 2 * math.atan2(last.pose.pose.orientation.z, last.pose.pose.orientation.w)
     assert yaw == pytest.approx(offline.heading[-1], abs=1e-6)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from imu_velocity.config import HealthConfig
 from imu_velocity.health import FilterHealth, covariance_ok
@@ -29,6 +30,9 @@ def test_each_bound_names_itself():
     assert 'mount' in health.check(1.0, np.radians(30.0), 0.0, True)
     health.reset()
     assert 'gyro bias' in health.check(1.0, 0.0, np.radians(5.0), True)
+    health.reset()
+    assert health.check(2.0, 0.0, 0.0, True, backing_speed=2.0) is None
+    assert 'backing up at 8.0' in health.check(8.0, 0.0, 0.0, True, backing_speed=8.0)
     health.reset()
     assert 'covariance' in health.check(1.0, 0.0, 0.0, False)
     assert not covariance_ok(np.array([[np.nan]])) and covariance_ok(np.eye(2))
@@ -63,6 +67,24 @@ def test_a_runaway_is_bounded_said_and_undone_at_the_next_standstill():
     assert est.counters.faults == 1 and est.counters.reinitialisations == 1
     assert e.fault is None
     assert np.linalg.norm(e.velocity_world) < 0.05
+
+
+@pytest.mark.parametrize('time_reversed', [False, True])
+def test_a_filter_backing_up_faster_than_a_car_can_is_held_and_said(time_reversed):
+    """A car reverses slowly if at all (``health.max_reverse_speed``); in a time-reversed pass (the
+    smoother's) driving forwards is what looks like reversing."""
+    imu, _ = simulate(4, ideal=True)
+    est = StrapdownEstimator(time_reversed=time_reversed)
+    k = int(np.searchsorted(imu.t, 30.0))
+    for i in range(k):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    assert est.health.fault is None and est.backing_speed < est.config.health.max_reverse_speed
+    forward = est.R @ est.vehicle_from_sensor.T @ np.array([1.0, 0.0, 0.0])
+    est.v = -est.driving_sign * 12.0 * forward + est.R @ est.vehicle_from_sensor.T @ np.array([0.0, 0.3, 0.0])
+    e = est.update(imu.t[k], imu.accel[k], imu.gyro[k])
+    assert e.fault is not None and 'backing up' in e.fault
+    assert est.backing_speed == pytest.approx(est.config.health.max_reverse_speed, abs=0.2)
+    assert e.twist_covariance[0, 0] >= 1.0
 
 
 def pulling_away(seconds: float, t0: float, accel_mps2: float = 1.0, rate: float = 100.0, seed: int = 5):

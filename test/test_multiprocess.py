@@ -61,7 +61,8 @@ def test_replay_parity_over_dds(isolated_ros, tmp_path):
         assert wait_for(Path(str(result) + '.ready'), 30), 'estimator not discovered by the collector'
         time.sleep(1.0)
         driver = start([str(BIN / 'imu_driver'), '--ros-args', '-p', 'source:=bag', '-p', f'bag.path:={CASE}',
-                        '-p', 'bag.rate:=10.0', '-p', 'reliable:=true', '-p', 'bag.wait_for_subscribers:=1'], log)
+                        '-p', 'bag.rate:=10.0', '-p', 'reliable:=true', '-p', 'bag.wait_for_subscribers:=1',
+                        '-p', 'bag.restamp:=false'], log)
         collector.wait(timeout=150)
     finally:
         for proc in (driver, estimator, collector):
@@ -127,7 +128,8 @@ def test_sigint_delivers_the_last_smoothed_path(isolated_ros, tmp_path):
     try:
         assert isolated_ros.spin_until(lambda: node.count_publishers('smoothed/path') > 0, timeout=30)
         driver = start([str(BIN / 'imu_driver'), '--ros-args', '-p', 'source:=bag', '-p', f'bag.path:={CASE}',
-                        '-p', 'bag.rate:=10.0', '-p', 'reliable:=true', '-p', 'bag.wait_for_subscribers:=1'], log)
+                        '-p', 'bag.rate:=10.0', '-p', 'reliable:=true', '-p', 'bag.wait_for_subscribers:=1',
+                        '-p', 'bag.restamp:=false'], log)
         assert driver.wait(timeout=120) == 0, 'the driver did not end with its replay'
         time.sleep(2.0)  # the last samples through the estimator
         code = stop(estimator, signal.SIGINT, timeout=30)

@@ -103,7 +103,9 @@ class IntegrationComparisonNode(Node):
             self.log.add(len(self.parts), t, accel, gyro)
         for method, integrator in self.online.items():
             xy, heading, velocity = integrator.update(t, accel, gyro)
-            self.pubs[method].publish(planar_odometry(t, xy, heading, velocity, 'odom', 'base_link'))
+            odom = planar_odometry(t, xy, heading, velocity, 'odom', 'base_link', integrator.yaw_rate)
+            odom.header.stamp = msg.header.stamp
+            self.pubs[method].publish(odom)
 
     def _on_truth(self, msg: Odometry) -> None:
         p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear

@@ -42,7 +42,7 @@ class ImuDriverNode(Node):
     def __init__(self, bus_factory: Callable[[], object] | None = None, **kwargs) -> None:
         super().__init__('imu_driver', **kwargs)
         self.config = DriverConfig()
-        self.params = ConfigParameters(self, self.config)
+        self.params = ConfigParameters(self, self.config, on_change=self._on_config_change)
         c = self.config
         self.publisher = self.create_publisher(Imu, c.topic, imu_qos(c.reliable, c.queue_depth))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -82,6 +82,13 @@ class ImuDriverNode(Node):
 
         imu, _ = simulate(c.sim.case, c.sim.rate_hz, c.sim.seed)
         return imu
+
+    def _on_config_change(self, _names: list[str]) -> None:
+        """A replay takes its speed, looping and stamping from the parameters as they are set."""
+        if self.replay is not None:
+            c = self.config.bag
+            self.replay.loop, self.replay.restamp = c.loop, c.restamp
+            self.replay.set_rate(c.rate, self._now())
 
     def _load_calibration(self) -> None:
         c = self.config.i2c

@@ -120,8 +120,12 @@ class VelocityEstimatorNode(Node):
             self.rejected += 1
             return
         c = self.config
-        self.odom_pub.publish(estimate_to_odometry(estimate, c.frame_id, c.child_frame_id, self._odom_msg))
-        self.velocity_pub.publish(estimate_to_twist(estimate, c.child_frame_id, self._twist_msg))
+        estimate_to_odometry(estimate, c.frame_id, c.child_frame_id, self._odom_msg)
+        estimate_to_twist(estimate, c.child_frame_id, self._twist_msg)
+        # the input's own stamp, not one rebuilt from float seconds: exact-time matching works
+        self._odom_msg.header.stamp = self._twist_msg.header.stamp = msg.header.stamp
+        self.odom_pub.publish(self._odom_msg)
+        self.velocity_pub.publish(self._twist_msg)
         if self.tf is not None:
             self._tf_msg = odometry_transform(self._odom_msg, self._tf_msg)
             self.tf.send(self._tf_msg)
