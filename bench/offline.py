@@ -1,21 +1,27 @@
-"""Offline speed (issue 10), first part: the thesis filter's compiled loop against filterpy.
+"""Offline speed (issue 10): reading, the filter, the thesis filter and whole compare runs, measured in one run.
 
     python bench/offline.py [--data ../shared/data] [--drive rtklib_drive0708] [--repeat 3]
 
-Runs the per-axis [a, v, p] filter of ``kalman_thesis`` on both ground axes of a real drive, once
-compiled (:func:`imu_velocity.kernels.thesis_kalman_axes`, the code every command runs) and once one
-filterpy step at a time (:func:`imu_velocity.kalman.filter_axes_reference`), in the same run, and
-prints the figures and, last, one line of JSON with the fields issue 10 names that this part measures:
-``{"samples", "thesis_kf_vs_filterpy", "thesis_kf_max_abs_diff", "thesis_kf_compile_s"}``
-(the speed ratio is of the best of ``--repeat`` runs each; the compile time is the first call's, with
-numba's on-disk cache as it stands). Targets: ratio >= 50, difference <= 1e-9.
+On one real drive, in the same run: ``imu-velocity compare DRIVE --no-figures`` as a subprocess
+(process start included: ``compare_samples_per_s``, and its ``peak_rss_mb``); reading the IMU topic
+with plain rosbags, one deserialised message at a time (``rosbags_samples_per_s``) and with the
+package's columnar reader (``read_samples_per_s``); one strapdown EKF step
+(``StrapdownEstimator.update``, ``filter_step_us``); the thesis per-axis filter compiled against
+filterpy (``thesis_kf_vs_filterpy``, ``thesis_kf_max_abs_diff``); two drives compared with ``--jobs 2``
+against ``--jobs 1`` (``jobs_speedup``). Last line: JSON with issue 10's fields. The strapdown EKF has
+no compiled core yet, so ``filter_step_reference_us`` and ``filter_max_abs_diff`` (compiled against
+the uncompiled reference) are null; the one-hour 1 kHz drive is not run (at today's filter speed it
+would take an hour).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import resource
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -24,8 +30,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from imu_velocity import bagio  # noqa: E402
 from imu_velocity.bagio import read_recording_imu  # noqa: E402
 from imu_velocity.kalman import ThesisKalmanConfig, filter_axes, filter_axes_reference  # noqa: E402
+from imu_velocity.strapdown import StrapdownEstimator  # noqa: E402
+
+CLI = Path(sys.executable).with_name('imu-velocity')
+JOBS_DRIVES = ('wid_trial02', 'wid_trial03')
 
 
 def best_of(repeat: int, run) -> tuple[float, np.ndarray]:
@@ -37,13 +48,39 @@ def best_of(repeat: int, run) -> tuple[float, np.ndarray]:
     return best, out
 
 
+def compare_run(bags: list[Path], jobs: int) -> float:
+    """Wall time of one ``imu-velocity compare --no-figures`` process."""
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        subprocess.run([str(CLI), 'compare', *map(str, bags), '--out', out, '--no-figures', '--jobs', str(jobs)],
+                       check=True, stdout=subprocess.DEVNULL)
+        return time.perf_counter() - start
+
+
+def filter_step_s(series) -> float:
+    est = StrapdownEstimator()
+    t, accel, gyro = series.t, series.accel, series.gyro
+    start = time.perf_counter()
+    for i in range(len(t)):
+        est.update(t[i], accel[i], gyro[i])
+    return (time.perf_counter() - start) / len(t)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--data', default=str(ROOT.parent / 'shared' / 'data'))
     parser.add_argument('--drive', default='rtklib_drive0708')
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args(argv)
-    series = read_recording_imu(Path(args.data) / args.drive)
+    data = Path(args.data)
+    bag = data / args.drive
+    compare_s = compare_run([bag], 1)
+    peak_rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    rosbags_s, objects = best_of(args.repeat, lambda: bagio._read_imu_objects(bag, None))
+    read_s, series = best_of(args.repeat, lambda: read_recording_imu(bag))
+    n = len(series)
+    assert len(objects.stamp) == n
+    step_s = filter_step_s(series)
     t, accel = series.t, series.accel[:, :2]
     cfg = ThesisKalmanConfig()
     start = time.perf_counter()
@@ -52,10 +89,21 @@ def main(argv: list[str] | None = None) -> int:
     fast_s, fast = best_of(args.repeat, lambda: filter_axes(t, accel, cfg))
     ref_s, ref = best_of(1, lambda: filter_axes_reference(t, accel, cfg))
     diff = float(np.max(np.abs(fast - ref)))
-    print(f'{args.drive}: {len(t)} samples x 2 axes; compiled {fast_s * 1e3:.1f} ms, filterpy {ref_s:.2f} s '
-          f'({ref_s / fast_s:.0f}x), max |difference| {diff:.2e}; first call {compile_s:.2f} s')
-    print(json.dumps({'samples': len(t), 'thesis_kf_vs_filterpy': round(ref_s / fast_s, 1),
-                      'thesis_kf_max_abs_diff': diff, 'thesis_kf_compile_s': round(compile_s, 3)}))
+    pair = [data / d for d in JOBS_DRIVES]
+    jobs_speedup = compare_run(pair, 1) / compare_run(pair, 2)
+    print(f'{args.drive}: {n} samples; compare {compare_s:.1f} s ({n / compare_s:.0f} samples/s, peak RSS '
+          f'{peak_rss_mb:.0f} MB), {compare_s / rosbags_s:.1f}x reading it with rosbags ({rosbags_s:.2f} s); '
+          f'columnar read {read_s:.3f} s; strapdown step {step_s * 1e6:.0f} us')
+    print(f'thesis filter, 2 axes: compiled {fast_s * 1e3:.1f} ms, filterpy {ref_s:.2f} s ({ref_s / fast_s:.0f}x), '
+          f'max |difference| {diff:.2e}; first call {compile_s:.2f} s')
+    print(f'{" + ".join(JOBS_DRIVES)}: --jobs 2 is {jobs_speedup:.2f}x --jobs 1')
+    print(json.dumps({'samples': n, 'compare_samples_per_s': round(n / compare_s, 1),
+                      'rosbags_samples_per_s': round(n / rosbags_s, 1), 'read_samples_per_s': round(n / read_s, 1),
+                      'filter_step_us': round(step_s * 1e6, 2), 'filter_step_reference_us': None,
+                      'filter_max_abs_diff': None, 'thesis_kf_vs_filterpy': round(ref_s / fast_s, 1),
+                      'thesis_kf_max_abs_diff': diff, 'thesis_kf_compile_s': round(compile_s, 3),
+                      'peak_rss_mb': round(peak_rss_mb, 1), 'jobs_speedup': round(jobs_speedup, 2),
+                      'compare_vs_rosbags_read': round(compare_s / rosbags_s, 2)}))
     return 0
 
 

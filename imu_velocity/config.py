@@ -276,8 +276,10 @@ class DriverConfig:
 
 @dataclass
 class CompareConfig:
-    imu_topic: str = param('', 'IMU topic (empty = the only sensor_msgs/Imu topic)')
-    truth_topic: str = param('', 'ground-truth nav_msgs/Odometry topic (empty = the only one, if any)')
+    imu_topic: str = param('', 'IMU topic (empty = the only sensor_msgs/Imu topic of a bag; the node: '
+                           'imu/data_raw)', read_only=True)
+    truth_topic: str = param('', 'ground-truth nav_msgs/Odometry topic (empty = the only one of a bag, if any; '
+                             'the node: none)', read_only=True)
     truth_distance: float = param(0.0, 'known route length when there is no truth topic, m (0 = none)',
                                   low=0.0, high=1e7)
     triangle_points: int = param(10, 'repeated triangles: intermediate points per interval (n)', low=1, high=1000)

@@ -26,10 +26,14 @@ class OnlineDeadReckoning:
             raise ValueError(f'online method must be trapezoidal or triangles, got {method!r}')
         self.method = method
         self.calibration_s = calibration_s
-        self.n = triangle_points
-        self.area = TriangleArea(triangle_area)
+        self.configure(triangle_points, triangle_area)
         self.still = still or StillConfig()
         self.reset()
+
+    def configure(self, triangle_points: int, triangle_area: str) -> None:
+        """The repeated-triangles settings, from the next sample on."""
+        self.n = triangle_points
+        self.area = TriangleArea(triangle_area)
 
     def reset(self) -> None:
         self.offsets: tuple[np.ndarray, np.ndarray] | None = None

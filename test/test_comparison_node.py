@@ -114,3 +114,15 @@ def test_report_holds_what_the_estimator_node_published(ros, tmp_path):
     for live, offline in (('kalman_forward_live', 'kalman_forward'), ('kalman_live', 'kalman')):
         live, offline = methods[live], methods[offline]
         assert abs(live['distance_m'] - offline['distance_m']) < 0.01 * offline['distance_m']
+
+
+def test_one_name_per_topic_and_triangle_settings_take_effect_live(ros):
+    from imu_velocity.integration import TriangleArea
+
+    node = ros.add(IntegrationComparisonNode(context=ros.context, parameter_overrides=[
+        Parameter('imu_topic', value='robot/imu')]))
+    assert ros.node('probe').get_subscriptions_info_by_topic('/robot/imu')
+    assert not node.has_parameter('input_topic') and not node.has_parameter('ground_truth_topic')
+    assert node.set_parameters([Parameter('triangle_area', value='unsigned')])[0].successful
+    assert node.online['triangles'].area is TriangleArea('unsigned')
+    assert not node.set_parameters([Parameter('imu_topic', value='other')])[0].successful  # read-only

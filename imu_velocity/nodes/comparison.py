@@ -35,9 +35,6 @@ class IntegrationComparisonNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('integration_comparison', **kwargs)
         ro = ParameterDescriptor(read_only=True)
-        self.declare_parameter('input_topic', 'imu/data_raw', ro)
-        self.declare_parameter('ground_truth_topic', '', ParameterDescriptor(
-            read_only=True, description='nav_msgs/Odometry ground truth (empty = none)'))
         self.declare_parameter('odom_topic', 'odom', ro)
         self.declare_parameter('smoothed_path_topic', 'smoothed/path', ro)
         self.declare_parameter('report_dir', '', ParameterDescriptor(
@@ -53,7 +50,7 @@ class IntegrationComparisonNode(Node):
             'SIGINT); the logged samples are kept either way, s',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)]))
         self.config = CompareConfig()
-        self.params = ConfigParameters(self, self.config)
+        self.params = ConfigParameters(self, self.config, on_change=self._on_config_change)
         # the offline kalman runs with the estimator's settings: give the estimator node's section
         # here under ``estimator.`` (or load one YAML file for both nodes)
         self.estimator_config = EstimatorConfig()
@@ -76,8 +73,8 @@ class IntegrationComparisonNode(Node):
         self.truth: list[tuple[float, float, float, float, float]] = []
         self.kalman_forward_live: list[tuple[float, float, float, float, float, float]] = []
         self.kalman_live: PathMsg | None = None
-        self.create_subscription(Imu, self.get_parameter('input_topic').value, self._on_imu, qos)
-        truth_topic = self.get_parameter('ground_truth_topic').value
+        self.create_subscription(Imu, self.config.imu_topic or 'imu/data_raw', self._on_imu, qos)
+        truth_topic = self.config.truth_topic
         if truth_topic:
             self.create_subscription(Odometry, truth_topic, self._on_truth, 50)
         self.create_subscription(Odometry, self.get_parameter('odom_topic').value, self._on_odom, qos)
@@ -119,6 +116,11 @@ class IntegrationComparisonNode(Node):
 
     def _on_smoothed_path(self, msg: PathMsg) -> None:
         self.kalman_live = msg
+
+    def _on_config_change(self, _names: list[str]) -> None:
+        """The live triangles take the triangle settings as they are set."""
+        for integrator in self.online.values():
+            integrator.configure(self.config.triangle_points, self.config.triangle_area)
 
     def _new_part(self) -> None:
         self.parts.append(self.samples)
