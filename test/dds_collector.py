@@ -53,9 +53,8 @@ def main() -> int:
         if not ready and node.count_publishers('odom') > 0:
             Path(str(out) + '.ready').write_text('ok')
             ready = True
-    for _ in range(30):  # the last /tf messages, and the static transform (the estimator's 1 Hz timer)
-        if TFMessage is None or (static and len(tf_rows) >= len(rows)):
-            break
+    settle = time.monotonic() + 3.0  # the last /tf messages, and the static transform (latched)
+    while TFMessage is not None and time.monotonic() < settle and not (static and len(tf_rows) >= len(rows)):
         rclpy.spin_once(node, timeout_sec=0.1)
     np.savez(out, rows=np.array(rows).reshape(-1, 3), tf=np.array(tf_rows).reshape(-1, 3),
              static=np.array(sorted(set(static)), dtype=str), tf_available=TFMessage is not None)

@@ -4,18 +4,27 @@ take seconds) ends the process quietly, as it does once the node spins (``common
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
 
 __all__ = ['comparison', 'driver', 'estimator']
 
 
+def _leave(code: int) -> None:
+    """Exit at once: nothing is open yet, and a half-imported extension may have started threads that
+    a normal exit would wait for."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def _run(module: str) -> int:
-    previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+    previous = signal.signal(signal.SIGTERM, lambda *_: _leave(128 + signal.SIGTERM))
     try:
         main = importlib.import_module(f'imu_velocity.nodes.{module}').main
     except KeyboardInterrupt:
-        return 128 + signal.SIGINT
+        _leave(128 + signal.SIGINT)
     finally:
         signal.signal(signal.SIGTERM, previous)
     return main()
