@@ -195,6 +195,9 @@ class SmoothingConfig:
     stop_duration_s: float = param(
         3.0, 'a stop this long ends a smoothed segment: its samples are run once more backwards from the stop '
         '(at least the still-start calibration time plus a still window), s', low=0.5, high=1e6)
+    max_segment_s: float = param(
+        600.0, 'a drive this long without a stop closes its segment forward-only (the samples are let go: '
+        'memory stays flat at any rate), s', low=10.0, high=1e6)
     live: bool = param(
         False, 'the estimator node smooths the drive stop by stop in a worker process (smoothed/path); '
         'it runs the filter once more per sample, so at 1 kHz on a small machine it can cost the odom path '

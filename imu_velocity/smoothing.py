@@ -180,6 +180,10 @@ class StopSmoother:
         # standing to the samples, not to a filter that knows its speed
         if self._moved and self._standing_for() >= self.config.smoothing.stop_duration_s and estimate.still:
             self._stop = (stretch.t0, stretch.t1)
+        elif self._stop is None and t - self._rows.view()[0, 0] > self.config.smoothing.max_segment_s:
+            # no stop for too long: what is held so far goes as the forward pass alone (as a drive that
+            # ends moving does), and the next segment starts here
+            return self._close(ends_at_stop=False)
         return None
 
     def _standing_for(self) -> float:

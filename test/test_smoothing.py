@@ -149,3 +149,23 @@ def test_a_recording_that_ends_moving_is_still_smoothed():
     assert not last.ends_at_stop
     assert np.concatenate([s.t for s in smoother.segments]).size == 3000
     assert np.hypot(*last.velocity[-1]) > 5.0
+
+
+def test_a_long_drive_without_a_stop_is_let_go_forward_only():
+    """smoothing.max_segment_s caps what the smoother holds: past it with no stop, the segment goes as
+    the forward pass alone and the next one starts (memory stays flat, however long the drive)."""
+    imu, truth, stops = two_legs()
+    config = EstimatorConfig()
+    config.smoothing.max_segment_s = 12.0
+    smoother = StopSmoother(config)
+    held = 0
+    for i in range(len(imu)):
+        smoother.add(imu.t[i], imu.accel[i], imu.gyro[i])
+        held = max(held, smoother._rows.n)
+    smoother.finish()
+    assert held <= 12.0 * imu.rate_hz * 1.05
+    assert not all(s.ends_at_stop for s in smoother.segments)
+    t = np.concatenate([s.t for s in smoother.segments])
+    assert t.size == len(imu) and np.all(np.diff(t) > 0)
+    uncapped = smooth_samples(imu.t, imu.accel, imu.gyro, EstimatorConfig())
+    assert len(uncapped.segments) < len(smoother.segments)
