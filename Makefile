@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test colcon tf2-overlay bags bench bench-live results robustness loo clean
+.PHONY: venv demo test fuzz colcon tf2-overlay bags bench bench-live results robustness loo clean
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -40,6 +40,10 @@ tf2-overlay: $(TF2_STAMP)
 
 test: venv tf2-overlay
 	$(TF2_ENV) $(BIN)/python -m pytest -q test
+
+# 10,000 hypothesis cases of each fuzz test (make test runs 25 of each)
+fuzz: venv
+	FUZZ_EXAMPLES=10000 $(BIN)/python -m pytest -q test/test_fuzz.py
 
 colcon: venv
 	rm -rf out/colcon && mkdir -p out/colcon

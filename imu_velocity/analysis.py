@@ -118,7 +118,10 @@ def score_path(path: PlanarPath, truth: GroundTruth | None, align_distance: floa
 def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, config: CompareConfig,
                       estimator: EstimatorConfig, progress: Callable[[str, float], None] | None = None,
                       methods: tuple[str, ...] = METHOD_ORDER) -> BagResult:
-    """Every method on one recording: 2-D path, velocity, distance, scores."""
+    """Every method on one recording: 2-D path, velocity, distance, scores. Samples no IMU gives are
+    left out and said in the series' ``skipped`` (:meth:`ImuSeries.usable`); bad stamps or fewer than
+    three usable samples raise an ImuVelocityError naming the recording."""
+    series = series.usable(min_samples=3)
     report = progress or (lambda _m, _f: None)
     accel, gyro = baseline_inputs(series, config.baseline_calibration, estimator)
     v0 = estimator.initial_speed

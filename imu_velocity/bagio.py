@@ -15,7 +15,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from . import rawbag
-from .errors import BagError
+from .errors import BagError, InputFormatError
 from .rawbag import ImuColumns, NotHandled
 from .rotation import yaw_from_quaternion
 from .types import GroundTruth, ImuSeries, check_timestamps
@@ -215,21 +215,13 @@ def read_imu(path: Path, topic: str | None = None) -> ImuSeries:
         columns, notes = _read_imu_columns(path, topic)
     except NotHandled:
         columns, notes = _read_imu_objects(path, topic), []
-    t, acc, gyr = columns.stamp, columns.accel, columns.gyro
-    frame = columns.frame_id or 'imu_link'
-    bad = ~np.all(np.isfinite(acc), axis=1) | ~np.all(np.isfinite(gyr), axis=1)
-    skipped: tuple[str, ...] = tuple(notes)
-    if bad.all():
-        raise BagError(f'{path}: every IMU message has a NaN or infinite reading')
-    if bad.any():
-        # one bad reading is one lost sample, as the estimator node skips it live; not a lost recording
-        first = int(np.flatnonzero(bad)[0])
-        skipped += (f'{int(bad.sum())} IMU message(s) with a NaN or infinite reading skipped (the first: '
-                    f'message {first})',)
-        t, acc, gyr = t[~bad], acc[~bad], gyr[~bad]
-    series = ImuSeries(t, acc, gyr, frame_id=frame, source=str(path), skipped=skipped)
-    series.validate()
-    return series
+    # one bad reading is one lost sample, as the estimator node skips it live; not a lost recording
+    raw = ImuSeries(columns.stamp, columns.accel, columns.gyro, frame_id=columns.frame_id or 'imu_link',
+                    source=str(path), skipped=tuple(notes))
+    try:
+        return raw.usable()
+    except InputFormatError as exc:
+        raise BagError(str(exc)) from None
 
 
 def read_truth(path: Path, topic: str | None = None) -> GroundTruth | None:
@@ -288,9 +280,12 @@ def read_recording_truth(path: Path, topic: str | None = None) -> GroundTruth | 
         distance = data.get('truth_distance_m')
         if isinstance(distance, dict):
             distance = distance.get('speed_integral', distance.get('position_path'))
-        if not isinstance(distance, (int, float)):
+        if not isinstance(distance, (int, float)) or isinstance(distance, bool):
             raise BagError(f'{sidecar}: truth_distance_m must be a number or have speed_integral')
-        return GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=float(distance))
+        try:
+            return GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=float(distance))
+        except InputFormatError as exc:
+            raise BagError(f'{sidecar}: {exc}') from None
     return read_truth(path, topic)
 
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import TimestampError
+from .errors import InputFormatError, TimestampError
 
 __all__ = [
     'GRAVITY',
@@ -58,6 +58,12 @@ class ImuSample:
     temperature: float | None = None
 
 
+MAX_ACCEL = 1e4
+"""m/s²: no accelerometer reads more (1000 g; the MPU-6050's widest range is 16 g)"""
+MAX_RATE = 1e3
+"""rad/s: no gyro reads more (57,000 °/s; the MPU-6050's widest range is 2000 °/s)"""
+
+
 @dataclass(frozen=True)
 class ImuSeries:
     """A recording of IMU samples in the REP-103 body frame (x forward, y left, z up)."""
@@ -105,6 +111,31 @@ class ImuSeries:
         for i in range(len(self)):
             yield ImuSample(float(self.t[i]), self.accel[i], self.gyro[i])
 
+    def usable(self, min_samples: int = 1) -> ImuSeries:
+        """This series without the samples no IMU gives (a NaN or infinite value, an acceleration past
+        :data:`MAX_ACCEL`, a rate past :data:`MAX_RATE`), each loss said in ``skipped``, its stamps checked
+        (TimestampError); InputFormatError when fewer than ``min_samples`` are left."""
+        where = self.source or 'IMU series'
+        bad = ~(np.all(np.isfinite(self.accel), axis=1) & np.all(np.isfinite(self.gyro), axis=1))
+        wild = ~bad & ((np.max(np.abs(np.nan_to_num(self.accel)), axis=1) > MAX_ACCEL)
+                       | (np.max(np.abs(np.nan_to_num(self.gyro)), axis=1) > MAX_RATE))
+        skipped = self.skipped
+        series = self
+        if bad.any() or wild.any():
+            for mask, what in ((bad, 'a NaN or infinite reading'),
+                               (wild, f'a reading past {MAX_ACCEL:g} m/s^2 or {MAX_RATE:g} rad/s')):
+                if mask.any():
+                    skipped += (f'{int(mask.sum())} IMU sample(s) with {what} skipped (the first: sample '
+                                f'{int(np.flatnonzero(mask)[0])})',)
+            keep = ~(bad | wild)
+            series = ImuSeries(self.t[keep], self.accel[keep], self.gyro[keep], self.frame_id, self.source,
+                               self.accel_range, self.gyro_range, skipped)
+        if len(series) < max(min_samples, 1):
+            raise InputFormatError(f'{where}: {len(series)} usable IMU samples of {len(self)}; at least '
+                                   f'{max(min_samples, 1)} needed')
+        series.validate()
+        return series
+
 
 @dataclass(frozen=True)
 class GroundTruth:
@@ -120,6 +151,10 @@ class GroundTruth:
     @property
     def has_path(self) -> bool:
         return self.t.size > 1
+
+    def __post_init__(self) -> None:
+        if self.distance_m is not None and not (math.isfinite(self.distance_m) and self.distance_m > 0):
+            raise InputFormatError(f'truth distance {self.distance_m!r} m: expected a positive number of metres')
 
     @property
     def distance(self) -> float:
