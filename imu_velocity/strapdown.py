@@ -255,6 +255,18 @@ class StrapdownEstimator:
         if learner.floor is not None:
             self.noise_floor = self.still_detector.floor = learner.floor
 
+    def restart_moving(self) -> None:
+        """Restart the odometry here while moving: the pose goes back to the origin (facing where the
+        vehicle faces) and the speed becomes unknown (its covariance widened as on a fault: the next
+        standstill settles it); what the filter knows of attitude, biases, mount and lever arm stays."""
+        speed = float(np.linalg.norm(self.v))
+        self.p = np.zeros(3)
+        self.P[P, :] = 0.0
+        self.P[:, P] = 0.0
+        self.P[P, P] = np.eye(3) * UNKNOWN_POSE_VARIANCE
+        self.P[V, V] = np.diag(np.maximum(np.diag(self.P[V, V]), max(speed, 1.0) ** 2))
+        self.health.reset()
+
     def reinitialise(self, t: float, finder: StillStretch) -> None:
         """Start again from a standstill, as from a still start, where the vehicle is and facing where it was."""
         if self.noise_floor is None:  # a start that was not still: this standstill shows the floor

@@ -109,13 +109,13 @@ def test_bad_samples_are_counted_and_never_published(ros, rig):
 def test_reset_service_and_backward_time_jump(ros, rig):
     est, helper, pub, odom, _, _ = rig
     imu, _ = simulate(2, rate_hz=50.0)
-    send(pub, imu, 0, 600)
-    assert ros.spin_until(lambda: len(odom) == 600)
-    assert est.estimator.initialised
+    send(pub, imu, 0, 150)  # 3 s: calibrated, still standing
+    assert ros.spin_until(lambda: len(odom) == 150)
+    assert est.estimator.initialised and est.last_still
     client = helper.create_client(Trigger, '/velocity_estimator/reset')
     response = ros.call(client, Trigger.Request())
-    assert response.success and not est.estimator.initialised
-    send(pub, imu, 600, 700)
+    assert response.success and not est.estimator.initialised  # standing: calibrates again
+    send(pub, imu, 150, 700)
     assert ros.spin_until(lambda: len(odom) == 700)
     send(pub, imu, 0, 10)  # a bag that loops: the stamps jump back 12 s
     assert ros.spin_until(lambda: est.resets == 2)
@@ -274,3 +274,24 @@ def test_tf_states_the_odometry_and_the_mount(ros, rig):
     assert mount.transform.translation.x == pytest.approx(est.estimator.lever, abs=0.05)
     q = mount.transform.rotation
     assert q.x**2 + q.y**2 + q.z**2 + q.w**2 == pytest.approx(1.0)
+
+
+def test_a_reset_while_moving_keeps_what_is_known_and_says_the_speed_is_not(ros, rig):
+    est, helper, pub, odom, twist, _ = rig
+    imu, truth = simulate(2, rate_hz=50.0)
+    k = int(np.searchsorted(imu.t, 20.0))
+    assert np.interp(imu.t[k], truth.t, truth.speed) > 3.0
+    send(pub, imu, 0, k)
+    assert ros.spin_until(lambda: len(odom) == k, timeout=60)
+    bg, mount = est.estimator.bg.copy(), est.estimator.mount.copy()
+    client = helper.create_client(Trigger, '/velocity_estimator/reset')
+    response = ros.call(client, Trigger.Request())
+    assert response.success and 'while moving' in response.message
+    send(pub, imu, k, k + 5)
+    assert ros.spin_until(lambda: len(odom) == k + 5, timeout=10)
+    last = odom[-1]
+    assert math.hypot(last.pose.pose.position.x, last.pose.pose.position.y) < 5 * 0.02 * 40.0  # the origin is here
+    assert np.array(last.twist.covariance).reshape(6, 6)[0, 0] >= 1.0  # speed: not known
+    assert est.estimator.initialised and np.allclose(est.estimator.bg, bg, atol=1e-3)
+    assert np.allclose(est.estimator.mount, mount, atol=1e-2)
+    assert last.twist.twist.linear.x > 1.0  # still driving, not zeroed

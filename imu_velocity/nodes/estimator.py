@@ -180,9 +180,17 @@ class VelocityEstimatorNode(Node):
             self._path_msg.poses = []
 
     def _on_reset(self, _request, response):
-        self._reset()
+        est = self.estimator
         response.success = True
-        response.message = 'filter reset: calibrating from the next samples'
+        if est.initialised and self.last_still is False:
+            # moving: recalibrating needs a standstill, so keep what is known and forget where and how fast
+            est.restart_moving()
+            self.resets += 1
+            response.message = ('odometry restarted here while moving: attitude and biases kept, speed unknown '
+                                'until the next standstill')
+        else:
+            self._reset()
+            response.message = 'filter reset: calibrating from the next samples'
         return response
 
     def _publish_mount(self) -> None:
