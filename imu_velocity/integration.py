@@ -138,7 +138,14 @@ def cumulative_triangles(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_POINTS,
     """
     x, y = _check_xy(x, y)
     cumulative = np.cumsum(interval_triangle_areas(x, y, n, area), axis=0)
-    midpoints = 0.5 * (x[:-1] + x[1:])
+    midpoints = x[:-1] + 0.5 * np.diff(x)
+    steps = np.diff(midpoints)
+    if steps.size and not np.all(steps > 0):
+        i = int(np.flatnonzero(~(steps > 0))[0])
+        raise IntegrationInputError(f'x: samples {i}..{i + 2} (at {x[i]!r}) are closer together than the float '
+                                    'resolution of their time allows; the interval midpoints coincide')
+    if not np.all(np.isfinite(cumulative)):
+        raise IntegrationInputError('y: the cumulative integral overflows (values too large to integrate)')
     return PchipInterpolator(midpoints, cumulative, axis=0, extrapolate=True)(x)
 
 

@@ -32,11 +32,19 @@ def split_stamp(t: float) -> tuple[int, int]:
     return int(sec), nsec
 
 
+MAX_STAMP_S = 1e11
+"""a stamp past this many seconds (the year 5138) is not a time in seconds (milliseconds, nanoseconds?)"""
+
+
 def check_timestamps(t: np.ndarray, where: str) -> None:
-    """Raise TimestampError unless ``t`` is finite and strictly increasing."""
+    """Raise TimestampError unless ``t`` is finite, in seconds and strictly increasing."""
     if t.size and not np.all(np.isfinite(t)):
         index = int(np.flatnonzero(~np.isfinite(t))[0])
         raise TimestampError(f'{where}: timestamp {index} is not finite')
+    if t.size and np.max(np.abs(t)) > MAX_STAMP_S:
+        index = int(np.argmax(np.abs(t)))
+        raise TimestampError(f'{where}: timestamp {index} is {t[index]:.6g}, not a time in seconds (at most '
+                             f'{MAX_STAMP_S:g}: milliseconds or nanoseconds?)')
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0)
     if bad.size:
