@@ -25,6 +25,7 @@ setup(
         'console_scripts': [
             'imu-velocity = imu_velocity.cli:main',
             'imu_driver = imu_velocity.nodes.entry:driver',
+            'imu_driver_lifecycle = imu_velocity.nodes.entry:driver_lifecycle',
             'velocity_estimator = imu_velocity.nodes.entry:estimator',
             'integration_comparison = imu_velocity.nodes.entry:comparison',
         ],

@@ -42,6 +42,7 @@ class ReplaySource:
         self.laps = 0
         self.start: float | None = None
         self.finished = False
+        self._paused_at: float | None = None
 
     def set_rate(self, rate: float, now: float) -> None:
         """Play on at ``rate`` from the sample due next, without a jump in its schedule."""
@@ -52,6 +53,16 @@ class ReplaySource:
         elif self.start is not None and rate > 0 and self.index < len(self.series):
             self.start = now - float(self.series.t[self.index] - self.series.t[0]) / rate
         self.rate = rate
+
+    def pause(self, now: float) -> None:
+        self._paused_at = now
+
+    def resume(self, now: float) -> None:
+        """Go on from the sample due next, as if the time paused had not passed."""
+        paused_at = self._paused_at
+        if paused_at is not None and self.start is not None:
+            self.start += now - paused_at
+        self._paused_at = None
 
     def due(self, now: float) -> list[ImuSample]:
         """Samples whose replay time has come; each at most once per lap."""

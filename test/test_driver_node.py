@@ -139,3 +139,60 @@ def test_missing_bag_path_is_a_clear_error(ros):
 
     with pytest.raises(ConfigError, match='bag.path is required'):
         ImuDriverNode(context=ros.context, parameter_overrides=params(source='bag'))
+
+
+def _transition(ros, helper, transition_id):
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    client = helper.create_client(ChangeState, '/imu_driver/change_state')
+    return ros.call(client, ChangeState.Request(transition=Transition(id=transition_id))).success
+
+
+def _state(ros, helper):
+    from lifecycle_msgs.srv import GetState
+
+    client = helper.create_client(GetState, '/imu_driver/get_state')
+    return ros.call(client, GetState.Request()).current_state.label
+
+
+def test_the_lifecycle_driver_publishes_only_while_active(ros):
+    """configure -> activate -> deactivate -> activate -> cleanup, over the lifecycle services."""
+    from lifecycle_msgs.msg import Transition
+
+    from imu_velocity.nodes.driver import LifecycleImuDriverNode
+
+    got = collect(ros, reliable=True)
+    helper = ros.node('lifecycle_manager')
+    ros.add(LifecycleImuDriverNode(context=ros.context, parameter_overrides=params(
+        source='bag', bag__path=str(BAGS / 'case02_straight_asphalt_fast_low'), bag__rate=2.0, reliable=True,
+        queue_depth=1000)))
+    assert _state(ros, helper) == 'unconfigured'
+    assert _transition(ros, helper, Transition.TRANSITION_CONFIGURE) and _state(ros, helper) == 'inactive'
+    ros.spin_until(lambda: False, timeout=0.5)
+    assert not got  # configured, not active: nothing published
+    assert _transition(ros, helper, Transition.TRANSITION_ACTIVATE) and _state(ros, helper) == 'active'
+    assert ros.spin_until(lambda: len(got) > 100, timeout=10)
+    assert _transition(ros, helper, Transition.TRANSITION_DEACTIVATE)
+    ros.spin_until(lambda: False, timeout=0.3)
+    paused = len(got)
+    ros.spin_until(lambda: False, timeout=0.5)
+    assert len(got) == paused
+    assert _transition(ros, helper, Transition.TRANSITION_ACTIVATE)
+    assert ros.spin_until(lambda: len(got) > paused + 100, timeout=10)
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got])
+    assert np.all(np.diff(stamps) > 0)
+    assert _transition(ros, helper, Transition.TRANSITION_DEACTIVATE)
+    assert _transition(ros, helper, Transition.TRANSITION_CLEANUP) and _state(ros, helper) == 'unconfigured'
+
+
+def test_a_lifecycle_driver_whose_source_cannot_open_fails_configure(ros):
+    from lifecycle_msgs.msg import Transition
+
+    from imu_velocity.nodes.driver import LifecycleImuDriverNode
+
+    helper = ros.node('lifecycle_manager_2')
+    ros.add(LifecycleImuDriverNode(context=ros.context, parameter_overrides=params(
+        source='bag', bag__path='/no/such/bag')))
+    assert not _transition(ros, helper, Transition.TRANSITION_CONFIGURE)
+    assert _state(ros, helper) == 'unconfigured'

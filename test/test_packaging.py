@@ -32,7 +32,7 @@ def test_colcon_build(tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     lib = tmp_path / 'install' / 'imu_velocity' / 'lib' / 'imu_velocity'
-    for exe in ('imu_driver', 'velocity_estimator', 'integration_comparison', 'imu-velocity'):
+    for exe in ('imu_driver', 'imu_driver_lifecycle', 'velocity_estimator', 'integration_comparison', 'imu-velocity'):
         assert (lib / exe).exists(), f'{exe} missing from {lib}'
     share = tmp_path / 'install' / 'imu_velocity' / 'share'
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'imu_velocity').exists()

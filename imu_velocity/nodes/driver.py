@@ -8,13 +8,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
 from ..calibration import StillCalibration
 from ..config import DriverConfig
 from ..conversions import imu_to_msg
-from ..errors import ConfigError
+from ..errors import ConfigError, ImuVelocityError
 from ..mpu6050 import NoiseModel
 from ..input_monitor import InputMonitor
 from ..sources import I2cSource, ReplaySource
@@ -22,7 +23,7 @@ from ..types import ImuSample
 from .common import diagnostic_array, imu_qos, spin_nodes
 from .params import ConfigParameters
 
-__all__ = ['ImuDriverNode', 'main']
+__all__ = ['ImuDriverNode', 'LifecycleImuDriverNode', 'lifecycle_main', 'main']
 
 REPLAY_TICK_S = 0.005
 
@@ -36,15 +37,15 @@ def smbus_factory(bus: int) -> Callable[[], object]:
     return open_bus
 
 
-class ImuDriverNode(Node):
-    """One source, one Imu publisher, diagnostics at 1 Hz. ``bus_factory`` replaces smbus2 in tests."""
+class _Driver:
+    """What both driver nodes do: one source, one Imu publisher, diagnostics at 1 Hz. The plain node
+    does it all when built; the lifecycle node step by step (configure: the source and publisher;
+    activate: the timers)."""
 
-    def __init__(self, bus_factory: Callable[[], object] | None = None, **kwargs) -> None:
-        super().__init__('imu_driver', **kwargs)
+    def _declare(self, bus_factory: Callable[[], object] | None) -> None:
         self.config = DriverConfig()
         self.params = ConfigParameters(self, self.config, on_change=self._on_config_change)
-        c = self.config
-        self.publisher = self.create_publisher(Imu, c.topic, imu_qos(c.reliable, c.queue_depth))
+        self._bus_factory = bus_factory
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.stats = InputMonitor()
         """what was published: at what wall-clock rate, with what stamps"""
@@ -54,20 +55,35 @@ class ImuDriverNode(Node):
         self.i2c: I2cSource | None = None
         self.replay: ReplaySource | None = None
         self._calibration_samples: list[ImuSample] = []
+        self._timers: list = []
+
+    def _open_source(self) -> None:
+        c = self.config
         if c.source == 'i2c':
-            self.i2c = I2cSource(bus_factory or smbus_factory(c.i2c.bus), c.i2c, self.noise)
+            self.i2c = I2cSource(self._bus_factory or smbus_factory(c.i2c.bus), c.i2c, self.noise)
             self._load_calibration()
-            period = 1.0 / c.i2c.sample_rate_hz
             self.accel_var, self.gyro_var = self.i2c.accel_variance, self.i2c.gyro_variance
-            self.timer = self.create_timer(period, self._tick_i2c)
         else:
-            series = self._load_series()
-            self.replay = ReplaySource(series, c.bag.rate, c.bag.loop, c.bag.restamp)
+            self.replay = ReplaySource(self._load_series(), c.bag.rate, c.bag.loop, c.bag.restamp)
             self.accel_var = self.noise.accel_variance(44.0)
             self.gyro_var = self.noise.gyro_variance(42.0)
-            self.timer = self.create_timer(REPLAY_TICK_S, self._tick_replay)
-        self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+
+    def _close_source(self) -> None:
+        self.i2c = self.replay = None
+
+    def _start_timers(self) -> None:
+        c = self.config
+        if self.i2c is not None:
+            self._timers.append(self.create_timer(1.0 / c.i2c.sample_rate_hz, self._tick_i2c))
+        else:
+            self._timers.append(self.create_timer(REPLAY_TICK_S, self._tick_replay))
+        self._timers.append(self.create_timer(1.0, self._publish_diagnostics))
         self.get_logger().info(f'source {c.source}, publishing {c.topic} in frame {c.frame_id}')
+
+    def _stop_timers(self) -> None:
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
 
     # -- sources
     def _load_series(self):
@@ -155,11 +171,76 @@ class ImuDriverNode(Node):
         self.diagnostics.publish(diagnostic_array(self, 'imu_velocity: imu_driver', level, message, values))
 
 
+class ImuDriverNode(_Driver, Node):
+    """The driver, publishing from the moment it is built. ``bus_factory`` replaces smbus2 in tests."""
+
+    def __init__(self, bus_factory: Callable[[], object] | None = None, **kwargs) -> None:
+        Node.__init__(self, 'imu_driver', **kwargs)
+        self._declare(bus_factory)
+        c = self.config
+        self.publisher = self.create_publisher(Imu, c.topic, imu_qos(c.reliable, c.queue_depth))
+        self._open_source()
+        self._start_timers()
+
+
+class LifecycleImuDriverNode(_Driver, LifecycleNode):
+    """The driver as a managed node: configure opens the source (the I2C device, the recording) and
+    makes the publisher, activate starts publishing, deactivate pauses (a replay goes on from where it
+    was), cleanup lets the source go. A source that cannot be opened fails the configure transition
+    with the reason in the log, and the node stays unconfigured."""
+
+    def __init__(self, bus_factory: Callable[[], object] | None = None, **kwargs) -> None:
+        LifecycleNode.__init__(self, 'imu_driver', **kwargs)
+        self._declare(bus_factory)
+        self.publisher = None
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        c = self.config
+        try:
+            self._open_source()
+        except ImuVelocityError as exc:
+            self.get_logger().error(f'configure failed: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self.publisher = self.create_lifecycle_publisher(Imu, c.topic, imu_qos(c.reliable, c.queue_depth))
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        result = super().on_activate(state)
+        if self.replay is not None and self.replay.start is not None:
+            self.replay.resume(self._now())
+        self._start_timers()
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_timers()
+        if self.replay is not None:
+            self.replay.pause(self._now())
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_timers()
+        if self.publisher is not None:
+            self.destroy_lifecycle_publisher(self.publisher)
+            self.publisher = None
+        self._close_source()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_timers()
+        self._close_source()
+        return TransitionCallbackReturn.SUCCESS
+
+
 def main(args=None) -> int:
     """Spin the driver; a replay that is not looping ends the process a second after its last sample
     (as ``ros2 bag play`` does), with the 'replay finished' diagnostics sent."""
     return spin_nodes([ImuDriverNode], args if args is not None else sys.argv,
                       stop_when=lambda nodes: nodes[0].finished, linger_s=1.5)
+
+
+def lifecycle_main(args=None) -> int:
+    """The managed driver: it waits, unconfigured, for its lifecycle transitions."""
+    return spin_nodes([LifecycleImuDriverNode], args if args is not None else sys.argv)
 
 
 if __name__ == '__main__':

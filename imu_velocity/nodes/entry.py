@@ -8,7 +8,7 @@ import os
 import signal
 import sys
 
-__all__ = ['comparison', 'driver', 'estimator']
+__all__ = ['comparison', 'driver', 'driver_lifecycle', 'estimator']
 
 
 def _leave(code: int) -> None:
@@ -19,10 +19,10 @@ def _leave(code: int) -> None:
     os._exit(code)
 
 
-def _run(module: str) -> int:
+def _run(module: str, function: str = 'main') -> int:
     previous = signal.signal(signal.SIGTERM, lambda *_: _leave(128 + signal.SIGTERM))
     try:
-        main = importlib.import_module(f'imu_velocity.nodes.{module}').main
+        main = getattr(importlib.import_module(f'imu_velocity.nodes.{module}'), function)
     except KeyboardInterrupt:
         _leave(128 + signal.SIGINT)
     finally:
@@ -32,6 +32,10 @@ def _run(module: str) -> int:
 
 def driver() -> int:
     return _run('driver')
+
+
+def driver_lifecycle() -> int:
+    return _run('driver', 'lifecycle_main')
 
 
 def estimator() -> int:
