@@ -7,14 +7,12 @@ YAML files (``--config``, sections keyed by node name).
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
+from .batch import OutLock, compare_all, writable_folder
 from .config import CompareConfig, EstimatorConfig, load_config
 from .errors import ImuVelocityError
 
@@ -23,18 +21,6 @@ __all__ = ['fill_block', 'main']
 ESTIMATOR_NODE = 'velocity_estimator'
 COMPARISON_NODE = 'integration_comparison'
 DRIVER_NODE = 'imu_driver'
-
-
-def _progress(label: str):
-    state = {'last': 0.0, 'method': None}
-
-    def report(method: str, fraction: float) -> None:
-        now = time.monotonic()
-        if method != state['method'] or fraction >= 1.0 or now - state['last'] > 1.0:
-            state['last'], state['method'] = now, method
-            print(f'  {label}: {method} {100 * fraction:5.1f} %', file=sys.stderr, flush=True)
-
-    return report
 
 
 def _configs(args: argparse.Namespace) -> tuple[CompareConfig, EstimatorConfig]:
@@ -51,155 +37,17 @@ def _configs(args: argparse.Namespace) -> tuple[CompareConfig, EstimatorConfig]:
     return compare, estimator
 
 
-def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: EstimatorConfig, out: Path,
-                 figures: bool, odometry_bag: bool,
-                 progress: bool) -> tuple[object | None, dict[str, str], str | None]:
-    """One recording, start to finish: (result, its files, None) or (None, {}, the error). Nothing it
-    raises stops the other recordings: an error this package does not expect is reported as one."""
-    from .analysis import compare_recording
-    from .bagio import read_recording_imu, read_recording_truth
-    from .bagwriter import write_odometry_bag
-    from .report import recording_folder, write_bag_outputs
-    from .types import GroundTruth
-    import numpy as np
-
-    try:
-        series = read_recording_imu(Path(bag), compare.imu_topic or None)
-        for line in series.skipped:
-            print(f'warning: {bag}: {line}', file=sys.stderr)
-        if compare.truth_distance > 0:
-            truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=compare.truth_distance)
-        else:
-            truth = read_recording_truth(Path(bag), compare.truth_topic or None)
-        result = compare_recording(name, series, truth, compare, estimator, _progress(name) if progress else None)
-        files = write_bag_outputs(result, out) if figures else {}
-        if odometry_bag:
-            target = out / recording_folder(name) / 'odometry'
-            if target.exists():  # an earlier run's output, like the figures it sits beside
-                shutil.rmtree(target)
-            write_odometry_bag(target, result.paths.values())
-            files['odometry'] = str(target.relative_to(out))
-    except ImuVelocityError as exc:
-        return None, {}, str(exc)
-    except Exception as exc:  # noqa: BLE001 - one recording's failure must not lose the others
-        return None, {}, (f'{bag}: unexpected {type(exc).__name__}: {exc} (a bug in imu_velocity: please '
-                          'report it with this recording)')
-    return result, files, None
-
-
-def _recording_names(bags: Sequence[str]) -> list[str]:
-    """Each recording's name in the report: its file name, with -2, -3, ... on repeats (two folders'
-    ``drive.mcap`` must not write over each other's figures)."""
-    names: list[str] = []
-    for bag in bags:
-        name = base = Path(bag).name
-        k = 1
-        while name in names:
-            k += 1
-            name = f'{base}-{k}'
-        names.append(name)
-    return names
-
-
-class _OutLock:
-    """One ``compare`` at a time per ``--out`` folder (an advisory lock on ``DIR/.lock``)."""
-
-    def __init__(self, out: Path) -> None:
-        import fcntl
-
-        self.file = (out / '.lock').open('a+')
-        try:
-            fcntl.flock(self.file, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self.file.seek(0)
-            holder = self.file.read().strip() or '?'
-            self.file.close()
-            raise ImuVelocityError(f'--out {out}: another imu-velocity compare (pid {holder}) is writing there; '
-                                   'wait for it or choose another folder') from None
-        self.file.seek(0)
-        self.file.truncate()
-        self.file.write(str(os.getpid()))
-        self.file.flush()
-
-    def release(self) -> None:
-        self.file.close()
-
-
-def _writable_folder(out: Path, option: str) -> Path:
-    """``out``, created if need be, once a file could be written there: before any work, not after it."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f'.write-test-{os.getpid()}'
-        probe.write_bytes(b'')
-        probe.unlink()
-    except OSError as exc:
-        raise ImuVelocityError(f'{option} {out}: cannot write there: {exc.strerror or exc}') from exc
-    return out
-
-
-def _outcome(future, bag: str) -> tuple[object | None, dict[str, str], str | None]:
-    """A worker's result; a worker that died (killed, out of memory) is that recording's error."""
-    try:
-        return future.result()
-    except Exception as exc:  # noqa: BLE001 - BrokenProcessPool and whatever the pickling raises
-        return None, {}, f'{bag}: its worker process failed ({type(exc).__name__}: {exc})'
-
-
 def cmd_compare(args: argparse.Namespace) -> int:
     compare, estimator = _configs(args)
     if args.jobs is not None and args.jobs < 1:
         raise ImuVelocityError(f'--jobs: expected 1 or more, got {args.jobs}')
-    out = _writable_folder(Path(args.out), '--out')
-    lock = _OutLock(out)
+    out = writable_folder(Path(args.out), '--out')
+    lock = OutLock(out)
     try:
-        return _compare_all(args, compare, estimator, out)
+        return compare_all(args.bags, compare, estimator, out, jobs=args.jobs, figures=not args.no_figures,
+                           odometry_bag=args.odometry_bag)
     finally:
         lock.release()
-
-
-def _compare_all(args: argparse.Namespace, compare: CompareConfig, estimator: EstimatorConfig, out: Path) -> int:
-    from .report import format_table, write_report, write_summary
-
-    jobs = min(args.jobs or os.cpu_count() or 1, len(args.bags))
-    names = _recording_names(args.bags)
-    work = [(bag, name, compare, estimator, out, not args.no_figures, args.odometry_bag, jobs == 1)
-            for bag, name in zip(args.bags, names)]
-    if jobs == 1:
-        outcomes = (_compare_one(*w) for w in work)
-    else:
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(jobs)
-        outcomes = (_outcome(f, bag) for f, bag in zip([pool.submit(_compare_one, *w) for w in work], args.bags))
-    results, files, errors = [], {}, []
-    interrupted = False
-    try:
-        # in the order given, whatever the order they finish in: the same output as one job
-        for name, (result, bag_files, error) in zip(names, outcomes):
-            if error is not None:
-                errors.append(error)
-                print(f'error: {error}', file=sys.stderr)
-                continue
-            results.append(result)
-            files[name] = bag_files
-            print(format_table(result))
-            print()
-    except KeyboardInterrupt:
-        interrupted = True
-        errors.append(f'interrupted after {len(results) + len(errors)} of {len(args.bags)} recordings')
-        print('interrupted: writing what is done', file=sys.stderr)
-    finally:
-        if jobs > 1:
-            pool.shutdown(cancel_futures=True)
-    complete = not errors
-    if results or complete:
-        write_report(results, files, out, errors)
-        summary = write_summary(results, out, complete)
-        print(f'summary: {summary}')
-        print(f'report: {out / "report.md"}')
-    if interrupted:
-        return 130
-    return 0 if complete else 1
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

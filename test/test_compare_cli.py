@@ -246,14 +246,14 @@ def test_two_recordings_of_one_name_keep_their_own_outputs(tmp_path):
 
 
 def test_a_second_compare_into_the_same_out_is_refused_while_the_first_runs(tmp_path, capsys):
-    from imu_velocity.cli import _OutLock
+    from imu_velocity.batch import OutLock
 
     out = tmp_path / 'out'
     out.mkdir()
-    held = _OutLock(out)
+    held = OutLock(out)
     try:
         assert main(['compare', str(CASE2), '--out', str(out), '--no-figures']) == 1
-        assert f'another imu-velocity compare (pid ' in capsys.readouterr().err
+        assert 'another imu-velocity compare (pid ' in capsys.readouterr().err
     finally:
         held.release()
     assert main(['compare', str(CASE2), '--out', str(out), '--no-figures']) == 0
