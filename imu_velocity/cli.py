@@ -150,7 +150,10 @@ def cmd_noise(args: argparse.Namespace) -> int:
         nested.setdefault(group, {})[name] = float(f'{value:.4g}')
     text = yaml.safe_dump({ESTIMATOR_NODE: {'ros__parameters': nested}}, sort_keys=False)
     if args.out:
-        Path(args.out).write_text(f'# imu-velocity noise {args.bag} (inflate {args.inflate:g})\n' + text)
+        try:
+            Path(args.out).write_text(f'# imu-velocity noise {args.bag} (inflate {args.inflate:g})\n' + text)
+        except OSError as exc:
+            raise ImuVelocityError(f'--out {args.out}: cannot write the parameter file: {exc.strerror or exc}') from exc
         print(f'wrote {args.out}')
     else:
         print(text)

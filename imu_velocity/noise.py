@@ -72,10 +72,34 @@ def _axis(x: np.ndarray, rate: float) -> AxisNoise:
     return AxisNoise(density, b, b / float(np.sqrt(tau[k])), float(x.mean()))
 
 
+STILL_BLOCK_S = 1.0
+MAX_BLOCK_ACCEL_STD = 0.2
+"""m/s²: 1-s means of a standing sensor's acceleration wander less than this (vibration averages out;
+driving moves them by a good part of 1 m/s²)"""
+MAX_BLOCK_RATE_STD = 0.02
+"""rad/s: the same for the rates (a car's turns move them by 0.1 and more)"""
+
+
+def _check_still(series: ImuSeries) -> None:
+    """A recording that moves would give noise parameters of its motion: refuse it, saying why."""
+    n = max(int(round(series.rate_hz * STILL_BLOCK_S)), 1)
+    blocks = len(series) // n
+    if blocks < 3:
+        return
+    means = [x[:blocks * n].reshape(blocks, n, 3).mean(axis=1).std(axis=0).max() for x in (series.accel, series.gyro)]
+    if means[0] > MAX_BLOCK_ACCEL_STD or means[1] > MAX_BLOCK_RATE_STD:
+        raise ImuVelocityError(
+            f'{series.source or "recording"}: not still: its {STILL_BLOCK_S:g}-s means wander by {means[0]:.3g} m/s^2 '
+            f'and {means[1]:.3g} rad/s (std; a standing sensor stays under {MAX_BLOCK_ACCEL_STD:g} and '
+            f'{MAX_BLOCK_RATE_STD:g}); the noise parameters need a recording of the sensor standing')
+
+
 def estimate_noise(series: ImuSeries, min_seconds: float = 20.0) -> NoiseEstimate:
+    """Allan deviation of each axis of a still recording (refused when it is short or moves)."""
     if series.duration < min_seconds:
         raise ImuVelocityError(f'{series.source or "recording"}: {series.duration:.1f} s of data; the Allan '
                                f'deviation needs a still recording of at least {min_seconds:.0f} s')
+    _check_still(series)
     rate = series.rate_hz
     accel = tuple(_axis(series.accel[:, k], rate) for k in range(3))
     gyro = tuple(_axis(series.gyro[:, k], rate) for k in range(3))

@@ -53,3 +53,12 @@ def test_cli_writes_estimator_config(tmp_path):
     # the file is a valid estimator config
     assert main(['compare', str(tmp_path / 'still'), '--out', str(tmp_path / 'o'), '--config', str(out),
                  '--no-figures']) == 0
+
+
+def test_a_recording_that_moves_is_refused(tmp_path, capsys):
+    from imu_velocity.simulator import simulate
+
+    imu, _ = simulate(2)
+    path = write_bag(tmp_path / 'drive', imu)
+    assert main(['noise', str(path)]) == 1
+    assert 'not still' in capsys.readouterr().err
