@@ -171,11 +171,16 @@ def test_diagnostics_recover_count_over_resets_and_see_a_stalled_input(ros, rig)
     assert ros.spin_until(lambda: len(diags) > n, timeout=3)
     values = _status(diags)[2]
     assert int(values['bad_values']) == 1 and int(values['samples']) >= 419
+    assert values['input_lost'] == '0'  # the logger's uneven timing is not taken for lost messages
+    n = len(diags)
+    send(pub, imu, 440, 460)  # samples 420..439 never arrive
+    assert ros.spin_until(lambda: any('lost on the way' in d.status[0].message for d in diags[n:]), timeout=4)
+    assert int(_status(diags)[2]['input_lost']) >= 19
     # nothing comes for longer than stale_after_s (1 s)
     assert ros.spin_until(lambda: 'no IMU input for' in _status(diags)[1], timeout=5)
     assert _status(diags)[0] == DiagnosticStatus.WARN
     n = len(diags)
-    send(pub, imu, 420, 470)
+    send(pub, imu, 460, 510)
     assert ros.spin_until(lambda: any(d.status[0].level == DiagnosticStatus.OK for d in diags[n:]), timeout=4)
 
 

@@ -105,6 +105,7 @@ class VelocityEstimatorNode(Node):
         self._earlier_counters: dict[str, int] = {}
         """the counters of the filters before the last reset: /diagnostics counts over the node's life"""
         self._bad_reported = 0
+        self._lost_reported = 0
 
     def _on_imu(self, msg: Imu) -> None:
         t, accel, gyro = imu_from_msg(msg)
@@ -218,17 +219,22 @@ class VelocityEstimatorNode(Node):
         counters = self.life_counters()
         bad = counters['bad_values'] + counters['nonpositive_dt'] + counters['gaps']
         new_bad, self._bad_reported = bad - self._bad_reported, bad
+        new_lost, self._lost_reported = self.monitor.lost - self._lost_reported, self.monitor.lost
         fault = self.estimator.health.fault
         now = time.time()
         age = self.monitor.age_s(now)
         silent = now - self._started if age is None else age
         stale = silent > self.get_parameter('stale_after_s').value
-        level = DiagnosticStatus.WARN if new_bad or fault or stale else DiagnosticStatus.OK
+        level = DiagnosticStatus.WARN if new_bad or new_lost or fault or stale else DiagnosticStatus.OK
         if stale:
             message = (f'no IMU input for {silent:.1f} s' if age is not None else
                        f'no IMU input yet ({silent:.1f} s)')
         elif fault:
             message = f'filter fault, re-initialising at the next standstill: {fault}'
+        elif new_lost:
+            message = f'{new_lost} IMU messages lost on the way in the last period (holes in the stamps)'
+            self.get_logger().warning(f'{message}: a burst the subscription queue (queue_depth) could not hold?',
+                                      throttle_duration_sec=10.0)
         elif new_bad:
             message = f'{new_bad} bad samples skipped in the last period'
         else:
