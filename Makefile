@@ -70,7 +70,7 @@ results: venv
 
 # Issue 10's offline speed figures (so far: the thesis filter, compiled against filterpy)
 bench: venv
-	$(BIN)/python bench/offline.py --data $(DATA)
+	$(BIN)/python bench/offline.py --data $(DATA) --readme README.md
 
 bench-live: venv
 	$(BIN)/python bench/live.py

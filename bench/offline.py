@@ -32,11 +32,26 @@ sys.path.insert(0, str(ROOT))
 
 from imu_velocity import bagio  # noqa: E402
 from imu_velocity.bagio import read_recording_imu  # noqa: E402
+from imu_velocity.cli import fill_block  # noqa: E402
 from imu_velocity.kalman import ThesisKalmanConfig, filter_axes, filter_axes_reference  # noqa: E402
 from imu_velocity.strapdown import StrapdownEstimator  # noqa: E402
 
 CLI = Path(sys.executable).with_name('imu-velocity')
 JOBS_DRIVES = ('wid_trial02', 'wid_trial03')
+README_START = '<!-- offline-bench:start -->'
+README_END = '<!-- offline-bench:end -->'
+TARGETS = {'compare_samples_per_s': '>= 100,000', 'compare_vs_rosbags_read': '<= 3', 'filter_step_us': '<= 5',
+           'filter_max_abs_diff': '<= 1e-9', 'thesis_kf_vs_filterpy': '>= 50', 'thesis_kf_max_abs_diff': '<= 1e-9'}
+
+
+def readme_table(figures: dict, drive: str) -> str:
+    """The README's table of one run's figures, with issue 10's targets beside them."""
+    lines = [f'`make bench` on {drive} ({figures["samples"]} samples), one run:', '',
+             '| figure | value | target |', '|---|---|---|']
+    for key, value in figures.items():
+        shown = 'n/a (no compiled EKF yet)' if value is None else (f'{value:.3g}' if isinstance(value, float) else value)
+        lines.append(f'| `{key}` | {shown} | {TARGETS.get(key, "")} |')
+    return '\n'.join(lines)
 
 
 def best_of(repeat: int, run) -> tuple[float, np.ndarray]:
@@ -53,7 +68,7 @@ def compare_run(bags: list[Path], jobs: int) -> float:
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
         subprocess.run([str(CLI), 'compare', *map(str, bags), '--out', out, '--no-figures', '--jobs', str(jobs)],
-                       check=True, stdout=subprocess.DEVNULL)
+                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         return time.perf_counter() - start
 
 
@@ -71,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--data', default=str(ROOT.parent / 'shared' / 'data'))
     parser.add_argument('--drive', default='rtklib_drive0708')
     parser.add_argument('--repeat', type=int, default=3)
+    parser.add_argument('--readme', help='fill the offline-bench block of this README with the figures')
     args = parser.parse_args(argv)
     data = Path(args.data)
     bag = data / args.drive
@@ -97,13 +113,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f'thesis filter, 2 axes: compiled {fast_s * 1e3:.1f} ms, filterpy {ref_s:.2f} s ({ref_s / fast_s:.0f}x), '
           f'max |difference| {diff:.2e}; first call {compile_s:.2f} s')
     print(f'{" + ".join(JOBS_DRIVES)}: --jobs 2 is {jobs_speedup:.2f}x --jobs 1')
-    print(json.dumps({'samples': n, 'compare_samples_per_s': round(n / compare_s, 1),
-                      'rosbags_samples_per_s': round(n / rosbags_s, 1), 'read_samples_per_s': round(n / read_s, 1),
-                      'filter_step_us': round(step_s * 1e6, 2), 'filter_step_reference_us': None,
-                      'filter_max_abs_diff': None, 'thesis_kf_vs_filterpy': round(ref_s / fast_s, 1),
-                      'thesis_kf_max_abs_diff': diff, 'thesis_kf_compile_s': round(compile_s, 3),
-                      'peak_rss_mb': round(peak_rss_mb, 1), 'jobs_speedup': round(jobs_speedup, 2),
-                      'compare_vs_rosbags_read': round(compare_s / rosbags_s, 2)}))
+    figures = {'samples': n, 'compare_samples_per_s': round(n / compare_s, 1),
+               'rosbags_samples_per_s': round(n / rosbags_s, 1), 'read_samples_per_s': round(n / read_s, 1),
+               'filter_step_us': round(step_s * 1e6, 2), 'filter_step_reference_us': None,
+               'filter_max_abs_diff': None, 'thesis_kf_vs_filterpy': round(ref_s / fast_s, 1),
+               'thesis_kf_max_abs_diff': diff, 'thesis_kf_compile_s': round(compile_s, 3),
+               'peak_rss_mb': round(peak_rss_mb, 1), 'jobs_speedup': round(jobs_speedup, 2),
+               'compare_vs_rosbags_read': round(compare_s / rosbags_s, 2)}
+    if args.readme:
+        fill_block(Path(args.readme), README_START, README_END, readme_table(figures, args.drive))
+    print(json.dumps(figures))
     return 0
 
 
