@@ -149,10 +149,16 @@ def test_sigint_delivers_the_last_smoothed_path(isolated_ros, tmp_path):
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_while_starting_up_ends_quietly(isolated_ros, tmp_path, sig):
     log_path = tmp_path / 'node.log'
-    with open(log_path, 'w') as log:
-        proc = start([str(BIN / 'velocity_estimator')], log)
-        time.sleep(0.3)  # still importing rclpy and numpy
-        code = stop(proc, sig)
+    ready = tmp_path / 'ready'
+    os.environ['IMU_VELOCITY_SIGNALS_READY'] = str(ready)
+    try:
+        with open(log_path, 'w') as log:
+            proc = start([str(BIN / 'velocity_estimator')], log)
+            assert wait_for(ready, 30)
+            time.sleep(0.05)  # still importing rclpy and numpy (that takes a second or more)
+            code = stop(proc, sig)
+    finally:
+        del os.environ['IMU_VELOCITY_SIGNALS_READY']
     text = log_path.read_text()
     assert code in (0, 128 + sig), text
     assert 'Traceback' not in text, text

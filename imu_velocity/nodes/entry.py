@@ -1,5 +1,8 @@
 """The nodes' console scripts: Ctrl-C or SIGTERM while the node's modules still load (rclpy and numpy
-take seconds) ends the process quietly, as it does once the node spins (``common.spin_nodes``)."""
+take seconds) ends the process quietly, as it does once the node spins (``common.spin_nodes``).
+
+A supervisor (or a test) that sets ``IMU_VELOCITY_SIGNALS_READY`` to a file name gets that file
+written once the process takes signals this way."""
 
 from __future__ import annotations
 
@@ -20,13 +23,15 @@ def _leave(code: int) -> None:
 
 
 def _run(module: str, function: str = 'main') -> int:
-    previous = signal.signal(signal.SIGTERM, lambda *_: _leave(128 + signal.SIGTERM))
-    try:
-        main = getattr(importlib.import_module(f'imu_velocity.nodes.{module}'), function)
-    except KeyboardInterrupt:
-        _leave(128 + signal.SIGINT)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    # not KeyboardInterrupt: an extension being imported may swallow it, and the node would start anyway.
+    # The handlers stay until spin_nodes puts its own (no moment with Python's defaults in between).
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: _leave(128 + signum))
+    ready = os.environ.get('IMU_VELOCITY_SIGNALS_READY')
+    if ready:
+        with open(ready, 'w') as f:
+            f.write(str(os.getpid()))
+    main = getattr(importlib.import_module(f'imu_velocity.nodes.{module}'), function)
     return main()
 
 
