@@ -190,17 +190,18 @@ def _read_imu_columns(path: Path, topic: str | None) -> tuple[ImuColumns, list[s
 
 def _read_imu_objects(path: Path, topic: str | None) -> ImuColumns:
     """The rosbags path of :func:`read_imu`: one deserialised message at a time."""
-    t, acc, gyr = [], [], []
+    t, ns, acc, gyr = [], [], [], []
     frame = ''
     for stamp, msg in iter_imu_messages(path, topic):
         t.append(stamp)
+        ns.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
         a, g = msg.linear_acceleration, msg.angular_velocity
         acc.append((a.x, a.y, a.z))
         gyr.append((g.x, g.y, g.z))
         frame = frame or msg.header.frame_id
     if not t:
         raise BagError(f'{path}: the IMU topic has no messages')
-    return ImuColumns(np.array(t), np.array(acc), np.array(gyr), frame)
+    return ImuColumns(np.array(t), np.array(acc), np.array(gyr), frame, np.array(ns, dtype=np.int64))
 
 
 def read_imu(path: Path, topic: str | None = None) -> ImuSeries:
@@ -217,7 +218,7 @@ def read_imu(path: Path, topic: str | None = None) -> ImuSeries:
         columns, notes = _read_imu_objects(path, topic), []
     # one bad reading is one lost sample, as the estimator node skips it live; not a lost recording
     raw = ImuSeries(columns.stamp, columns.accel, columns.gyro, frame_id=columns.frame_id or 'imu_link',
-                    source=str(path), skipped=tuple(notes))
+                    source=str(path), skipped=tuple(notes), stamp_ns=columns.stamp_ns)
     try:
         return raw.usable()
     except InputFormatError as exc:

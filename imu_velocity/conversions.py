@@ -38,10 +38,15 @@ def stamp_to_seconds(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def imu_to_msg(t: float, accel, gyro, frame_id: str, accel_var: float, gyro_var: float) -> Imu:
-    """An Imu message without orientation (orientation_covariance[0] = -1), covariances diagonal."""
+def imu_to_msg(t: float, accel, gyro, frame_id: str, accel_var: float, gyro_var: float,
+               stamp_ns: int | None = None) -> Imu:
+    """An Imu message without orientation (orientation_covariance[0] = -1), covariances diagonal;
+    stamped ``stamp_ns`` exactly when given, else ``t``."""
     msg = Imu()
-    msg.header.stamp = seconds_to_stamp(t)
+    if stamp_ns is not None:
+        msg.header.stamp = Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000))
+    else:
+        msg.header.stamp = seconds_to_stamp(t)
     msg.header.frame_id = frame_id
     msg.orientation.w = 1.0
     msg.orientation_covariance[0] = -1.0

@@ -230,6 +230,8 @@ class ImuColumns:
     accel: np.ndarray
     gyro: np.ndarray
     frame_id: str
+    stamp_ns: np.ndarray | None = None
+    """header stamps exactly, integer ns"""
 
 
 def decode_imu(messages: list[bytes]) -> ImuColumns:
@@ -262,4 +264,5 @@ def decode_imu(messages: list[bytes]) -> ImuColumns:
     if name_len[0] > 0:
         frame_id = bytes(first[16:16 + int(name_len[0]) - 1]).decode(errors='replace')
     stamp = sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
-    return ImuColumns(stamp, values[:, 25:28].copy(), values[:, 13:16].copy(), frame_id)
+    stamp_ns = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
+    return ImuColumns(stamp, values[:, 25:28].copy(), values[:, 13:16].copy(), frame_id, stamp_ns)

@@ -87,8 +87,12 @@ class ReplaySource:
             elif len(out) >= self.batch:
                 break
             i = self.index
-            stamp = self.start + rel[i] / (self.rate if self.rate > 0 else 1.0) if self.restamp else float(s.t[i])
-            out.append(ImuSample(stamp, s.accel[i], s.gyro[i]))
+            if self.restamp:
+                out.append(ImuSample(self.start + rel[i] / (self.rate if self.rate > 0 else 1.0), s.accel[i],
+                                     s.gyro[i]))
+            else:
+                out.append(ImuSample(float(s.t[i]), s.accel[i], s.gyro[i],
+                                     stamp_ns=None if s.stamp_ns is None else int(s.stamp_ns[i])))
             self.index += 1
         return out
 

@@ -64,6 +64,8 @@ class ImuSample:
     accel: np.ndarray
     gyro: np.ndarray
     temperature: float | None = None
+    stamp_ns: int | None = None
+    """the recorded stamp exactly, in integer nanoseconds, when it came from a bag"""
 
 
 MAX_ACCEL = 1e4
@@ -87,6 +89,9 @@ class ImuSeries:
     """Full-scale gyro range in rad/s when known."""
     skipped: tuple[str, ...] = ()
     """what reading the recording left out, one line each (say, samples with a NaN reading)"""
+    stamp_ns: np.ndarray | None = None
+    """the stamps exactly, integer nanoseconds (a bag's header stamps; ``t`` in float seconds is ~0.1 us off
+    at today's epoch)"""
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float)
@@ -99,6 +104,11 @@ class ImuSeries:
         object.__setattr__(self, 't', t)
         object.__setattr__(self, 'accel', accel)
         object.__setattr__(self, 'gyro', gyro)
+        if self.stamp_ns is not None:
+            stamp_ns = np.asarray(self.stamp_ns, dtype=np.int64)
+            if stamp_ns.shape != t.shape:
+                raise ValueError(f'{self.source or "IMU series"}: {stamp_ns.size} exact stamps for {t.size} samples')
+            object.__setattr__(self, 'stamp_ns', stamp_ns)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -137,7 +147,8 @@ class ImuSeries:
                                 f'{int(np.flatnonzero(mask)[0])})',)
             keep = ~(bad | wild)
             series = ImuSeries(self.t[keep], self.accel[keep], self.gyro[keep], self.frame_id, self.source,
-                               self.accel_range, self.gyro_range, skipped)
+                               self.accel_range, self.gyro_range, skipped,
+                               None if self.stamp_ns is None else self.stamp_ns[keep])
         if len(series) < max(min_samples, 1):
             raise InputFormatError(f'{where}: {len(series)} usable IMU samples of {len(self)}; at least '
                                    f'{max(min_samples, 1)} needed')

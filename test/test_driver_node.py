@@ -95,6 +95,10 @@ def test_bag_replay_is_fast_and_keeps_recorded_stamps(ros):
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got])
     assert stamps[0] == pytest.approx(driver.replay.series.t[0])
     assert np.all(np.diff(stamps) > 0)
+    from imu_velocity import bagio
+
+    recorded = bagio._read_imu_objects(BAGS / 'case02_straight_asphalt_fast_low', None).stamp_ns
+    assert [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in got] == list(recorded)  # exact
 
 
 def test_replay_stamps_on_the_node_clock_and_takes_its_speed_live(ros):

@@ -40,7 +40,8 @@ def test_columns_equal_rosbags(tmp_path, storage, compress):
     slow = bagio._read_imu_objects(bag, '/imu')
     assert notes == []
     assert fast.stamp.size == 3000
-    for a, b in ((fast.stamp, slow.stamp), (fast.accel, slow.accel), (fast.gyro, slow.gyro)):
+    for a, b in ((fast.stamp, slow.stamp), (fast.stamp_ns, slow.stamp_ns), (fast.accel, slow.accel),
+                 (fast.gyro, slow.gyro)):
         assert np.array_equal(a, b)
     assert fast.frame_id == slow.frame_id == 'a'
 

@@ -145,7 +145,8 @@ class _Driver:
         for s in samples:
             if limit and max(abs(v) for v in s.accel) >= 0.999 * limit:
                 self.saturated += 1
-            self.publisher.publish(imu_to_msg(s.t, s.accel, s.gyro, c.frame_id, self.accel_var, self.gyro_var))
+            self.publisher.publish(imu_to_msg(s.t, s.accel, s.gyro, c.frame_id, self.accel_var, self.gyro_var,
+                                              s.stamp_ns))
             self.stats.add(s.t, time.time())
             self.published += 1
 
