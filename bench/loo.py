@@ -7,8 +7,10 @@ Each file holds one setting's rows (every drive × change). For each drive left 
 lowest score on the *other* drives is chosen, and the left-out drive's score under that choice is
 reported beside its in-sample score (under the setting chosen on all drives). A drive's score is the
 median |distance error| over its cases; a diverged case counts as 100 % (``both``: the mean of the two
-filters' scores, the smoothed result and the live odometry weighed alike). A setting that wins in-sample
-but loses left-out is a fit, not a fix. The last line is JSON: ``chosen``, ``left_out_mean_pct``,
+filters' scores, the smoothed result and the live odometry weighed alike). A divergence anywhere breaks a
+bar outright, which a median hides: a setting with fewer diverged cases on the drives it is chosen on
+always wins, and the scores decide between settings with as many. A setting that wins in-sample but
+loses left-out is a fit, not a fix. The last line is JSON: ``chosen``, ``left_out_mean_pct``,
 ``in_sample_mean_pct``.
 """
 
@@ -29,41 +31,66 @@ TABLE_START = '<!-- loo:start -->'
 TABLE_END = '<!-- loo:end -->'
 
 
-def drive_scores(rows: list[dict], method: str) -> dict[str, float]:
+class DriveScore(float):
+    """A drive's score (%), carrying how many of its cases diverged."""
+
+    diverged: int = 0
+
+    @classmethod
+    def of(cls, value: float, diverged: int) -> DriveScore:
+        score = cls(value)
+        score.diverged = diverged
+        return score
+
+
+def drive_scores(rows: list[dict], method: str) -> dict[str, DriveScore]:
     if method == 'both':
         smoothed, forward = drive_scores(rows, 'kalman'), drive_scores(rows, 'kalman_forward')
-        return {d: 0.5 * (smoothed[d] + forward[d]) for d in smoothed}
+        return {d: DriveScore.of(0.5 * (smoothed[d] + forward[d]), smoothed[d].diverged) for d in smoothed}
     by: dict[str, list[float]] = {}
+    diverged: dict[str, int] = {}
     for r in rows:
         value = r[method]
         error = 100.0 if value is None or r['diverged'] else abs(value)
         by.setdefault(r['drive'], []).append(min(error, 100.0))
-    return {d: statistics.median(v) for d, v in by.items()}
+        diverged[r['drive']] = diverged.get(r['drive'], 0) + int(bool(r['diverged']))
+    return {d: DriveScore.of(statistics.median(v), diverged[d]) for d, v in by.items()}
 
 
-def score(scores: dict[str, float], drives: list[str]) -> float:
+def score(scores: dict[str, DriveScore], drives: list[str]) -> float:
     return statistics.mean(scores[d] for d in drives)
+
+
+def rank(scores: dict[str, DriveScore], drives: list[str]) -> tuple[int, float]:
+    """What a choice minimises: diverged cases first, then the mean score."""
+    return sum(scores[d].diverged for d in drives), score(scores, drives)
+
+
+def _cell(value: DriveScore) -> str:
+    return f'{value:.1f}' + (' ✗' * min(value.diverged, 1))
 
 
 def loo_table(settings: dict[str, dict[str, float]]) -> tuple[str, dict]:
     """The markdown table (one row per left-out drive, every setting's score beside it) and the summary."""
     drives = sorted(set.intersection(*(set(s) for s in settings.values())))
-    best_all = min(settings, key=lambda n: score(settings[n], drives))
+    best_all = min(settings, key=lambda n: rank(settings[n], drives))
     names = list(settings)
     lines = ['| left out | chosen on the others | left-out score % | in-sample score % (' + best_all + ') | '
              + ' | '.join(names) + ' |', '|---|---|---|---|' + '---|' * len(names)]
     left_out = []
     for drive in drives:
         others = [d for d in drives if d != drive]
-        chosen = min(settings, key=lambda n: score(settings[n], others))
+        chosen = min(settings, key=lambda n: rank(settings[n], others))
         left_out.append(settings[chosen][drive])
-        cells = ' | '.join(f'{settings[n][drive]:.1f}' for n in names)
-        lines.append(f'| {drive} | {chosen} | {settings[chosen][drive]:.1f} | {settings[best_all][drive]:.1f} | '
+        cells = ' | '.join(_cell(settings[n][drive]) for n in names)
+        lines.append(f'| {drive} | {chosen} | {_cell(settings[chosen][drive])} | {_cell(settings[best_all][drive])} | '
                      f'{cells} |')
     means = ' | '.join(f'{score(settings[n], drives):.1f}' for n in names)
     lines.append(f'| mean | | {statistics.mean(left_out):.1f} | {score(settings[best_all], drives):.1f} | {means} |')
     summary = {'chosen': best_all, 'left_out_mean_pct': round(statistics.mean(left_out), 2),
                'in_sample_mean_pct': round(score(settings[best_all], drives), 2)}
+    lines.append('')
+    lines.append('✗: a case of that drive diverged (a speed above twice the truth maximum + 5 m/s).')
     return '\n'.join(lines), summary
 
 
