@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -126,6 +127,11 @@ def _outcome(future, bag: str) -> tuple[object | None, dict[str, str], str | Non
         return None, {}, f'{bag}: its worker process failed ({type(exc).__name__}: {exc})'
 
 
+def _interrupt(_signum, _frame) -> None:
+    """SIGTERM as Ctrl-C: stop, and write what is done."""
+    raise KeyboardInterrupt
+
+
 def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: EstimatorConfig, out: Path,
                 jobs: int | None = None, figures: bool = True, odometry_bag: bool = False) -> int:
     """``imu-velocity compare``: every recording (``jobs`` at once, default: the cores), a table each,
@@ -145,6 +151,7 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
         outcomes = (_outcome(f, bag) for f, bag in zip([pool.submit(_compare_one, *w) for w in work], bags))
     results, files, errors = [], {}, []
     interrupted = False
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         # in the order given, whatever the order they finish in: the same output as one job
         for name, (result, bag_files, error) in zip(names, outcomes):
@@ -161,8 +168,10 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
         errors.append(f'interrupted after {len(results) + len(errors)} of {len(bags)} recordings')
         print('interrupted: writing what is done', file=sys.stderr)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         if jobs > 1:
-            pool.shutdown(cancel_futures=True)
+            # on an interrupt, what runs finishes on its own; nothing waits for it here
+            pool.shutdown(wait=not interrupted, cancel_futures=True)
     complete = not errors
     if results or complete:
         write_report(results, files, out, errors)

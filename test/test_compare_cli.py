@@ -257,3 +257,25 @@ def test_a_second_compare_into_the_same_out_is_refused_while_the_first_runs(tmp_
     finally:
         held.release()
     assert main(['compare', str(CASE2), '--out', str(out), '--no-figures']) == 0
+
+
+def test_sigterm_writes_what_is_done(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / 'out'
+    proc = subprocess.Popen([sys.executable, '-m', 'imu_velocity.cli', 'compare', str(CASE2), str(CASE2),
+                             '--out', str(out), '--no-figures', '--jobs', '1'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = ''
+    while 'kalman' not in first:  # the first recording's table
+        line = proc.stdout.readline()
+        assert line, proc.stderr.read()
+        first += line
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert 'Traceback' not in err and 'interrupted: writing what is done' in err
+    kept = json.loads((out / 'summary.incomplete.json').read_text())
+    assert [b['bag'] for b in kept['bags']] == [CASE2.name]
