@@ -40,31 +40,62 @@ def thesis_codes(path: Path) -> tuple[int, int]:
 def read_thesis_txt(path: str | Path) -> ImuSeries:
     path = Path(path)
     g_code, a_code = thesis_codes(path)
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFormatError(f'{path}: cannot read: {exc}') from exc
-    rows = []
-    for number, line in enumerate(lines, start=1):
-        fields = line.split()
-        if not fields:
-            continue
-        if len(fields) != 7:
-            raise InputFormatError(f'{path}:{number}: expected 7 fields "ax ay az gx gy gz t_ms", got {len(fields)}')
-        try:
-            values = [int(f) for f in fields]
-        except ValueError:
-            raise InputFormatError(f'{path}:{number}: fields must be integers, got {line.strip()!r}') from None
-        if any(not -32768 <= v <= 32767 for v in values[:6]):
-            raise InputFormatError(f'{path}:{number}: readings must be signed 16-bit (-32768..32767)')
-        rows.append(values)
+    text, skipped = _read_text(path)
+    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1) if line.split()]
+    rows, skipped = _parse_lines(path, text, lines, _thesis_row, skipped)
     if not rows:
         raise InputFormatError(f'{path}: no samples')
     data = np.array(rows, dtype=float)
     t = data[:, 6] / 1000.0
     check_timestamps(t, str(path))
     return ImuSeries(t, data[:, 0:3] * accel_scale(a_code), data[:, 3:6] * gyro_scale(g_code),
-                     source=str(path), accel_range=accel_range(a_code), gyro_range=gyro_range(g_code))
+                     source=str(path), accel_range=accel_range(a_code), gyro_range=gyro_range(g_code),
+                     skipped=skipped)
+
+
+def _thesis_row(path: Path, number: int, line: str) -> list[int]:
+    fields = line.split()
+    if len(fields) != 7:
+        raise InputFormatError(f'{path}:{number}: expected 7 fields "ax ay az gx gy gz t_ms", got {len(fields)}')
+    try:
+        values = [int(f) for f in fields]
+    except ValueError:
+        raise InputFormatError(f'{path}:{number}: fields must be integers, got {line.strip()!r}') from None
+    if any(not -32768 <= v <= 32767 for v in values[:6]):
+        raise InputFormatError(f'{path}:{number}: readings must be signed 16-bit (-32768..32767)')
+    return values
+
+
+def _read_text(path: Path) -> tuple[str, tuple[str, ...]]:
+    """A text file as a logger leaves it: a UTF-8 byte-order mark is dropped, and so is the run of NUL
+    bytes an SD card's unwritten block leaves at the end (said in the notes)."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputFormatError(f'{path}: cannot read: {exc.strerror or exc}') from exc
+    notes: tuple[str, ...] = ()
+    padding = len(data) - len(data.rstrip(b'\x00'))
+    if padding:
+        data = data[:len(data) - padding]
+        notes = (f'{padding} NUL bytes at the end ignored (an unwritten block of the logger\'s card)',)
+    try:
+        return data.decode('utf-8-sig'), notes
+    except UnicodeDecodeError as exc:
+        raise InputFormatError(f'{path}: not UTF-8 text (byte {exc.start}): {exc.reason}') from None
+
+
+def _parse_lines(path: Path, text: str, lines: list[tuple[int, str]], parse, notes: tuple[str, ...]):
+    """Every line through ``parse``; a last line without its newline that does not parse is what a
+    writer killed mid-line leaves: only it is lost (said in the notes)."""
+    rows = []
+    for number, line in lines:
+        try:
+            rows.append(parse(path, number, line))
+        except InputFormatError as exc:
+            if number != lines[-1][0] or text.endswith('\n'):
+                raise
+            notes += (f'{exc} (an unfinished last line, skipped)',)
+    return rows, notes
 
 
 def write_thesis_txt(path: str | Path, series: ImuSeries, gyro_code: int, accel_code: int) -> Path:
@@ -83,10 +114,7 @@ def write_thesis_txt(path: str | Path, series: ImuSeries, gyro_code: int, accel_
 
 def read_csv(path: str | Path) -> ImuSeries:
     path = Path(path)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFormatError(f'{path}: cannot read: {exc}') from exc
+    text, skipped = _read_text(path)
     lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
              if line.strip() and not line.lstrip().startswith('#')]
     if not lines:
@@ -98,16 +126,8 @@ def read_csv(path: str | Path) -> ImuSeries:
         raise InputFormatError(f'{path}:{header_number}: header lacks column(s) {", ".join(missing)}; '
                                f'expected {",".join(CSV_COLUMNS)}')
     index = [names.index(c) for c in CSV_COLUMNS]
-    rows = []
-    skipped: tuple[str, ...] = ()
-    for number, line in lines[1:]:
-        try:
-            rows.append(_csv_row(path, number, line, names, index))
-        except InputFormatError as exc:
-            # a last line without its newline is what a writer killed mid-line leaves: only it is lost
-            if number != lines[-1][0] or text.endswith('\n'):
-                raise
-            skipped = (f'{exc} (an unfinished last line, skipped)',)
+    rows, skipped = _parse_lines(path, text, lines[1:], lambda p, n, line: _csv_row(p, n, line, names, index),
+                                 skipped)
     if not rows:
         raise InputFormatError(f'{path}: header but no samples')
     data = np.array(rows)
@@ -116,6 +136,7 @@ def read_csv(path: str | Path) -> ImuSeries:
 
 
 def _csv_row(path: Path, number: int, line: str, names: list[str], index: list[int]) -> list[float]:
+    """One CSV line's values in CSV_COLUMNS order."""
     fields = next(csv.reader([line]))
     if len(fields) != len(names):
         raise InputFormatError(f'{path}:{number}: expected {len(names)} fields, got {len(fields)}')

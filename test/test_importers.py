@@ -83,6 +83,17 @@ def test_csv_cut_mid_line_keeps_every_whole_line(tmp_path):
         read_csv(path)
 
 
+def test_a_bom_and_a_cards_nul_padding_are_read_past(tmp_path):
+    csv_path = tmp_path / 'imu.csv'
+    csv_path.write_bytes(b'\xef\xbb\xbft,ax,ay,az,gx,gy,gz\n0,0,0,9.8,0,0,0\n0.01,0,0,9.8,0,0,0\n' + b'\x00' * 512)
+    s = read_csv(csv_path)
+    assert len(s) == 2 and '512 NUL bytes at the end ignored' in s.skipped[0]
+    txt = tmp_path / 'G0A0R1.txt'
+    txt.write_bytes(b'\xef\xbb\xbf0 0 16384 0 0 0 0\n0 0 16384 0 0 0 10\n0 0 163' + b'\x00' * 100)
+    s = read_thesis_txt(txt)
+    assert len(s) == 2 and len(s.skipped) == 2 and 'unfinished last line' in s.skipped[1]
+
+
 def test_convert_to_bag(tmp_path):
     txt = write_thesis_txt(tmp_path / 'G0A0R2.txt', sample_series(), 0, 0)
     assert main(['convert', str(txt), str(tmp_path / 'bag')]) == 0
