@@ -162,3 +162,14 @@ def test_a_signal_while_starting_up_ends_quietly(isolated_ros, tmp_path, sig):
     text = log_path.read_text()
     assert code in (0, 128 + sig), text
     assert 'Traceback' not in text, text
+
+
+@pytest.mark.parametrize('value,expected', [('time_jump_reset_s:=-5.0', 'out of range'),
+                                            ('still.window_s:=abc', "expecting type 'DOUBLE'"),
+                                            ('queue_depth:=0', 'out of range')])
+def test_a_bad_parameter_at_start_up_is_one_line_naming_it(isolated_ros, tmp_path, value, expected):
+    out = subprocess.run([str(BIN / 'velocity_estimator'), '--ros-args', '-p', value], capture_output=True,
+                         text=True, timeout=60, env=dict(os.environ))
+    lines = (out.stdout + out.stderr).strip().splitlines()
+    assert out.returncode == 1 and len(lines) == 1, lines
+    assert expected in lines[0] and value.split(':=')[0] in lines[0]

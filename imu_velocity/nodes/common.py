@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -81,7 +82,8 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
                     break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ImuVelocityError as exc:
+    except (ImuVelocityError, ParameterException) as exc:
+        # a parameter out of its range or of the wrong type at start-up: one line, naming it
         print(f'error: {exc}', file=sys.stderr)
         code = 1
     finally:

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu
@@ -41,7 +41,9 @@ class IntegrationComparisonNode(Node):
             read_only=True, description='where summary.json, figures and report.md go on shutdown / '
             '~/write_report (empty = not), and where the samples are logged as they come (live*.csv)'))
         self.declare_parameter('reliable', False, ro)
-        self.declare_parameter('queue_depth', 100, ro)
+        self.declare_parameter('queue_depth', 100, ParameterDescriptor(
+            read_only=True, description='IMU subscription depth',
+            integer_range=[IntegerRange(from_value=1, to_value=100000)]))
         self.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
             description='a stamp this far behind the last one starts a new recording (bag loop, clock jump), s',
             floating_point_range=[FloatingPointRange(from_value=0.001, to_value=3600.0)]))
