@@ -34,7 +34,8 @@ Perturbation = Callable[[ImuSeries, GroundTruth, np.random.Generator], tuple[Imu
 
 
 def _series(series: ImuSeries, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> ImuSeries:
-    return replace(series, t=t, accel=accel, gyro=gyro)
+    """The recording rewritten: new samples, so no exact recorded stamps."""
+    return replace(series, t=t, accel=accel, gyro=gyro, stamp_ns=None)
 
 
 def longest_truth_stop(truth: GroundTruth, first: bool = True, min_s: float = 2.0,

@@ -66,3 +66,18 @@ def test_every_change_runs():
     for name, change in PERTURBATIONS.items():
         out, out_truth = change(imu, truth, np.random.default_rng(1))
         assert len(out) > 10 and np.all(np.diff(out.t) > 0), name
+
+
+def test_every_change_applies_to_a_recording_read_from_a_bag():
+    """A bag's series carries its exact stamps (stamp_ns); a change that rewrites the samples drops them."""
+    from imu_velocity.bagio import read_recording_imu, read_recording_truth
+    from imu_velocity.perturbations import PERTURBATIONS
+
+    from conftest import BAGS
+
+    bag = next(BAGS.glob('case02*'))
+    series, truth = read_recording_imu(bag), read_recording_truth(bag)
+    assert series.stamp_ns is not None
+    for name, change in PERTURBATIONS.items():
+        changed, _ = change(series, truth, np.random.default_rng(0))
+        assert changed.stamp_ns is None or changed.stamp_ns.size == len(changed), name
