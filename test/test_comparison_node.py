@@ -71,6 +71,14 @@ def test_bad_samples_time_jumps_and_a_kill_lose_nothing(ros, tmp_path):
         pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0.0, 0.0))
     assert ros.spin_until(lambda: len(trap) == n - 1 + 200, timeout=60)
     assert node.skipped_bad == 1 and len(node.parts) == 1
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    diags = []
+    helper.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    mine = lambda: [d for d in diags if d.status[0].name == 'imu_velocity: integration_comparison']  # noqa: E731
+    assert ros.spin_until(lambda: mine(), timeout=3)
+    values = {kv.key: kv.value for kv in mine()[-1].status[0].values}
+    assert values['skipped_bad'] == '1' and values['recordings'] == '2' and values['samples'] == str(n - 1 + 200)
     assert all(np.isfinite(m.pose.pose.position.x) for m in trap)
     node.close()  # shutdown with no time for the report
     first = read_csv(tmp_path / 'live.csv')

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -21,9 +22,10 @@ from ..config import CompareConfig, EstimatorConfig
 from ..conversions import imu_from_msg, path_from_msg, planar_odometry, stamp_to_seconds
 from ..online import OnlineDeadReckoning
 from ..rotation import rotate_planar, yaw_from_quaternion
+from ..input_monitor import InputMonitor
 from ..sample_log import SampleLog
 from ..types import GroundTruth, ImuSeries, PlanarPath
-from .common import imu_qos, output_qos, spin_nodes
+from .common import diagnostic_array, imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
 
 __all__ = ['IntegrationComparisonNode', 'main']
@@ -72,6 +74,10 @@ class IntegrationComparisonNode(Node):
         self.log = SampleLog(Path(report_dir)) if report_dir else None
         self._worker: threading.Thread | None = None
         self._worker_outcome: str | None = None
+        self._last_outcome = ''
+        self.monitor = InputMonitor()
+        self._started = time.time()
+        self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.truth: list[tuple[float, float, float, float, float]] = []
         self.kalman_forward_live: list[tuple[float, float, float, float, float, float]] = []
         self.kalman_live: PathMsg | None = None
@@ -87,6 +93,7 @@ class IntegrationComparisonNode(Node):
 
     def _on_imu(self, msg: Imu) -> None:
         t, accel, gyro = imu_from_msg(msg)
+        self.monitor.add(t, time.time())
         if not (math.isfinite(t) and np.all(np.isfinite(accel)) and np.all(np.isfinite(gyro))):
             self.skipped_bad += 1
             self.get_logger().warning('IMU sample with a NaN or infinite value skipped', throttle_duration_sec=5.0)
@@ -136,7 +143,24 @@ class IntegrationComparisonNode(Node):
         if self._worker is not None and not self._worker.is_alive():
             self._worker = None
             if self._worker_outcome:
+                self._last_outcome = self._worker_outcome
                 self.get_logger().info(self._worker_outcome)
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        now = time.time()
+        age = self.monitor.age_s(now)
+        level, message = DiagnosticStatus.OK, 'ok'
+        if self._last_outcome.startswith('report failed'):
+            level, message = DiagnosticStatus.WARN, self._last_outcome
+        if age is None:
+            message = 'waiting for IMU input'
+        values = {'samples': sum(map(len, self.parts)) + len(self.samples), 'recordings': len(self.parts) + 1,
+                  'skipped_bad': self.skipped_bad, 'skipped_stamps': self.skipped_stamps,
+                  'report_running': self._worker is not None, 'last_report': self._last_outcome,
+                  **self.monitor.values(now)}
+        self.diagnostics.publish(diagnostic_array(self, 'imu_velocity: integration_comparison', level, message,
+                                                  values))
 
     def _on_write_report(self, _request, response):
         started = self.start_report()
