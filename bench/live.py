@@ -7,10 +7,14 @@ against the stamp of the Imu it answers. The estimator and the echo node
 (subscribe Imu -> publish Odometry, nothing else) are measured the same way
 in the same run. Prints a table and, last, one JSON line:
 {"rate_hz", "messages", "smoothing", "estimator_drops", "estimator_p50_ms", "estimator_p99_ms",
- "echo_drops", "echo_p50_ms", "echo_p99_ms", "p99_ratio"}
+ "echo_drops", "echo_p50_ms", "echo_p99_ms", "p99_ratio", "estimator_cpu_us_per_msg",
+ "echo_cpu_us_per_msg", "cpu_ratio", "estimator_max_hz", "echo_max_hz"}
 (``smoothing``: whether the estimator ran its stop-by-stop smoother process, ``--smoothing``;
-off by default, as in the node.)
-Targets (issue 3): 0 drops, estimator p99 <= 2 ms, p99 no worse than 1.2 x the echo node's.
+off by default, as in the node. ``*_cpu_us_per_msg``: the node's CPU time (user + system, its
+smoother worker included) while the messages came, per message sent, from /proc: steadier than a p99
+on a shared machine. ``*_max_hz`` would need a sweep of rates and are null.)
+Targets (issues 3 and 10): 0 drops, estimator p99 <= 2 ms, p99 no worse than 1.2 x the echo node's,
+``estimator_cpu_us_per_msg`` <= 1.3 x ``echo_cpu_us_per_msg``.
 """
 from __future__ import annotations
 
@@ -112,6 +116,22 @@ def spawn(role: str, *args: str, env=None) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, __file__, *args], env=e, stdout=subprocess.PIPE, text=True)
 
 
+def cpu_seconds(pid: int) -> float:
+    """CPU time (user + system) so far of a process and every process below it (the smoother worker)."""
+    tick = os.sysconf('SC_CLK_TCK')
+    total, todo = 0.0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            fields = Path(f'/proc/{p}/stat').read_text().rsplit(')', 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+            for task in Path(f'/proc/{p}/task').iterdir():
+                todo += [int(c) for c in (task / 'children').read_text().split()]
+        except (OSError, IndexError, ValueError):
+            continue
+    return total
+
+
 def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
     env = dict(os.environ)
     if subject == 'estimator':
@@ -124,8 +144,11 @@ def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
     total = args.warmup + args.seconds + 3.0
     collector = spawn('collector', str(out), str(total), env=env)
     publisher = spawn('publisher', str(args.rate), str(args.seconds), str(args.warmup), env=env)
+    time.sleep(args.warmup)  # the node's start-up is not what is measured
+    cpu_start = cpu_seconds(node.pid)
     sent = json.loads(publisher.communicate(timeout=total + 30)[0].strip().splitlines()[-1])['sent']
     collector.wait(timeout=total + 30)
+    cpu = cpu_seconds(node.pid) - cpu_start
     node.terminate()
     try:
         node.wait(timeout=10)
@@ -134,6 +157,7 @@ def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
         node.wait()
     lat = np.load(out) * 1e3
     return {'sent': sent, 'received': int(lat.size), 'drops': int(sent - lat.size),
+            'cpu_us_per_msg': 1e6 * cpu / max(sent, 1),
             'p50_ms': float(np.percentile(lat, 50)) if lat.size else float('nan'),
             'p99_ms': float(np.percentile(lat, 99)) if lat.size else float('nan')}
 
@@ -171,7 +195,12 @@ def main() -> int:
                'estimator_drops': est['drops'], 'estimator_p50_ms': round(est['p50_ms'], 4),
                'estimator_p99_ms': round(est['p99_ms'], 4), 'echo_drops': echo['drops'],
                'echo_p50_ms': round(echo['p50_ms'], 4), 'echo_p99_ms': round(echo['p99_ms'], 4),
-               'p99_ratio': round(est['p99_ms'] / echo['p99_ms'], 3) if echo['p99_ms'] > 0 else None}
+               'p99_ratio': round(est['p99_ms'] / echo['p99_ms'], 3) if echo['p99_ms'] > 0 else None,
+               'estimator_cpu_us_per_msg': round(est['cpu_us_per_msg'], 1),
+               'echo_cpu_us_per_msg': round(echo['cpu_us_per_msg'], 1),
+               'cpu_ratio': round(est['cpu_us_per_msg'] / echo['cpu_us_per_msg'], 2) if echo['cpu_us_per_msg'] else None,
+               # the highest rate held with < 0.1 % drops needs a sweep of rates: not measured yet
+               'estimator_max_hz': None, 'echo_max_hz': None}
     print(json.dumps(summary))
     return 0
 
