@@ -173,3 +173,20 @@ def test_a_bad_parameter_at_start_up_is_one_line_naming_it(isolated_ros, tmp_pat
     lines = (out.stdout + out.stderr).strip().splitlines()
     assert out.returncode == 1 and len(lines) == 1, lines
     assert expected in lines[0] and value.split(':=')[0] in lines[0]
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_a_signal_at_any_moment_ends_a_node_cleanly(isolated_ros, tmp_path, seed):
+    """SIGINT or SIGTERM at a random moment of a node's life (start-up, spinning, with input or without):
+    a clean exit, no traceback, no rosout error."""
+    rng = np.random.default_rng(seed)
+    sig = (signal.SIGINT, signal.SIGTERM)[seed % 2]
+    exe = ('velocity_estimator', 'imu_driver', 'integration_comparison', 'velocity_estimator')[seed]
+    log_path = tmp_path / 'node.log'
+    with open(log_path, 'w') as log:
+        proc = start([str(BIN / exe), '--ros-args', '-p', 'reliable:=true'], log)
+        time.sleep(float(rng.uniform(0.2, 4.0)))
+        code = stop(proc, sig, timeout=20)
+    text = log_path.read_text()
+    assert code in (0, 128 + sig), text
+    assert 'Traceback' not in text and 'Failed to publish log message' not in text, text
