@@ -11,3 +11,5 @@ velocity_estimator:
       min_speed: 0.1
     smoothing:
       nhc_lateral_sigma: 0.3
+    health:
+      max_reverse_speed: 2.0   # a skid-steer robot backs up as fast as it drives
