@@ -31,6 +31,8 @@ velocity_estimator:
   ros__parameters:
     frame_id: odom
     child_frame_id: base_link
+    publish_tf: true         # odom -> base_link on /tf, base_link -> the IMU frame on /tf_static
+    stale_after_s: 1.0       # no IMU input this long: WARN in /diagnostics
     smoothing:
       live: true             # smoothed/path, a segment per stop, from a worker process (the filter once
                              # more per sample: fine at 100 Hz; see bench/live.py at 1 kHz)
@@ -39,6 +41,8 @@ integration_comparison:
   ros__parameters:
     triangle_points: 10
     triangle_area: signed
+    report_dir: ""           # a report at shutdown / ~/write_report, and live*.csv as the samples come
+    report_timeout_s: 8.0    # shutdown waits this long for the report (ros2 launch kills 10 s after SIGINT)
     # the offline kalman of its report runs with these estimator settings (same keys as
     # velocity_estimator's, under estimator.), e.g.
     # estimator:

@@ -428,13 +428,32 @@ def load_node_parameters(path: str | Path, node_name: str) -> dict[str, Any]:
     return _flatten_mapping(values)
 
 
+NODE_PARAMETERS: dict[str, frozenset[str]] = {
+    'velocity_estimator': frozenset({'imu_topic', 'reliable', 'queue_depth', 'time_jump_reset_s',
+                                     'smoothed_path_period_s', 'stale_after_s', 'publish_tf'}),
+    'integration_comparison': frozenset({'odom_topic', 'smoothed_path_topic', 'report_dir', 'reliable',
+                                         'queue_depth', 'time_jump_reset_s', 'report_timeout_s', 'estimator.'}),
+    'imu_driver': frozenset(),
+}
+"""What each node declares beside its config object (QoS, topics, TF, its report; ``estimator.``: the
+comparison node's copy of the estimator's settings): one parameter file serves the nodes and the CLI,
+which passes these over. A name ending in ``.`` stands for every name under it."""
+
+
+def _node_only(node_name: str, name: str) -> bool:
+    return any(name == n or (n.endswith('.') and name.startswith(n)) for n in NODE_PARAMETERS.get(node_name, ()))
+
+
 def load_config(cls: type[T], path: str | Path | None, node_name: str,
                 overrides: dict[str, Any] | None = None) -> T:
+    """The ``node_name`` section of a parameter file (what only the node uses passed over), then
+    ``overrides``, as a ``cls`` config object."""
     values = load_node_parameters(path, node_name) if path else {}
+    values = {k: v for k, v in values.items() if not _node_only(node_name, k)}
     values.update(overrides or {})
     return from_flat(cls, values, f'{path}: {node_name}: ' if path else '')
 
 
 __all__ += ['AidingConfig', 'BagSourceConfig', 'CalibrationConfig', 'GatingConfig', 'HealthConfig', 'I2cConfig',
-            'NhcConfig', 'NoiseConfig', 'SimSourceConfig', 'StillConfig', 'ZuptConfig', 'check_value',
-            'load_config']
+            'NODE_PARAMETERS', 'NhcConfig', 'NoiseConfig', 'SimSourceConfig', 'StillConfig', 'ZuptConfig',
+            'check_value', 'load_config']

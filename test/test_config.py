@@ -60,3 +60,37 @@ def test_a_frame_name_cannot_be_empty(tmp_path):
     optional = tmp_path / 'q.yaml'
     optional.write_text("velocity_estimator:\n  ros__parameters:\n    aiding:\n      speed_topic: ''\n")
     assert load_config(EstimatorConfig, optional, 'velocity_estimator').aiding.speed_topic == ''
+
+
+@pytest.mark.parametrize('factory,config_attr', [('estimator', 'config'), ('comparison', 'config'),
+                                                  ('driver', 'config')])
+def test_node_parameters_are_the_config_and_the_listed_node_only_ones(ros, factory, config_attr):
+    """One parameter file serves the nodes and the CLI: what a node declares beside its config object is
+    listed in NODE_PARAMETERS, which the CLI's loader passes over."""
+    from imu_velocity.config import NODE_PARAMETERS, param_specs
+
+    if factory == 'estimator':
+        from imu_velocity.nodes.estimator import VelocityEstimatorNode as cls
+    elif factory == 'comparison':
+        from imu_velocity.nodes.comparison import IntegrationComparisonNode as cls
+    else:
+        from imu_velocity.nodes.driver import ImuDriverNode as cls
+    node = ros.add(cls(context=ros.context))
+    declared = {n for n in node._parameters if n not in ('use_sim_time', 'start_type_description_service')}
+    own = {s.name for s in param_specs(type(getattr(node, config_attr)))}
+    extra = declared - own
+    listed = NODE_PARAMETERS[node.get_name()]
+    assert {n for n in extra if not any(n.startswith(p) for p in listed if p.endswith('.'))} == {
+        n for n in listed if not n.endswith('.')}
+
+
+def test_the_shipped_parameter_file_serves_the_cli_too():
+    from imu_velocity.config import CompareConfig
+
+    from conftest import REPO
+
+    path = REPO / 'config' / 'imu_velocity.yaml'
+    assert load_config(EstimatorConfig, path, 'velocity_estimator').smoothing.live
+    assert load_config(CompareConfig, path, 'integration_comparison').triangle_points == 10
+    with pytest.raises(ConfigError, match='unknown parameter'):
+        load_config(CompareConfig, path, 'integration_comparison', {'report_dirr': 'x'})
