@@ -9,7 +9,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -115,13 +115,26 @@ def score_path(path: PlanarPath, truth: GroundTruth | None, align_distance: floa
                        _finite(end_error), _finite(rmse)), xy
 
 
+def _with_gaps_said(series: ImuSeries, max_dt: float) -> ImuSeries:
+    """The series, its stamp gaps longer than ``max_dt`` said in ``skipped`` (samples the recording lacks:
+    every filter carries on across a gap, the Kalman ones with widened doubt)."""
+    steps = np.diff(series.t)
+    gaps = np.flatnonzero(steps > max_dt)
+    if not gaps.size:
+        return series
+    longest = int(gaps[np.argmax(steps[gaps])])
+    note = (f'{gaps.size} gap(s) in the stamps longer than {max_dt:g} s (the longest {steps[longest]:.3g} s, '
+            f'{series.t[longest] - series.t[0]:.1f} s in)')
+    return replace(series, skipped=series.skipped + (note,))
+
+
 def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, config: CompareConfig,
                       estimator: EstimatorConfig, progress: Callable[[str, float], None] | None = None,
                       methods: tuple[str, ...] = METHOD_ORDER) -> BagResult:
     """Every method on one recording: 2-D path, velocity, distance, scores. Samples no IMU gives are
     left out and said in the series' ``skipped`` (:meth:`ImuSeries.usable`); bad stamps or fewer than
     three usable samples raise an ImuVelocityError naming the recording."""
-    series = series.usable(min_samples=3)
+    series = _with_gaps_said(series.usable(min_samples=3), estimator.max_dt)
     report = progress or (lambda _m, _f: None)
     accel, gyro = baseline_inputs(series, config.baseline_calibration, estimator)
     v0 = estimator.initial_speed

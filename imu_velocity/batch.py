@@ -18,7 +18,10 @@ from pathlib import Path
 from .config import CompareConfig, EstimatorConfig
 from .errors import ImuVelocityError
 
-__all__ = ['OutLock', 'compare_all', 'writable_folder']
+__all__ = ['DEBUG_ENV', 'OutLock', 'compare_all', 'writable_folder']
+
+DEBUG_ENV = 'IMU_VELOCITY_DEBUG'
+"""set (by ``imu-velocity --debug``): an error in a recording stops the run with its traceback"""
 
 
 def _progress(label: str):
@@ -54,6 +57,8 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
         else:
             truth = read_recording_truth(Path(bag), compare.truth_topic or None)
         result = compare_recording(name, series, truth, compare, estimator, _progress(name) if progress else None)
+        for line in result.series.skipped[len(series.skipped):]:
+            print(f'warning: {bag}: {line}', file=sys.stderr)
         files = write_bag_outputs(result, out) if figures else {}
         if odometry_bag:
             target = out / recording_folder(name) / 'odometry'
@@ -61,11 +66,13 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
                 shutil.rmtree(target)
             write_odometry_bag(target, result.paths.values())
             files['odometry'] = str(target.relative_to(out))
-    except ImuVelocityError as exc:
-        return None, {}, str(exc)
     except Exception as exc:  # noqa: BLE001 - one recording's failure must not lose the others
+        if os.environ.get(DEBUG_ENV):
+            raise
+        if isinstance(exc, ImuVelocityError):
+            return None, {}, str(exc)
         return None, {}, (f'{bag}: unexpected {type(exc).__name__}: {exc} (a bug in imu_velocity: please '
-                          'report it with this recording)')
+                          'report it with this recording; --debug shows where)')
     return result, files, None
 
 

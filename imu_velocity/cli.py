@@ -7,12 +7,13 @@ YAML files (``--config``, sections keyed by node name).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
-from .batch import OutLock, compare_all, writable_folder
+from .batch import DEBUG_ENV, OutLock, compare_all, writable_folder
 from .config import CompareConfig, EstimatorConfig, load_config
 from .errors import ImuVelocityError
 
@@ -266,6 +267,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='imu-velocity', description=__doc__.splitlines()[0])
     parser.add_argument('--version', action='version', version=__version__)
+    parser.add_argument('--debug', action='store_true', help='show the traceback of an error, and stop at it')
     sub = parser.add_subparsers(dest='command', required=True)
 
     p = sub.add_parser('compare', help='trapezoidal, repeated triangles and Kalman on recorded bags')
@@ -332,14 +334,24 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.debug:
+        os.environ[DEBUG_ENV] = '1'  # the compare workers inherit it
     try:
         return int(args.func(args) or 0)
     except ImuVelocityError as exc:
+        if args.debug:
+            raise
         print(f'error: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - never a traceback unless asked for
+        if args.debug:
+            raise
+        print(f'error: unexpected {type(exc).__name__}: {exc} (a bug in imu_velocity: --debug shows where)',
+              file=sys.stderr)
+        return 1
 
 
 if __name__ == '__main__':

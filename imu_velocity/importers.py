@@ -123,8 +123,10 @@ def read_csv(path: str | Path) -> ImuSeries:
     names = [h.strip().lower() for h in next(csv.reader([header]))]
     missing = [c for c in CSV_COLUMNS if c not in names]
     if missing:
+        hint = next((f' (the header is split by {name}; columns must be split by commas)'
+                     for sep, name in ((';', 'semicolons'), ('\t', 'tabs')) if sep in header and ',' not in header), '')
         raise InputFormatError(f'{path}:{header_number}: header lacks column(s) {", ".join(missing)}; '
-                               f'expected {",".join(CSV_COLUMNS)}')
+                               f'expected {",".join(CSV_COLUMNS)}{hint}')
     index = [names.index(c) for c in CSV_COLUMNS]
     rows, skipped = _parse_lines(path, text, lines[1:], lambda p, n, line: _csv_row(p, n, line, names, index),
                                  skipped)

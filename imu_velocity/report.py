@@ -12,7 +12,8 @@ import functools
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -34,10 +35,21 @@ METHOD_STYLE = {
 }
 
 
+@contextmanager
+def _written(path: Path, tmp_name: str) -> Iterator[Path]:
+    """Write to ``tmp_name`` beside ``path`` and rename it into place when whole; an interruption
+    (Ctrl-C included) leaves neither a half file nor the temporary one."""
+    tmp = path.with_name(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + '.partial')
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    with _written(path, path.name + '.partial') as tmp:
+        tmp.write_text(text)
 
 
 def recording_folder(name: str) -> str:
@@ -134,10 +146,11 @@ def _finish(fig, ax, xlabel: str, ylabel: str, title: str, path: Path) -> None:
 
 
 def _save(fig, path: Path) -> None:
-    tmp = path.with_name(path.stem + '.partial.png')
-    fig.savefig(tmp, dpi=90)
-    _pyplot().close(fig)
-    os.replace(tmp, path)
+    try:
+        with _written(path, path.stem + '.partial.png') as tmp:
+            fig.savefig(tmp, dpi=90)
+    finally:
+        _pyplot().close(fig)
 
 
 def _write_samples(result: BagResult, path: Path) -> None:
@@ -151,12 +164,10 @@ def _write_samples(result: BagResult, path: Path) -> None:
         for label, values in (('x', xy[:, 0]), ('y', xy[:, 1]), ('speed', p.speed), ('heading', p.heading)):
             header.append(f'{name}_{label}')
             columns.append(np.interp(s.t, p.t, values) if p.t.size != s.t.size else values)
-    tmp = path.with_name(path.name + '.partial')
-    with tmp.open('w', newline='') as f:
+    with _written(path, path.name + '.partial') as tmp, tmp.open('w', newline='') as f:
         writer = csv.writer(f)
         writer.writerow(header)
         writer.writerows(np.column_stack(columns).round(6).tolist())
-    os.replace(tmp, path)
 
 
 def write_bag_outputs(result: BagResult, out: Path) -> dict[str, str]:

@@ -279,3 +279,29 @@ def test_sigterm_writes_what_is_done(tmp_path):
     assert 'Traceback' not in err and 'interrupted: writing what is done' in err
     kept = json.loads((out / 'summary.incomplete.json').read_text())
     assert [b['bag'] for b in kept['bags']] == [CASE2.name]
+
+
+def test_a_gap_in_the_stamps_is_said_on_the_terminal_and_in_the_summary(tmp_path, capsys):
+    from imu_velocity.bagio import read_recording_imu
+
+    series = read_recording_imu(CASE2)
+    keep = (series.t < series.t[0] + 20.0) | (series.t > series.t[0] + 25.0)
+    write_bag(tmp_path / 'gappy', ImuSeries(series.t[keep], series.accel[keep], series.gyro[keep]))
+    assert main(['compare', str(tmp_path / 'gappy'), '--out', str(tmp_path / 'out'), '--no-figures']) == 0
+    assert 'gap(s) in the stamps longer than 0.2 s (the longest 5' in capsys.readouterr().err
+    bag = json.loads((tmp_path / 'out' / 'summary.json').read_text())['bags'][0]
+    assert any('gap(s)' in line for line in bag['skipped'])
+
+
+def test_debug_shows_the_traceback(tmp_path, capsys):
+    junk = tmp_path / 'junk.mcap'
+    junk.write_bytes(b'garbage')
+    from imu_velocity.errors import BagError
+
+    try:
+        with pytest.raises(BagError, match='cannot read bag'):
+            main(['--debug', 'compare', str(junk), '--out', str(tmp_path / 'out'), '--no-figures'])
+    finally:
+        import os
+
+        os.environ.pop('IMU_VELOCITY_DEBUG', None)
