@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -18,7 +19,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..errors import ImuVelocityError
 
-__all__ = ['diagnostic_array', 'imu_qos', 'output_qos', 'spin_nodes']
+__all__ = ['declare_input_parameters', 'diagnostic_array', 'imu_qos', 'output_qos', 'spin_nodes']
 
 
 def imu_qos(reliable: bool, depth: int) -> QoSProfile:
@@ -30,6 +31,19 @@ def imu_qos(reliable: bool, depth: int) -> QoSProfile:
         profile.history = HistoryPolicy.KEEP_LAST
         return profile
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
+
+
+def declare_input_parameters(node: Node, on_time_jump: str) -> None:
+    """What a node that takes the IMU stream declares about it: ``reliable`` (QoS), ``queue_depth`` and
+    ``time_jump_reset_s`` (what a stamp that far behind the last one does: ``on_time_jump``)."""
+    node.declare_parameter('reliable', False, ParameterDescriptor(
+        read_only=True, description='reliable keep-all IMU subscription (lossless replays) instead of sensor data'))
+    node.declare_parameter('queue_depth', 100, ParameterDescriptor(
+        read_only=True, description='IMU subscription depth: 100 ms of samples at 1 kHz',
+        integer_range=[IntegerRange(from_value=1, to_value=100000)]))
+    node.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
+        description=f'a stamp this far behind the last one {on_time_jump} (bag loop, clock jump), s',
+        floating_point_range=[FloatingPointRange(from_value=0.001, to_value=3600.0)]))
 
 
 def output_qos(depth: int) -> QoSProfile:

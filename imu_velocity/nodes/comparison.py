@@ -12,7 +12,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu
@@ -25,7 +25,7 @@ from ..rotation import rotate_planar, yaw_from_quaternion
 from ..input_monitor import InputMonitor
 from ..sample_log import SampleLog
 from ..types import GroundTruth, ImuSeries, PlanarPath
-from .common import diagnostic_array, imu_qos, output_qos, spin_nodes
+from .common import declare_input_parameters, diagnostic_array, imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
 
 __all__ = ['IntegrationComparisonNode', 'main']
@@ -42,13 +42,7 @@ class IntegrationComparisonNode(Node):
         self.declare_parameter('report_dir', '', ParameterDescriptor(
             read_only=True, description='where summary.json, figures and report.md go on shutdown / '
             '~/write_report (empty = not), and where the samples are logged as they come (live*.csv)'))
-        self.declare_parameter('reliable', False, ro)
-        self.declare_parameter('queue_depth', 100, ParameterDescriptor(
-            read_only=True, description='IMU subscription depth',
-            integer_range=[IntegerRange(from_value=1, to_value=100000)]))
-        self.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
-            description='a stamp this far behind the last one starts a new recording (bag loop, clock jump), s',
-            floating_point_range=[FloatingPointRange(from_value=0.001, to_value=3600.0)]))
+        declare_input_parameters(self, 'starts a new recording')
         self.declare_parameter('report_timeout_s', 8.0, ParameterDescriptor(
             description='shutdown waits this long for the last report (ros2 launch kills a node 10 s after '
             'SIGINT); the logged samples are kept either way, s',

@@ -12,7 +12,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
@@ -33,7 +33,7 @@ from ..conversions import (
 )
 from ..smoothing import SmoothedSegment, SmootherWorker
 from ..strapdown import StrapdownEstimator
-from .common import diagnostic_array, imu_qos, output_qos, spin_nodes
+from .common import declare_input_parameters, diagnostic_array, imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
 from .tf import TfPublisher, tf_available
 
@@ -45,13 +45,7 @@ class VelocityEstimatorNode(Node):
         super().__init__('velocity_estimator', **kwargs)
         ro = ParameterDescriptor(read_only=True)
         self.declare_parameter('imu_topic', 'imu/data_raw', ro)
-        self.declare_parameter('reliable', False, ro)
-        self.declare_parameter('queue_depth', 100, ParameterDescriptor(
-            read_only=True, description='IMU subscription depth: 100 ms of samples at 1 kHz',
-            integer_range=[IntegerRange(from_value=1, to_value=100000)]))
-        self.declare_parameter('time_jump_reset_s', 1.0, ParameterDescriptor(
-            description='a stamp this far behind the last one resets the filter (bag loop, clock jump), s',
-            floating_point_range=[FloatingPointRange(from_value=0.001, to_value=3600.0)]))
+        declare_input_parameters(self, 'resets the filter')
         self.declare_parameter('smoothed_path_period_s', 0.1, ParameterDescriptor(
             read_only=True, description='one pose of smoothed/path per this much time, s',
             floating_point_range=[FloatingPointRange(from_value=0.001, to_value=3600.0)]))
