@@ -6,7 +6,8 @@ bytes (:func:`scan`) and :func:`decode_imu` turns them into numpy columns at onc
 
 An MCAP file is read record by record from the start, not through its summary at the end: a file
 a killed recorder left (no summary, a cut last chunk) gives every message before the cut, and the
-scan says where and why it stopped (:attr:`RawTopics.problem`). A sqlite3 (``.db3``) file is read
+scan says where and why it stopped (:attr:`RawTopics.problem`). A chunk whose records fail their
+CRC is left out whole, and said. A sqlite3 (``.db3``) file is read
 with one query per topic. Anything this reader does not handle (file-compressed bags, big-endian
 CDR, unknown compression) raises :class:`NotHandled`, and the caller reads with rosbags instead.
 ROS-free: no rclpy, no rosbags.
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import sqlite3
 import struct
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,8 +94,10 @@ class _McapScan:
             raise ValueError('a string runs past its record')
         return bytes(buf[at + 4:end]).decode(), end
 
-    def records(self, buf: memoryview, start: int, in_chunk: bool) -> tuple[int, str | None]:
-        """Read records from ``start``; returns where reading stopped and why (None: a clean end)."""
+    def records(self, buf: memoryview, start: int, in_chunk: bool,
+                messages: bool = True) -> tuple[int, str | None]:
+        """Read records from ``start`` (``messages``: keep the messages too, not only the channels);
+        returns where reading stopped and why (None: a clean end)."""
         at, end = start, len(buf)
         while at < end:
             if end - at < 9:
@@ -112,14 +116,14 @@ class _McapScan:
                 if op == _OP_MESSAGE:
                     (channel,) = struct.unpack_from('<H', content, 0)
                     self.counts[channel] = self.counts.get(channel, 0) + 1
-                    if channel in self.keep:
+                    if channel in self.keep and messages:
                         self.keep[channel].append(bytes(content[22:]))
                         self.log_time[channel].append(struct.unpack_from('<Q', content, 6)[0])
                 elif op == _OP_CHUNK and not in_chunk:
                     try:
                         self._chunk(content)
                     except (ValueError, struct.error, UnicodeDecodeError) as exc:
-                        self.damaged.append(f'the chunk at byte {at} is damaged ({exc}); the rest of it is lost')
+                        self.damaged.append(f'the chunk at byte {at} is damaged: {exc}')
                 elif op == _OP_CHANNEL:
                     self._channel(content)
                 elif op == _OP_SCHEMA:
@@ -153,9 +157,15 @@ class _McapScan:
             raise
         except Exception as exc:  # noqa: BLE001 - each codec raises its own error type
             raise ValueError(f'cannot decompress its {compression} data ({exc})') from exc
+        (crc,) = struct.unpack_from('<I', content, 24)
+        if crc and zlib.crc32(records) != crc:
+            # a changed byte may sit in a reading: a plausible wrong value would bias the result unseen,
+            # so only its channel definitions are taken
+            self.records(memoryview(records), 0, in_chunk=True, messages=False)
+            raise ValueError('its records fail their CRC, so none of its messages is used')
         stopped, problem = self.records(memoryview(records), 0, in_chunk=True)
         if problem is not None:
-            raise ValueError(f'inside a chunk, at byte {stopped}: {problem}')
+            raise ValueError(f'at its byte {stopped}, {problem}; its later messages are lost')
 
     def _cut_chunk(self, content: memoryview) -> None:
         """The whole records in what is left of a chunk the file's end cut off."""

@@ -80,7 +80,31 @@ def test_garbage_in_a_record_length_loses_only_the_rest_of_its_chunk(tmp_path):
     whole = read_imu(bag, '/imu')
     assert 0.7 * len(whole) < len(series) < len(whole)
     assert set(series.t) <= set(whole.t)
-    assert len(series.skipped) == 1 and 'is damaged' in series.skipped[0] and 'the rest of it is lost' in series.skipped[0]
+    assert len(series.skipped) == 1 and 'is damaged' in series.skipped[0] and 'later messages are lost' in series.skipped[0]
+
+
+def test_a_chunk_that_fails_its_crc_is_left_out_and_said(tmp_path):
+    import zlib
+
+    bag = _bag(tmp_path / 'bag', compress=False, n=5000)
+    data = bytearray(_file(bag).read_bytes())
+    chunk = 8 + 9 + struct.unpack_from('<Q', data, 9)[0]  # after the magic and the header record
+    assert data[chunk] == 0x06
+    body = chunk + 9
+    (name_len,) = struct.unpack_from('<I', data, body + 28)
+    assert name_len == 0  # uncompressed
+    (n,) = struct.unpack_from('<Q', data, body + 32)
+    records = body + 40
+    # rosbags leaves the CRC 0 (none); other writers fill it: fill it as they would
+    struct.pack_into('<I', data, body + 24, zlib.crc32(bytes(data[records:records + n])))
+    whole = tmp_path / 'with_crc.mcap'
+    whole.write_bytes(bytes(data))
+    assert len(read_imu(whole, '/imu')) == 5000
+    data[records + n // 2] ^= 0x40  # one bit of the chunk: lengths stay right, a value goes wrong
+    flipped = tmp_path / 'flipped.mcap'
+    flipped.write_bytes(bytes(data))
+    series = read_imu(flipped, '/imu')
+    assert len(series) < 5000 and any('fail their CRC' in line for line in series.skipped)
 
 
 def test_a_file_cut_before_any_message_names_the_cut(tmp_path):
