@@ -16,6 +16,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from . import rawbag
 from .errors import BagError, InputFormatError
+from .mpu6050 import with_pinned_ranges
 from .rawbag import ImuColumns, NotHandled
 from .rotation import yaw_from_quaternion
 from .types import GroundTruth, ImuSeries, check_timestamps
@@ -220,7 +221,7 @@ def read_imu(path: Path, topic: str | None = None) -> ImuSeries:
     raw = ImuSeries(columns.stamp, columns.accel, columns.gyro, frame_id=columns.frame_id or 'imu_link',
                     source=str(path), skipped=tuple(notes), stamp_ns=columns.stamp_ns)
     try:
-        return raw.usable()
+        return with_pinned_ranges(raw.usable())
     except InputFormatError as exc:
         raise BagError(str(exc)) from None
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputFormatError
-from .mpu6050 import accel_range, accel_scale, gyro_range, gyro_scale
+from .mpu6050 import accel_range, accel_scale, gyro_range, gyro_scale, with_pinned_ranges
 from .types import ImuSeries, check_timestamps
 
 __all__ = ['CSV_COLUMNS', 'THESIS_NAME', 'read_csv', 'read_thesis_txt', 'write_csv', 'write_thesis_txt']
@@ -134,7 +134,7 @@ def read_csv(path: str | Path) -> ImuSeries:
         raise InputFormatError(f'{path}: header but no samples')
     data = np.array(rows)
     check_timestamps(data[:, 0], str(path))
-    return ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path), skipped=skipped)
+    return with_pinned_ranges(ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path), skipped=skipped))
 
 
 def _csv_row(path: Path, number: int, line: str, names: list[str], index: list[int]) -> list[float]:

@@ -9,15 +9,18 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
 
 from .errors import DeviceError
-from .types import GRAVITY
+from .types import GRAVITY, ImuSeries
 
 __all__ = [
+    'pinned_range',
+    'with_pinned_ranges',
     'ACCEL_LSB_PER_G',
     'GYRO_LSB_PER_DPS',
     'I2cBus',
@@ -77,6 +80,43 @@ def gyro_range(code: int) -> float:
 
 def accel_range(code: int) -> float:
     return ACCEL_RANGE_G[code] * GRAVITY
+
+
+PINNED_TOLERANCE = 1e-3
+"""a reading within this fraction of a full scale sits at it (int16 ends: +32767 and -32768 LSB)"""
+MIN_PINNED = 3
+
+
+def with_pinned_ranges(series: ImuSeries) -> ImuSeries:
+    """``series`` with the full-scale ranges it does not state but its pinned readings show
+    (:func:`pinned_range` over the MPU-6050's four ranges of each sensor), said in ``skipped``: the
+    estimator then treats those readings as saturated, as it does a thesis log's."""
+    found = {}
+    notes = series.skipped
+    for field, values, ranges, unit, shown in (
+            ('accel_range', series.accel, [accel_range(c) for c in range(4)], 'g', lambda r: r / GRAVITY),
+            ('gyro_range', series.gyro, [gyro_range(c) for c in range(4)], 'deg/s', math.degrees)):
+        if getattr(series, field) is not None:
+            continue
+        full_scale, pinned = pinned_range(values, ranges)
+        if full_scale is not None:
+            found[field] = full_scale
+            notes += (f'{pinned} {field.split("_")[0]} readings pinned at +-{shown(full_scale):g} {unit} (a full '
+                      'scale of the MPU-6050): taken as saturated',)
+    return replace(series, skipped=notes, **found) if found else series
+
+
+def pinned_range(values: np.ndarray, ranges: Sequence[float]) -> tuple[float | None, int]:
+    """The full-scale range that readings ``values`` (any shape, SI units) are pinned at — the smallest
+    of ``ranges`` that at least :data:`MIN_PINNED` readings reach and none exceeds — and how many sit
+    there; (None, 0) when there is none. A recording that does not say its range shows it this way."""
+    peak = float(np.max(np.abs(values))) if np.size(values) else 0.0
+    for r in sorted(ranges):
+        if peak > r * (1.0 + PINNED_TOLERANCE):
+            continue
+        pinned = int(np.count_nonzero(np.abs(values) >= r * (1.0 - PINNED_TOLERANCE)))
+        return (r, pinned) if pinned >= MIN_PINNED else (None, 0)
+    return None, 0
 
 
 @dataclass(frozen=True)

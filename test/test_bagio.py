@@ -116,3 +116,16 @@ def test_refuses_to_overwrite(tmp_path):
     write_bag(tmp_path / 'bag', series())
     with pytest.raises(BagError, match='exists already'):
         write_bag(tmp_path / 'bag', series())
+
+
+def test_readings_pinned_at_a_full_scale_are_taken_as_saturated(tmp_path):
+    """A bag does not say its range; readings sitting at one of the MPU-6050's full scales show it."""
+    s = series(n=200)
+    gyro = s.gyro.copy()
+    gyro[50:60, 2] = np.radians(250.0) * 32767 / 32768  # pinned at +32767 LSB of +-250 deg/s
+    write_bag(tmp_path / 'bag', ImuSeries(s.t, s.accel, gyro))
+    back = read_imu(tmp_path / 'bag')
+    assert back.gyro_range == pytest.approx(np.radians(250.0)) and back.accel_range is None
+    assert any('10 gyro readings pinned at +-250 deg/s' in line for line in back.skipped)
+    plain = read_imu(write_bag(tmp_path / 'plain', s))
+    assert plain.gyro_range is None and not plain.skipped
