@@ -92,6 +92,7 @@ loo: venv
 	mkdir -p out/loo
 	for v in $(LOO_VALUES); do \
 	  $(BIN)/python bench/robustness.py --data $(DATA) --set $(LOO_PARAM)=$$v \
-	    --json-rows out/loo/$(LOO_PARAM)__$$v.json | tail -1 || exit 1; done
+	    --json-rows out/loo/$(LOO_PARAM)__$$v.json > out/loo/$(LOO_PARAM)__$$v.log || exit 1; \
+	  tail -1 out/loo/$(LOO_PARAM)__$$v.log; done
 	$(BIN)/python bench/loo.py $(foreach v,$(LOO_VALUES),$(v)=out/loo/$(LOO_PARAM)__$(v).json) \
 	  --method both --readme README.md --block $(LOO_PARAM)
