@@ -128,13 +128,29 @@ def read_csv(path: str | Path) -> ImuSeries:
         raise InputFormatError(f'{path}:{header_number}: header lacks column(s) {", ".join(missing)}; '
                                f'expected {",".join(CSV_COLUMNS)}{hint}')
     index = [names.index(c) for c in CSV_COLUMNS]
-    rows, skipped = _parse_lines(path, text, lines[1:], lambda p, n, line: _csv_row(p, n, line, names, index),
-                                 skipped)
-    if not rows:
-        raise InputFormatError(f'{path}: header but no samples')
-    data = np.array(rows)
+    data = _csv_block(lines[1:], len(names), index)
+    if data is None:  # something in it is not plain: line by line, for the exact error or the cut last line
+        rows, skipped = _parse_lines(path, text, lines[1:], lambda p, n, line: _csv_row(p, n, line, names, index),
+                                     skipped)
+        if not rows:
+            raise InputFormatError(f'{path}: header but no samples')
+        data = np.array(rows)
     check_timestamps(data[:, 0], str(path))
     return with_pinned_ranges(ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path), skipped=skipped))
+
+
+def _csv_block(lines: list[tuple[int, str]], width: int, index: list[int]) -> np.ndarray | None:
+    """Every data line at once (numpy's C parser: a million rows in a second or two), or None when any
+    line is not ``width`` plain finite numbers (quotes, a missing field, a word, NaN)."""
+    if not lines or any('"' in line for _, line in lines[:1]):
+        return None
+    try:
+        data = np.loadtxt((line for _, line in lines), delimiter=',', ndmin=2, dtype=float)
+    except ValueError:
+        return None
+    if data.shape[1] != width or not np.all(np.isfinite(data)):
+        return None
+    return data[:, index]
 
 
 def _csv_row(path: Path, number: int, line: str, names: list[str], index: list[int]) -> list[float]:

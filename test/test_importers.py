@@ -99,3 +99,26 @@ def test_convert_to_bag(tmp_path):
     assert main(['convert', str(txt), str(tmp_path / 'bag')]) == 0
     s = read_imu(tmp_path / 'bag')
     np.testing.assert_allclose(s.accel, read_recording_imu(txt).accel)
+
+
+def test_csv_columns_in_any_order_read_at_once_or_line_by_line_alike(tmp_path):
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=(50, 7))
+    values[:, 0] = np.arange(50) * 0.01
+    order = [3, 0, 6, 1, 5, 2, 4]
+    names = ['t', 'ax', 'ay', 'az', 'gx', 'gy', 'gz']
+    body = '\n'.join(','.join(repr(float(values[i, k])) for k in order) + ',x' for i in range(50))
+    plain = tmp_path / 'plain.csv'
+    plain.write_text(','.join(names[k] for k in order) + ',extra\n' + body.replace(',x', ',1') + '\n')
+    quoted = tmp_path / 'quoted.csv'  # a word in a column that is not read: the line-by-line path
+    quoted.write_text(','.join(names[k] for k in order) + ',extra\n' + body + '\n')
+    fast, slow = read_csv(plain), read_csv(quoted)
+    for s in (fast, slow):
+        np.testing.assert_array_equal(s.t, values[:, 0])
+        np.testing.assert_array_equal(s.accel, values[:, 1:4])
+        np.testing.assert_array_equal(s.gyro, values[:, 4:7])
+    from imu_velocity import importers
+
+    lines = list(enumerate(plain.read_text().splitlines()[1:], start=2))
+    assert importers._csv_block(lines, 8, [order.index(k) for k in range(7)]) is not None  # read at once
+    assert importers._csv_block(list(enumerate(quoted.read_text().splitlines()[1:], start=2)), 8, [0] * 7) is None
