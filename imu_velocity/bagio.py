@@ -191,18 +191,17 @@ def _read_imu_columns(path: Path, topic: str | None) -> tuple[ImuColumns, list[s
 
 def _read_imu_objects(path: Path, topic: str | None) -> ImuColumns:
     """The rosbags path of :func:`read_imu`: one deserialised message at a time."""
-    t, ns, acc, gyr = [], [], [], []
+    ns, acc, gyr = [], [], []
     frame = ''
-    for stamp, msg in iter_imu_messages(path, topic):
-        t.append(stamp)
+    for _, msg in iter_imu_messages(path, topic):
         ns.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
         a, g = msg.linear_acceleration, msg.angular_velocity
         acc.append((a.x, a.y, a.z))
         gyr.append((g.x, g.y, g.z))
         frame = frame or msg.header.frame_id
-    if not t:
+    if not ns:
         raise BagError(f'{path}: the IMU topic has no messages')
-    return ImuColumns(np.array(t), np.array(acc), np.array(gyr), frame, np.array(ns, dtype=np.int64))
+    return ImuColumns(np.array(ns, dtype=np.int64), np.array(acc), np.array(gyr), frame)
 
 
 def read_imu(path: Path, topic: str | None = None) -> ImuSeries:

@@ -142,7 +142,7 @@ def read_csv(path: str | Path) -> ImuSeries:
 def _csv_block(lines: list[tuple[int, str]], width: int, index: list[int]) -> np.ndarray | None:
     """Every data line at once (numpy's C parser: a million rows in a second or two), or None when any
     line is not ``width`` plain finite numbers (quotes, a missing field, a word, NaN)."""
-    if not lines or any('"' in line for _, line in lines[:1]):
+    if not lines:
         return None
     try:
         data = np.loadtxt((line for _, line in lines), delimiter=',', ndmin=2, dtype=float)

@@ -235,13 +235,17 @@ def scan(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
 
 @dataclass(frozen=True)
 class ImuColumns:
-    stamp: np.ndarray
-    """header stamps, s"""
+    stamp_ns: np.ndarray
+    """header stamps exactly, integer ns"""
     accel: np.ndarray
     gyro: np.ndarray
     frame_id: str
-    stamp_ns: np.ndarray | None = None
-    """header stamps exactly, integer ns"""
+
+    @property
+    def stamp(self) -> np.ndarray:
+        """The header stamps in seconds, as ``sec + nanosec * 1e-9`` (what rosbags' messages give)."""
+        sec, nanosec = np.divmod(self.stamp_ns, 1_000_000_000)
+        return sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
 
 
 def decode_imu(messages: list[bytes]) -> ImuColumns:
@@ -254,7 +258,7 @@ def decode_imu(messages: list[bytes]) -> ImuColumns:
     if head.size != 16 * n:
         raise NotHandled('a message shorter than an Imu header')
     head = head.reshape(n, 16)
-    if not (np.all(head[:, 0] == 0) and np.all(head[:, 1] == 1)):
+    if not np.all(head[:, :2] == np.frombuffer(_CDR_LE, dtype=np.uint8)):
         raise NotHandled('not little-endian CDR')
     sec = head[:, 4:8].copy().view('<i4').ravel()
     nanosec = head[:, 8:12].copy().view('<u4').ravel()
@@ -273,6 +277,5 @@ def decode_imu(messages: list[bytes]) -> ImuColumns:
     frame_id = ''
     if name_len[0] > 0:
         frame_id = bytes(first[16:16 + int(name_len[0]) - 1]).decode(errors='replace')
-    stamp = sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
     stamp_ns = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
-    return ImuColumns(stamp, values[:, 25:28].copy(), values[:, 13:16].copy(), frame_id, stamp_ns)
+    return ImuColumns(stamp_ns, values[:, 25:28].copy(), values[:, 13:16].copy(), frame_id)

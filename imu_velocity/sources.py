@@ -46,12 +46,11 @@ class ReplaySource:
 
     def set_rate(self, rate: float, now: float) -> None:
         """Play on at ``rate`` from the sample due next, without a jump in its schedule."""
-        if self.start is not None and self.rate > 0 and rate > 0 and self.index < len(self.series):
+        if self.start is not None and rate > 0 and self.index < len(self.series):
             offset = float(self.series.t[self.index] - self.series.t[0])
-            due_at = self.start + offset / self.rate
+            # as fast as possible (rate 0) had no schedule: the next sample is due now
+            due_at = self.start + offset / self.rate if self.rate > 0 else now
             self.start = due_at - offset / rate
-        elif self.start is not None and rate > 0 and self.index < len(self.series):
-            self.start = now - float(self.series.t[self.index] - self.series.t[0]) / rate
         self.rate = rate
 
     def pause(self, now: float) -> None:

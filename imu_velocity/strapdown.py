@@ -159,15 +159,19 @@ class StrapdownEstimator:
     def vehicle_from_sensor(self) -> np.ndarray:
         return self.mount
 
+    def _vehicle_velocity(self) -> np.ndarray:
+        """The velocity in the vehicle frame (x forward), m/s."""
+        return self.vehicle_from_sensor @ (self.R.T @ self.v)
+
     @property
     def backing_speed(self) -> float:
         """How fast the filter has the vehicle drive backwards (``driving_sign`` applied), m/s."""
-        return -self.driving_sign * float((self.vehicle_from_sensor @ (self.R.T @ self.v))[0])
+        return -self.driving_sign * float(self._vehicle_velocity()[0])
 
     def hold_backing_speed(self, limit: float) -> None:
         """Take the velocity's backwards part down to ``limit`` (the rest of it stays)."""
-        w = self.vehicle_from_sensor @ (self.R.T @ self.v)
-        w[0] = -self.driving_sign * min(-self.driving_sign * w[0], limit)
+        w = self._vehicle_velocity()
+        w[0] = -self.driving_sign * min(self.backing_speed, limit)
         self.v = self.R @ (self.vehicle_from_sensor.T @ w)
 
     @property

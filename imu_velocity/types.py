@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -146,9 +146,8 @@ class ImuSeries:
                     skipped += (f'{int(mask.sum())} IMU sample(s) with {what} skipped (the first: sample '
                                 f'{int(np.flatnonzero(mask)[0])})',)
             keep = ~(bad | wild)
-            series = ImuSeries(self.t[keep], self.accel[keep], self.gyro[keep], self.frame_id, self.source,
-                               self.accel_range, self.gyro_range, skipped,
-                               None if self.stamp_ns is None else self.stamp_ns[keep])
+            series = replace(self, t=self.t[keep], accel=self.accel[keep], gyro=self.gyro[keep], skipped=skipped,
+                             stamp_ns=None if self.stamp_ns is None else self.stamp_ns[keep])
         if len(series) < max(min_samples, 1):
             raise InputFormatError(f'{where}: {len(series)} usable IMU samples of {len(self)}; at least '
                                    f'{max(min_samples, 1)} needed')
