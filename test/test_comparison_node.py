@@ -134,3 +134,19 @@ def test_one_name_per_topic_and_triangle_settings_take_effect_live(ros):
     assert node.set_parameters([Parameter('triangle_area', value='unsigned')])[0].successful
     assert node.online['triangles'].area is TriangleArea('unsigned')
     assert not node.set_parameters([Parameter('imu_topic', value='other')])[0].successful  # read-only
+
+
+def test_a_recording_too_short_to_report_leaves_the_others_their_names(ros, tmp_path):
+    """Each recording keeps the name of its live*.csv in the report, though one before it was too short."""
+    node = ros.add(IntegrationComparisonNode(context=ros.context, parameter_overrides=[
+        Parameter('report_dir', value=str(tmp_path))]))
+    imu, _ = simulate(2, rate_hz=50.0)
+    for i in (0, 1):  # two samples, then the stamps go back: a second recording
+        node._on_imu(imu_to_msg(imu.t[i] + 100.0, imu.accel[i], imu.gyro[i], 'imu_link', 0.0, 0.0))
+    for i in range(200):
+        node._on_imu(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0.0, 0.0))
+    assert len(node.parts) == 1
+    node.write_report()
+    bags = json.loads((tmp_path / 'summary.json').read_text())['bags']
+    assert [(b['bag'], b['samples']) for b in bags] == [('live-2', 200)]
+    assert (tmp_path / 'live-2.csv').exists()

@@ -31,6 +31,8 @@ from .params import ConfigParameters
 __all__ = ['IntegrationComparisonNode', 'main']
 
 ONLINE_METHODS = ('trapezoidal', 'triangles')
+REPORT_FAILED = 'report failed'
+"""how a failed report's outcome begins (the log, /diagnostics, write_report's error)"""
 
 
 class IntegrationComparisonNode(Node):
@@ -70,7 +72,6 @@ class IntegrationComparisonNode(Node):
         self._worker_outcome: str | None = None
         self._last_outcome = ''
         self.monitor = InputMonitor()
-        self._started = time.time()
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.truth: list[tuple[float, float, float, float, float]] = []
         self.kalman_forward_live: list[tuple[float, float, float, float, float, float]] = []
@@ -145,7 +146,7 @@ class IntegrationComparisonNode(Node):
         now = time.time()
         age = self.monitor.age_s(now)
         level, message = DiagnosticStatus.OK, 'ok'
-        if self._last_outcome.startswith('report failed'):
+        if self._last_outcome.startswith(REPORT_FAILED):
             level, message = DiagnosticStatus.WARN, self._last_outcome
         if age is None:
             message = 'waiting for IMU input'
@@ -167,10 +168,11 @@ class IntegrationComparisonNode(Node):
         """Write the report of everything received so far in a worker thread (the executor goes on
         taking samples); returns the folder, or None when there is nothing to do or a report is running."""
         out = self.get_parameter('report_dir').value
-        parts = [p for p in self.parts + [self.samples] if len(p) >= 3]
+        # each recording by its number (its name and its live*.csv), the ones too short to compare left out
+        parts = [(k, list(p)) for k, p in enumerate(self.parts + [self.samples]) if len(p) >= 3]
         if not out or not parts or self._worker is not None:
             return None
-        inputs = ([list(p) for p in parts], list(self.truth), self._forward_live_path(), self._smoothed_live_path())
+        inputs = (parts, len(self.parts), list(self.truth), self._forward_live_path(), self._smoothed_live_path())
         self._worker_outcome = None
         self._worker = threading.Thread(target=self._report_worker, args=(Path(out), *inputs), daemon=True)
         self._worker.start()
@@ -181,7 +183,7 @@ class IntegrationComparisonNode(Node):
         try:
             self._write_report(out, *inputs)
         except Exception as exc:  # noqa: BLE001 - said in the log, the node keeps running
-            self._worker_outcome = f'report failed: {type(exc).__name__}: {exc}'
+            self._worker_outcome = f'{REPORT_FAILED}: {type(exc).__name__}: {exc}'
         else:
             self._worker_outcome = f'report written to {out} in {time.monotonic() - started:.1f} s'
 
@@ -192,11 +194,13 @@ class IntegrationComparisonNode(Node):
         worker = self._worker
         worker.join()
         self._worker = None
-        if self._worker_outcome and self._worker_outcome.startswith('report failed'):
+        if self._worker_outcome and self._worker_outcome.startswith(REPORT_FAILED):
             raise RuntimeError(self._worker_outcome)
         return Path(self.get_parameter('report_dir').value)
 
-    def _write_report(self, out_dir: Path, parts, truth_rows, forward_live, smoothed_live) -> None:
+    def _write_report(self, out_dir: Path, parts, latest: int, truth_rows, forward_live, smoothed_live) -> None:
+        """``parts``: (number, samples) of each recording; ``latest``: the number of the current one, to
+        which what the estimator node published belongs."""
         from ..analysis import add_path, compare_recording
         from ..report import write_bag_outputs, write_report, write_summary
 
@@ -207,17 +211,17 @@ class IntegrationComparisonNode(Node):
         elif self.config.truth_distance > 0:
             truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=self.config.truth_distance)
         results, files = [], {}
-        for k, part in enumerate(parts):
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for k, part in parts:
             name = SampleLog.part_name(k)
             t = np.array([s[0] for s in part])
             series = ImuSeries(t, np.array([s[1] for s in part]), np.array([s[2] for s in part]), source='live')
             result = compare_recording(name, series, truth if len(parts) == 1 else None, self.config,
                                        self.estimator_config)
-            if k == len(parts) - 1:  # what the estimator node published belongs to the latest recording
+            if k == latest:
                 for live in (forward_live, smoothed_live):
                     if live is not None:
                         add_path(result, live, self.config.align_distance_m)
-            out_dir.mkdir(parents=True, exist_ok=True)
             files[name] = write_bag_outputs(result, out_dir)
             results.append(result)
         write_report(results, files, out_dir)
