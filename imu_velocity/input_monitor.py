@@ -8,6 +8,7 @@ lost messages are counted here. ROS-free.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -59,13 +60,21 @@ class InputMonitor:
         """messages missing from the stamps (holes of whole sample periods), over the node's life"""
         self._lag: deque[float] = deque(maxlen=window)
         self._period = 0.0
+        self._unstamped = 0
 
     def add(self, stamp: float, arrival: float) -> None:
+        """One message; a stamp that is not finite counts as received and arrived, not as a stamp (it
+        would make every stamp figure NaN for a whole window)."""
+        self.received += 1
+        if not math.isfinite(stamp):
+            self.arrivals.add(arrival)
+            self._unstamped += 1  # it arrived: the hole it leaves in the stamps is no lost message
+            return
         if self.stamps.times and self._period > 0:
             step = stamp - self.stamps.times[-1]
             if step >= LOSS_FACTOR * self._period:
-                self.lost += int(round(step / self._period)) - 1
-        self.received += 1
+                self.lost += max(int(round(step / self._period)) - 1 - self._unstamped, 0)
+        self._unstamped = 0
         self.stamps.add(stamp)
         self.arrivals.add(arrival)
         self._lag.append(arrival - stamp)
