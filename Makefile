@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test fuzz colcon tf2-overlay bags bench bench-live results robustness loo clean
+.PHONY: venv demo test fuzz colcon tf2-overlay bags bench bench-live results robustness loo simcheck clean
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -50,7 +50,7 @@ colcon: venv
 	cd out/colcon && ../../$(BIN)/colcon build --base-paths ../.. --packages-select imu_velocity
 
 bags: venv
-	$(BIN)/imu-velocity simulate --out bags --cases 1-16 --rate 100 --seed 1 --readme --force
+	$(BIN)/imu-velocity simulate --out bags --cases 1-17 --rate 100 --seed 1 --thesis-txt out/thesis_logger --readme --force
 
 DATA := ../shared/data
 # The README's results table: every bundled case, every real recording, then the table itself.
@@ -71,6 +71,10 @@ results: venv
 # Issue 10's offline speed figures (so far: the thesis filter, compiled against filterpy)
 bench: venv
 	$(BIN)/python bench/offline.py --data $(DATA) --readme README.md
+
+# The simulator beside the shared real drives (issue 13): the README's table and docs/simulator_vs_real.png.
+simcheck: venv
+	$(BIN)/python bench/simcheck.py --data $(DATA) --readme README.md
 
 bench-live: venv
 	$(BIN)/python bench/live.py

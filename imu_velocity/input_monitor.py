@@ -57,7 +57,10 @@ class InputMonitor:
         self.arrivals = RateStats(window)
         self.received = 0
         self.lost = 0
-        """messages missing from the stamps (holes of whole sample periods), over the node's life"""
+        """messages missing from the stamps (holes of whole sample periods) and not made up by a burst
+        after them (a logger that stalls reads what waited at once), over the node's life"""
+        self._missing = 0
+        self._caught_up = 0
         self._lag: deque[float] = deque(maxlen=window)
         self._period = 0.0
         self._unstamped = 0
@@ -73,7 +76,10 @@ class InputMonitor:
         if self.stamps.times and self._period > 0:
             step = stamp - self.stamps.times[-1]
             if step >= LOSS_FACTOR * self._period:
-                self.lost += max(int(round(step / self._period)) - 1 - self._unstamped, 0)
+                self._missing += max(int(round(step / self._period)) - 1 - self._unstamped, 0)
+            elif step < self._period / LOSS_FACTOR and self._caught_up < self._missing:
+                self._caught_up += 1
+            self.lost = self._missing - self._caught_up
         self._unstamped = 0
         self.stamps.add(stamp)
         self.arrivals.add(arrival)

@@ -1,30 +1,37 @@
-"""Seeded simulator of the thesis's 16 test cases (brief: straight/curve × asphalt/dirt × slow/fast × range).
+"""Seeded simulator of the thesis's 16 test cases (brief: straight/curve × asphalt/dirt × slow/fast ×
+range), and a longer urban stop-and-go route (case 17).
 
-Each case is a 500–800 m route driven from standstill to standstill by a
-car with a jerk-limited speed profile; the IMU sits level at the vehicle's
-reference point, axes x forward / y left / z up. The simulated MPU-6050 adds
-road vibration (and potholes on dirt), a constant bias per axis, white noise
-at the datasheet density over the DLPF bandwidth, int16 quantisation and
-saturation at the chosen range, with the logger's irregular sample times.
+Each case is a route driven from standstill to standstill, the engine idling at both ends (and at
+the urban route's stops), by a car with a jerk-limited speed profile. The car and road
+(:mod:`imu_velocity.road`: mount tilt, grade, suspension pitch and roll, engine and road vibration,
+potholes and speed bumps) give the specific force and rate at the sensor on a 1 kHz grid; the
+sensor's DLPF filters them there, the Arduino logger samples them at its irregular instants and
+stamps them in whole milliseconds (:func:`~imu_velocity.sensor_model.logger_times`), and the
+MPU-6050 unit (:class:`~imu_velocity.sensor_model.Mpu6050Unit`: offsets, temperature drift, bias
+wander, sensitivity, non-linearity, cross-axis, noise, int16 quantisation and saturation) reports
+them. Axes: x forward / y left / z up, gravity included.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
-from scipy.signal import butter, sosfilt
+from scipy.signal import butter, sosfilt, sosfilt_zi
 
-from .mpu6050 import accel_range, accel_scale, gyro_range, gyro_scale
-from .types import GRAVITY, GroundTruth, ImuSeries
+from .mpu6050 import accel_range, gyro_range
+from .road import CarModel, SensorMotion, sensor_motion
+from .sensor_model import Mpu6050Unit, logger_times, measure
+from .types import GroundTruth, ImuSeries
 
-__all__ = ['CASES', 'Scenario', 'scenario', 'simulate']
+__all__ = ['ALL_CASES', 'CASES', 'URBAN_CASE', 'Scenario', 'drawn', 'scenario', 'simulate']
 
 _SHAPES = ('straight', 'straight', 'curve', 'curve', 'straight', 'straight', 'curve', 'curve')
 _SURFACES = ('asphalt',) * 4 + ('dirt',) * 4
 _SPEEDS = ('slow', 'fast') * 4
+URBAN_CASE = 17
 
 
 @dataclass(frozen=True)
@@ -48,14 +55,18 @@ class Scenario:
 
     @property
     def file_stem(self) -> str:
-        """The thesis logger's file name: G{g}A{a}R{route}."""
+        """The thesis logger's file name: G{g}A{a}R{route} (routes 0-7 the thesis's, 8 the urban one)."""
         g, a = self.range_codes
-        return f'G{g}A{a}R{(self.case - 1) % 8}'
+        return f'G{g}A{a}R{8 if self.case == URBAN_CASE else (self.case - 1) % 8}'
 
 
 def scenario(case: int) -> Scenario:
-    if not 1 <= case <= 16:
-        raise ValueError(f'case must be 1..16, got {case}')
+    if not 1 <= case <= URBAN_CASE:
+        raise ValueError(f'case must be 1..{URBAN_CASE}, got {case}')
+    if case == URBAN_CASE:
+        legs = _urban_legs()
+        return Scenario(case, 'urban', 'asphalt', 'stopgo', 'low', sum(leg.distance_m for leg in legs),
+                        max(leg.max_speed_mps for leg in legs))
     i = (case - 1) % 8
     rng = np.random.default_rng(1000 + i)
     route = 556.0 if i == 1 else float(np.round(rng.uniform(500.0, 800.0)))
@@ -64,157 +75,151 @@ def scenario(case: int) -> Scenario:
     return Scenario(case, _SHAPES[i], _SURFACES[i], _SPEEDS[i], 'low' if case <= 8 else 'high', route, vmax)
 
 
-CASES = tuple(scenario(c) for c in range(1, 17))
-
 _FINE_HZ = 1000.0
-_STILL_START_S = 5.0
-_STILL_END_S = 3.0
+_STILL_START_S = 6.0
+_STILL_END_S = 4.0
+_TURN_RADIUS_M, _TURN_RAMP_M = 45.0, 20.0
 
 
-def _speed_profile(route_m: float, vmax: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Fine-grid (t, v): still, raised-cosine acceleration, cruise with slow variation, braking, still."""
+@dataclass(frozen=True)
+class _Leg:
+    distance_m: float
+    max_speed_mps: float
+    stop_after_s: float
+    turn: int
+    """+1 a 90° left turn in the middle of the leg, -1 right, 0 none"""
+
+
+def _urban_legs() -> list[_Leg]:
+    """The urban route: seven legs between stops at junctions and lights (5–25 s, engine idling)."""
+    rng = np.random.default_rng(1000 + URBAN_CASE)
+    legs = []
+    for _ in range(7):
+        turn = int(rng.choice([-1, 0, 1]))
+        vmax = float(rng.uniform(7.0, 9.0) if turn else rng.uniform(9.0, 13.0))
+        legs.append(_Leg(float(np.round(rng.uniform(200.0, 450.0))), vmax, float(rng.uniform(5.0, 25.0)), turn))
+    return legs[:-1] + [replace(legs[-1], stop_after_s=_STILL_END_S)]
+
+
+def _legs(sc: Scenario) -> list[_Leg]:
+    if sc.case == URBAN_CASE:
+        return _urban_legs()
+    return [_Leg(sc.route_m, sc.max_speed_mps, _STILL_END_S, 1 if sc.shape == 'curve' else 0)]
+
+
+CASES = tuple(scenario(c) for c in range(1, 17))
+"""the thesis's sixteen cases"""
+ALL_CASES = CASES + (scenario(URBAN_CASE),)
+
+
+def _leg_speed(distance_m: float, vmax: float, rng: np.random.Generator) -> np.ndarray:
+    """Fine-grid speed of one leg: raised-cosine acceleration, cruise with slow variation, braking;
+    scaled so the leg's length is exact."""
     dt = 1.0 / _FINE_HZ
+    vmax = min(vmax, math.sqrt(distance_m * 1.2))  # a short leg never reaches a high speed
     accel_peak = 2.4 if vmax < 8 else 3.0
     t_acc = 2.0 * vmax / accel_peak
     t_brake = 2.0 * vmax / 3.2
     brake_dist = vmax * t_brake / 2.0
     phase = rng.uniform(0, 2 * math.pi)
-    v = [0.0] * int(_STILL_START_S * _FINE_HZ)
-    # acceleration
     ta = np.arange(0, t_acc, dt)
-    v += list(vmax * (ta / t_acc - np.sin(2 * math.pi * ta / t_acc) / (2 * math.pi)))
+    v = list(vmax * (ta / t_acc - np.sin(2 * math.pi * ta / t_acc) / (2 * math.pi)))
     s = float(np.sum(v) * dt)
     k = 0
-    # cruise until only the braking distance is left
-    while s < route_m - brake_dist:
+    while s < distance_m - brake_dist:
         vk = vmax * (1.0 + 0.06 * math.sin(2 * math.pi * k * dt / 17.0 + phase) * min(k * dt / 5.0, 1.0))
         v.append(vk)
         s += vk * dt
         k += 1
-    v_brake_start = v[-1]
     tb = np.arange(0, t_brake, dt)
-    v += list(v_brake_start * (1 - (tb / t_brake - np.sin(2 * math.pi * tb / t_brake) / (2 * math.pi))))
-    v += [0.0] * int(_STILL_END_S * _FINE_HZ)
-    v_arr = np.maximum(np.array(v), 0.0)
-    # scale so the route length is exact
-    t = np.arange(v_arr.size) * dt
-    v_arr *= route_m / np.trapezoid(v_arr, t)
-    return t, v_arr
+    v += list(v[-1] * (1 - (tb / t_brake - np.sin(2 * math.pi * tb / t_brake) / (2 * math.pi))))
+    leg = np.maximum(np.array(v), 0.0)
+    return leg * distance_m / (float(np.sum(0.5 * (leg[1:] + leg[:-1]))) * dt)
 
 
-def _curvature(s: np.ndarray, sc: Scenario) -> np.ndarray:
-    """A 90° left curve (radius 45 m, 20 m clothoids) centred on the route, for curve cases."""
-    if sc.shape == 'straight':
-        return np.zeros_like(s)
-    radius, ramp = 45.0, 20.0
+def _route(sc: Scenario, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fine-grid (t, speed, heading rate) of the whole route, standstills included."""
+    pieces = [np.zeros(int(_STILL_START_S * _FINE_HZ))]
+    turns: list[tuple[float, int]] = []
+    s0 = 0.0
+    for leg in _legs(sc):
+        pieces.append(_leg_speed(leg.distance_m, leg.max_speed_mps, rng))
+        pieces.append(np.zeros(int(leg.stop_after_s * _FINE_HZ)))
+        if leg.turn:
+            turns.append((s0 + leg.distance_m / 2.0, leg.turn))
+        s0 += leg.distance_m
+    v = np.concatenate(pieces)
+    t = np.arange(v.size) / _FINE_HZ
+    s = cumulative_trapezoid(v, t, initial=0)
+    return t, v, v * _curvature(s, turns)
+
+
+def _curvature(s: np.ndarray, turns: list[tuple[float, int]]) -> np.ndarray:
+    """90° turns (radius 45 m, 20 m clothoids) centred at the given distances."""
+    radius, ramp = _TURN_RADIUS_M, _TURN_RAMP_M
     arc = radius * math.pi / 2 - ramp  # length at full curvature so the total turn is 90°
-    start = sc.route_m / 2 - (arc / 2 + ramp)
     k0 = 1.0 / radius
     kappa = np.zeros_like(s)
-    u = s - start
-    kappa = np.where((u >= 0) & (u < ramp), k0 * u / ramp, kappa)
-    kappa = np.where((u >= ramp) & (u < ramp + arc), k0, kappa)
-    kappa = np.where((u >= ramp + arc) & (u < 2 * ramp + arc), k0 * (2 * ramp + arc - u) / ramp, kappa)
+    for centre, sign in turns:
+        u = s - (centre - (arc / 2 + ramp))
+        kappa += sign * np.where((u >= 0) & (u < ramp), k0 * u / ramp, 0.0)
+        kappa += sign * np.where((u >= ramp) & (u < ramp + arc), k0, 0.0)
+        kappa += sign * np.where((u >= ramp + arc) & (u < 2 * ramp + arc), k0 * (2 * ramp + arc - u) / ramp, 0.0)
     return kappa
 
 
-def _band_noise(rng: np.random.Generator, n: int, rate: float, low: float, high: float,
-                order: int = 2) -> np.ndarray:
-    sos = butter(order, [low, min(high, 0.45 * rate)], btype='band', fs=rate, output='sos')
-    x = sosfilt(sos, rng.standard_normal((n, 3)), axis=0)
-    return x / max(np.std(x), 1e-12)
+def drawn(sc: Scenario | int, seed: int = 1) -> tuple[CarModel, Mpu6050Unit]:
+    """The car and the unit :func:`simulate` draws for this case and seed (to change one term and keep
+    the rest)."""
+    sc = scenario(sc) if isinstance(sc, int) else sc
+    rng = np.random.default_rng([seed, sc.case])
+    _route(sc, rng)
+    return CarModel.draw(rng), Mpu6050Unit.draw(rng)
 
 
-def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1,
-             ideal: bool = False) -> tuple[ImuSeries, GroundTruth]:
+def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1, ideal: bool = False,
+             car: CarModel | None = None, unit: Mpu6050Unit | None = None) -> tuple[ImuSeries, GroundTruth]:
     """The IMU recording and ground truth of one case; the same (case, rate, seed) gives the same data.
 
-    ``ideal`` leaves out vibration, potholes and every sensor error: the exact kinematics.
+    ``ideal`` leaves out the car, the road and every sensor error: the exact planar kinematics of a
+    level sensor, sampled at the logger's instants. ``car`` and ``unit`` replace the ones the seed
+    draws (the rest of the drive stays the same).
     """
     if isinstance(sc, int):
         sc = scenario(sc)
     rng = np.random.default_rng([seed, sc.case])
-    t_f, v_f = _speed_profile(sc.route_m, sc.max_speed_mps, rng)
-    s_f = cumulative_trapezoid(v_f, t_f, initial=0)
-    kappa_f = _curvature(s_f, sc)
-    yaw_rate_f = v_f * kappa_f
-    yaw_f = cumulative_trapezoid(yaw_rate_f, t_f, initial=0)
-    x_f = cumulative_trapezoid(v_f * np.cos(yaw_f), t_f, initial=0)
-    y_f = cumulative_trapezoid(v_f * np.sin(yaw_f), t_f, initial=0)
-    a_long_f = np.gradient(v_f, t_f)
-
-    # the logger's irregular timing: nominal period ± 20 %
-    period = 1.0 / rate_hz
-    n = int(t_f[-1] / period)
-    t = np.arange(n) * period + rng.uniform(-0.2, 0.2, n) * period
-    t[0] = 0.0
-    t = np.clip(t, 0, t_f[-1])
-    t = np.maximum.accumulate(t + np.arange(n) * 1e-9)
-
-    v = np.interp(t, t_f, v_f)
-    moving = np.clip(v / 2.0, 0.0, 1.0)
-    accel = np.stack([np.interp(t, t_f, a_long_f), v * np.interp(t, t_f, yaw_rate_f),
-                      np.full(n, GRAVITY)], axis=1)
-    gyro = np.stack([np.zeros(n), np.zeros(n), np.interp(t, t_f, yaw_rate_f)], axis=1)
-
-    # road and engine vibration, larger when moving and much larger on dirt. The body rocks
-    # (small roll/pitch/yaw oscillations): the gyro sees their rates and the accelerometer the
-    # gravity they tilt in, as a real sensor would; the mount also bounces (zero-mean linear
-    # vibration, mostly vertical).
+    t_f, v_f, yaw_rate_f = _route(sc, rng)
+    drawn_car, drawn_unit = CarModel.draw(rng), Mpu6050Unit.draw(rng)
+    car, unit = car or drawn_car, unit or drawn_unit
+    motion = sensor_motion(car, t_f, v_f, yaw_rate_f, sc.route_m, sc.surface == 'dirt', rng, ideal)
+    instants, stamps = logger_times(float(t_f[-1]), rate_hz, rng)
+    force, rate = motion.specific_force, motion.rate
+    if not ideal:
+        # the sensor's DLPF, before sampling: no content above it aliases into the samples
+        force, rate = _dlpf(force, unit.dlpf_hz), _dlpf(rate, unit.dlpf_hz)
+    accel = np.stack([np.interp(instants, t_f, force[:, k]) for k in range(3)], axis=1)
+    gyro = np.stack([np.interp(instants, t_f, rate[:, k]) for k in range(3)], axis=1)
     if ideal:
-        return _series(sc, t, accel, gyro, t_f, x_f, y_f, v_f, yaw_f)
-    dirt = sc.surface == 'dirt'
-    rock = np.radians([0.15, 0.2, 0.05]) * (3.0 if dirt else 1.0)  # body roll/pitch/yaw at 0.5-3 Hz
-    bounce = np.array([0.10, 0.08, 0.30]) * (2.5 if dirt else 1.0)
-    engine = 0.05
-    # rocking made on the fine grid, so the rate the gyro samples is the true derivative
-    moving_f = np.clip(v_f / 2.0, 0.0, 1.0)
-    angles_f = _band_noise(rng, t_f.size, _FINE_HZ, 0.5, 3.0, order=4) * (rock * moving_f[:, None])
-    # the sensor's DLPF (44 Hz) before sampling: no rate content above it aliases into the samples
-    dlpf = butter(4, 44.0, fs=_FINE_HZ, output='sos')
-    rates_f = sosfilt(dlpf, np.gradient(angles_f, t_f, axis=0), axis=0)
-    angles = np.stack([np.interp(t, t_f, angles_f[:, k]) for k in range(3)], axis=1)
-    gyro += np.stack([np.interp(t, t_f, rates_f[:, k]) for k in range(3)], axis=1)
-    roll, pitch = angles[:, 0], angles[:, 1]
-    ax, ay, az = accel[:, 0].copy(), accel[:, 1].copy(), accel[:, 2].copy()
-    accel[:, 0] = ax - pitch * az
-    accel[:, 1] = ay + roll * az
-    accel[:, 2] = az + pitch * ax - roll * ay
-    accel += _band_noise(rng, n, rate_hz, 2.0, 30.0) * (bounce * moving[:, None] + engine)
-    if dirt:  # potholes and bumps: short, mostly vertical, symmetric kicks every 30–90 m
-        s = np.interp(t, t_f, s_f)
-        marks = np.cumsum(rng.uniform(30.0, 90.0, 40))
-        for mark in marks[marks < sc.route_m - 20]:
-            k = int(np.searchsorted(s, mark))
-            width = max(int(0.08 * rate_hz), 3)
-            if k + 2 * width >= n:
-                break
-            shape = np.sin(np.linspace(0, 2 * math.pi, 2 * width))
-            amp = rng.uniform(1.0, 2.5) * GRAVITY
-            accel[k:k + 2 * width, 2] += amp * shape
-            accel[k:k + 2 * width, 0] += 0.3 * amp * shape
-            # the pitch kick: a rate pulse whose angle returns to zero
-            gyro[k:k + 2 * width, 1] += np.radians(rng.uniform(10.0, 30.0)) * shape
-
-    # the sensor: bias, white noise over the DLPF bandwidth, quantisation, saturation
+        return _series(sc, instants, accel, gyro, motion)
     g_code, a_code = sc.range_codes
-    bandwidth = 44.0
-    accel += rng.normal(0.0, 0.05, 3)
-    gyro += np.radians(rng.normal(0.0, 0.3, 3))
-    accel += rng.standard_normal((n, 3)) * 400e-6 * GRAVITY * math.sqrt(bandwidth)
-    gyro += rng.standard_normal((n, 3)) * math.radians(0.005) * math.sqrt(bandwidth)
-    a_step, g_step = accel_scale(a_code), gyro_scale(g_code)
-    accel = np.clip(np.round(accel / a_step), -32768, 32767) * a_step
-    gyro = np.clip(np.round(gyro / g_step), -32768, 32767) * g_step
-
-    return _series(sc, t, accel, gyro, t_f, x_f, y_f, v_f, yaw_f)
+    accel, gyro = measure(unit, instants, accel, gyro, g_code, a_code, rng)
+    return _series(sc, stamps, accel, gyro, motion)
 
 
-def _series(sc: Scenario, t, accel, gyro, t_f, x_f, y_f, v_f, yaw_f) -> tuple[ImuSeries, GroundTruth]:
+def _dlpf(x: np.ndarray, bandwidth_hz: float) -> np.ndarray:
+    """The sensor's low-pass on the fine grid, started settled on the first value (a powered-up
+    sensor has been reading gravity for a while)."""
+    sos = butter(2, bandwidth_hz, fs=_FINE_HZ, output='sos')
+    y, _ = sosfilt(sos, x, axis=0, zi=sosfilt_zi(sos)[:, :, None] * x[0][None, None, :])
+    return y
+
+
+def _series(sc: Scenario, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+            motion: SensorMotion) -> tuple[ImuSeries, GroundTruth]:
     g_code, a_code = sc.range_codes
     imu = ImuSeries(t, accel, gyro, frame_id='imu_link', source=sc.name,
                     accel_range=accel_range(a_code), gyro_range=gyro_range(g_code))
     tt = np.arange(0.0, t[-1], 0.1)
-    truth = GroundTruth(tt, np.stack([np.interp(tt, t_f, x_f), np.interp(tt, t_f, y_f)], axis=1),
-                        np.interp(tt, t_f, v_f), np.interp(tt, t_f, yaw_f))
+    truth = GroundTruth(tt, np.stack([np.interp(tt, motion.t, motion.x), np.interp(tt, motion.t, motion.y)], axis=1),
+                        np.interp(tt, motion.t, motion.horizontal_speed), np.interp(tt, motion.t, motion.yaw))
     return imu, truth

@@ -46,6 +46,9 @@ __all__ = ['SmoothedSegment', 'SmootherWorker', 'StopSmoother', 'smooth_samples'
 SHARED_PERIOD_S = 0.02
 """The forward pass keeps its shared state at most this often; the correction is interpolated between."""
 
+FAULTED_DOUBT = 100.0
+"""a faulty pass's shared covariance is taken this many times wider in the combination"""
+
 _MOVING_SPEED = 0.2
 """m/s: a segment ends at a stop only if the vehicle moved faster than this since the last one"""
 # a row: t, accel (3), gyro (3), then the forward estimate
@@ -124,6 +127,8 @@ class _Backward:
     covariance: np.ndarray
     started_still: bool
     counters: dict[str, float]
+    faulted: np.ndarray
+    """per shared state: the pass's health monitor had found it faulty (its state is not to be trusted)"""
 
 
 class StopSmoother:
@@ -148,6 +153,7 @@ class StopSmoother:
         self._shared_index: list[int] = []
         self._shared: list[np.ndarray] = []
         self._shared_covariance: list[np.ndarray] = []
+        self._shared_faulted: list[bool] = []
         self._last_shared = -math.inf
         self._moved = False
         self._broken_at_start = self._standing.broken
@@ -212,6 +218,7 @@ class StopSmoother:
             self._shared_index.append(self._rows.n)
             self._shared.append(q)
             self._shared_covariance.append(c)
+            self._shared_faulted.append(e.fault is not None)
 
     def _close(self, ends_at_stop: bool, upto: int | None = None) -> SmoothedSegment:
         """Smooth the rows before ``upto`` (all of them by default); the rest start the next segment."""
@@ -223,19 +230,23 @@ class StopSmoother:
         m = SHARED_SIZE
         q_f = np.array(self._shared).reshape(-1, m)
         c_f = np.array(self._shared_covariance).reshape(-1, m, m)
+        faulted = np.array(self._shared_faulted, dtype=bool)
         at = index[inside]
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
         if ends_at_stop:
             backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], self.forward.late_window_s))
         else:
-            backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {})
-        fused = _combine(q_f[inside], c_f[inside], backward, self.forward.started_still)
+            backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {},
+                                 np.zeros(int(inside.sum()), dtype=bool))
+        fused = _combine(q_f[inside], c_f[inside], faulted[inside], backward, self.forward.started_still)
         segment = self._path(rows, at, fused, ends_at_stop, backward.counters)
         self.segments.append(segment)
-        self._carry_over(everything[upto:].copy(), index[~inside] - upto, q_f[~inside], c_f[~inside])
+        self._carry_over(everything[upto:].copy(), index[~inside] - upto, q_f[~inside], c_f[~inside],
+                         faulted[~inside])
         return segment
 
-    def _carry_over(self, rows: np.ndarray, index: np.ndarray, shared: np.ndarray, covariance: np.ndarray) -> None:
+    def _carry_over(self, rows: np.ndarray, index: np.ndarray, shared: np.ndarray, covariance: np.ndarray,
+                    faulted: np.ndarray) -> None:
         """Start the next segment with the rows (and their shared states) that came after the stop."""
         last_shared = self._last_shared
         self._start_segment()
@@ -245,6 +256,7 @@ class StopSmoother:
         self._shared_index = [int(i) for i in index]
         self._shared = list(shared)
         self._shared_covariance = list(covariance)
+        self._shared_faulted = [bool(f) for f in faulted]
 
     def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> _Backward:
         n = len(rows)
@@ -261,13 +273,15 @@ class StopSmoother:
         m = SHARED_SIZE
         shared = np.full((at.size, m), np.nan)
         covariance = np.full((at.size, m, m), np.nan)
+        faulted = np.zeros(at.size, dtype=bool)
         slot = np.full(n, -1)
         slot[n - 1 - at] = np.arange(at.size)
         for i in range(n):
             e = estimator.update(float(t_back[i]), accel[i], gyro[i], bool(still_back[i]))
             if e is not None and slot[i] >= 0 and not e.calibrating:
                 shared[slot[i]], covariance[slot[i]] = estimator.shared_state()
-        return _Backward(shared, covariance, estimator.started_still, estimator.counters.as_dict())
+                faulted[slot[i]] = e.fault is not None
+        return _Backward(shared, covariance, estimator.started_still, estimator.counters.as_dict(), faulted)
 
     def _path(self, rows: np.ndarray, at: np.ndarray, fused: np.ndarray, ends_at_stop: bool,
               counters: dict[str, float]) -> SmoothedSegment:
@@ -292,22 +306,28 @@ class StopSmoother:
                                ends_at_stop, counters)
 
 
-def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_started_still: bool) -> np.ndarray:
+def _combine(q_f: np.ndarray, c_f: np.ndarray, forward_faulted: np.ndarray, backward: _Backward,
+             forward_started_still: bool) -> np.ndarray:
     """Vehicle-frame (forward, lateral) velocity at the shared-state instants: the two passes'
-    shared states combined by their covariances (NaN where neither pass has one)."""
+    shared states combined by their covariances (NaN where neither pass has one). A pass its health
+    monitor has found faulty counts for little: its covariance no longer describes its error, so it is
+    widened by :data:`FAULTED_DOUBT` (tilt and biases as well as velocity, which the fault itself widens)."""
     flip = SHARED_TIME_REVERSAL
     q_b = backward.shared * flip
     c_b = backward.covariance * np.outer(flip, flip)
+    c_f = np.where(forward_faulted[:, None, None], c_f * FAULTED_DOUBT, c_f)
+    c_b = np.where(backward.faulted[:, None, None], c_b * FAULTED_DOUBT, c_b)
     fused = np.full((q_f.shape[0], 2), np.nan)
-    both = np.isfinite(q_f[:, 0]) & np.isfinite(q_b[:, 0])
+    known_f, known_b = np.isfinite(q_f[:, 0]), np.isfinite(q_b[:, 0])
+    both = known_f & known_b
     eye = np.eye(q_f.shape[1]) * 1e-12
     info_f, info_b = np.linalg.inv(c_f[both] + eye), np.linalg.inv(c_b[both] + eye)
     combined = np.linalg.solve(info_f + info_b, info_f @ q_f[both][:, :, None] + info_b @ q_b[both][:, :, None])
     fused[both] = combined[:, 0:2, 0]
     # where one pass is still calibrating it knows the vehicle stands (if its start was still);
     # otherwise the other pass is all there is
-    only_f = ~both & np.isfinite(q_f[:, 0])
-    only_b = ~both & np.isfinite(q_b[:, 0])
+    only_f = known_f & ~known_b
+    only_b = known_b & ~known_f
     fused[only_f] = 0.0 if backward.started_still else q_f[only_f, 0:2]
     fused[only_b] = 0.0 if forward_started_still else q_b[only_b, 0:2]
     return fused

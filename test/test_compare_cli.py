@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from imu_velocity.bagio import IMU_TYPE
+from imu_velocity.bagio import IMU_TYPE, read_imu
 from imu_velocity.bagwriter import BagWriter, imu_message, write_bag
 from imu_velocity.cli import main
 from imu_velocity.types import ImuSeries
@@ -26,15 +26,15 @@ def test_compare_writes_summary_figures_csv_and_report(tmp_path, capsys):
     assert list(summary) == ['bags']
     bag = summary['bags'][0]
     assert set(bag) == {'bag', 'samples', 'duration_s', 'skipped', 'truth', 'methods'} and bag['skipped'] == []
-    assert bag['samples'] == 6043
+    assert bag['samples'] == len(read_imu(CASE2))
     assert set(bag['truth']) == {'distance_m', 'end_xy'}
     assert bag['truth']['distance_m'] == pytest.approx(556.0, rel=1e-3)
     assert {'trapezoidal', 'triangles', 'kalman', 'kalman_thesis'} <= set(bag['methods'])
     for m in bag['methods'].values():
         assert set(m) == METHOD_KEYS
         assert len(m['end_xy']) == 2
-    # the baselines reproduce this smooth straight case within a few per cent
-    assert abs(bag['methods']['trapezoidal']['distance_error_pct']) < 3.0
+    # on the simulator's road, as on the thesis's, integrating twice over-estimates the distance
+    assert bag['methods']['trapezoidal']['distance_error_pct'] > 10.0
     folder = tmp_path / CASE2.name
     for name in ('path.png', 'speed.png', 'signals.png', 'samples.csv'):
         assert (folder / name).stat().st_size > 1000
@@ -110,7 +110,7 @@ def test_odometry_bag_holds_every_method(tmp_path):
     bag = tmp_path / CASE2.name / 'odometry'
     topics = {t.name: t for t in list_topics(bag)}
     assert {'/kalman/odom', '/kalman_forward/odom', '/trapezoidal/odom'} <= set(topics)
-    assert topics['/kalman/odom'].count == 6043
+    assert topics['/kalman/odom'].count == len(read_imu(CASE2))
 
 
 def test_forward_pass_can_be_left_out(tmp_path):
@@ -159,7 +159,7 @@ def test_jobs_give_the_same_summary_as_one_job(tmp_path):
 @pytest.mark.parametrize('cases, rate, message', [
     ('1-x', '100', "'1-x' is not a case number"), ('-1', '100', "'-1' is not a case number"),
     ('1-2-3', '100', "'1-2-3' is not a case number"), ('', '100', "'' is not a case number"),
-    ('3-1', '100', "'3-1' runs backwards"), ('17', '100', 'out of range 1..16'),
+    ('3-1', '100', "'3-1' runs backwards"), ('18', '100', 'out of range 1..17'),
     ('1', '0', '--rate: expected a sensor rate above 0 Hz'), ('1', '-5', '--rate: expected')])
 def test_simulate_refuses_what_it_cannot_generate(tmp_path, capsys, cases, rate, message):
     assert main(['simulate', '--out', str(tmp_path / 'o'), '--cases', cases, '--rate', rate]) != 0
@@ -305,3 +305,22 @@ def test_debug_shows_the_traceback(tmp_path, capsys):
         import os
 
         os.environ.pop('IMU_VELOCITY_DEBUG', None)
+
+
+def test_the_simulated_thesis_logger_files_read_back_like_the_bags(tmp_path):
+    """``simulate --thesis-txt`` writes each case as the Arduino logger did (G{g}A{a}R{r}.txt, integer
+    readings, millisecond stamps) with its route length beside it; compare gives the text file the
+    numbers it gives the bag."""
+    assert main(['simulate', '--out', str(tmp_path / 'bags'), '--cases', '10', '--rate', '50',
+                 '--thesis-txt', str(tmp_path / 'txt')]) == 0
+    text = tmp_path / 'txt' / 'G3A3R1.txt'
+    first = text.read_text().splitlines()[0].split()
+    assert len(first) == 7 and all(f.lstrip('-').isdigit() for f in first) and first[6] == '0'
+    assert main(['compare', str(tmp_path / 'bags' / 'case10_straight_asphalt_fast_high'), str(text),
+                 '--out', str(tmp_path / 'out'), '--no-figures', '--jobs', '1']) == 0
+    bag, logged = json.loads((tmp_path / 'out' / 'summary.json').read_text())['bags']
+    assert logged['samples'] == bag['samples']
+    assert logged['truth']['distance_m'] == pytest.approx(bag['truth']['distance_m'], abs=1e-3)
+    for method in ('trapezoidal', 'kalman'):
+        assert logged['methods'][method]['distance_m'] == pytest.approx(bag['methods'][method]['distance_m'],
+                                                                          rel=1e-6)

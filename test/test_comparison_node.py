@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import numpy as np
 import json
 
 from nav_msgs.msg import Odometry
@@ -23,14 +24,15 @@ def test_publishes_baselines_and_writes_the_cli_report(ros, tmp_path):
     helper.create_subscription(Odometry, 'compare/triangles', tri.append, imu_qos(True, 10))
     pub = helper.create_publisher(Imu, 'imu/data_raw', imu_qos(True, 10))
     assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
-    imu, truth = simulate(2, rate_hz=50.0)
+    # the exact kinematics (on the realistic road the baselines run away, which is not what this tests)
+    imu, truth = simulate(4, rate_hz=50.0, ideal=True)
     for i in range(len(imu)):
         pub.publish(imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0.0, 0.0))
     assert ros.spin_until(lambda: len(trap) == len(imu) and len(tri) == len(imu), timeout=60)
-    live_x = trap[-1].pose.pose.position.x
+    live = np.array([trap[-1].pose.pose.position.x, trap[-1].pose.pose.position.y])
     assert trap[-1].pose.covariance[0] == trap[-1].twist.covariance[35] == 1e6  # no noise model: unknown
-    assert any(abs(m.twist.twist.angular.z) > 0.01 for m in tri)  # case 2 turns
-    assert abs(live_x - truth.xy[-1, 0]) / truth.xy[-1, 0] < 0.05
+    assert any(abs(m.twist.twist.angular.z) > 0.01 for m in tri)  # case 4 turns
+    assert np.linalg.norm(live - truth.xy[-1]) / truth.distance < 0.05
     client = helper.create_client(Trigger, '/integration_comparison/write_report')
     response = ros.call(client, Trigger.Request(), timeout=10)
     assert response.success and 'writing the report' in response.message, response.message

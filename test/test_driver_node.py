@@ -90,8 +90,9 @@ def test_bag_replay_is_fast_and_keeps_recorded_stamps(ros):
     driver = ros.add(ImuDriverNode(context=ros.context, parameter_overrides=params(
         source='bag', bag__path=str(BAGS / 'case02_straight_asphalt_fast_low'), bag__rate=0.0, reliable=True,
         queue_depth=10000, bag__restamp=False)))
-    assert ros.spin_until(lambda: driver.finished and len(got) >= 6043, timeout=30)
-    assert len(got) == 6043
+    n = len(driver.replay.series)
+    assert ros.spin_until(lambda: driver.finished and len(got) >= n, timeout=30)
+    assert len(got) == n and n > 5000
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got])
     assert stamps[0] == pytest.approx(driver.replay.series.t[0])
     assert np.all(np.diff(stamps) > 0)

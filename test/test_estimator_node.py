@@ -37,6 +37,14 @@ def rig(ros):
     return est, helper, pub, odom, twist, diags
 
 
+def as_sent(series: ImuSeries) -> ImuSeries:
+    """The series with the stamps the node reads (seconds from sec and nanosec): on millisecond stamps a
+    window test can tie, and the float the node reads must be the one the offline run gets."""
+    t = np.array([stamp_to_seconds(imu_to_msg(series.t[i], series.accel[i], series.gyro[i], 'imu_link', 0, 0)
+                                   .header.stamp) for i in range(len(series))])
+    return ImuSeries(t, series.accel, series.gyro)
+
+
 def send(pub, series, start=0, stop=None):
     for i in range(start, stop if stop is not None else len(series)):
         pub.publish(imu_to_msg(series.t[i], series.accel[i], series.gyro[i], 'imu_link', 1e-4, 1e-6))
@@ -47,7 +55,7 @@ def test_odometry_matches_the_offline_estimator(ros, rig):
     imu, _ = simulate(4, rate_hz=50.0)
     send(pub, imu)
     assert ros.spin_until(lambda: len(odom) == len(imu) and len(twist) == len(imu), timeout=60)
-    offline, _ = planar_strapdown(imu, EstimatorConfig())
+    offline, _ = planar_strapdown(as_sent(imu), EstimatorConfig())
     last = odom[-1]
     assert last.header.frame_id == 'odom' and last.child_frame_id == 'base_link'
     sent = [imu_to_msg(imu.t[i], imu.accel[i], imu.gyro[i], 'imu_link', 0, 0).header.stamp for i in range(len(imu))]
@@ -83,7 +91,7 @@ def test_the_drive_is_smoothed_stop_by_stop_as_it_comes(ros, rig):
     assert ros.spin_until(lambda: len(odom) == len(imu), timeout=60)
     est.close()
     assert ros.spin_until(lambda: len(paths) == 2, timeout=30)
-    offline, _ = planar_strapdown_smoothed(imu, EstimatorConfig())
+    offline, _ = planar_strapdown_smoothed(as_sent(imu), EstimatorConfig())
     last = paths[-1]
     end = last.poses[-1].pose.position
     assert (end.x, end.y) == pytest.approx(tuple(offline.xy[-1]), abs=1e-6)
@@ -97,7 +105,7 @@ def test_bad_samples_are_counted_and_never_published(ros, rig):
     assert ros.spin_until(lambda: len(odom) == 200)
     bad = imu_to_msg(imu.t[200], [math.nan, 0, 9.8], [0, 0, 0], 'imu_link', 0, 0)
     pub.publish(bad)
-    pub.publish(imu_to_msg(imu.t[150], imu.accel[150], imu.gyro[150], 'imu_link', 0, 0))  # slightly back in time
+    pub.publish(imu_to_msg(imu.t[190], imu.accel[190], imu.gyro[190], 'imu_link', 0, 0))  # slightly back in time
     send(pub, imu, 201, 260)
     assert ros.spin_until(lambda: len(odom) == 259)
     counters = est.estimator.counters
@@ -259,7 +267,7 @@ def test_tf_states_the_odometry_and_the_mount(ros, rig):
     est, helper, pub, odom, _, _ = rig
     tf = []
     helper.create_subscription(tf_message, '/tf', tf.append, TF_QOS)
-    imu, _ = simulate(4, rate_hz=50.0)
+    imu, _ = simulate(10, rate_hz=50.0)  # a drive whose filter stays sound to the end (no fault resets the mount)
     send(pub, imu)
     assert ros.spin_until(lambda: len(odom) == len(imu) and len(tf) == len(imu), timeout=60)
     for o, m in zip(odom[-50:], tf[-50:]):

@@ -9,7 +9,7 @@ from imu_velocity.config import HealthConfig
 from imu_velocity.health import FilterHealth, covariance_ok
 from imu_velocity.simulator import simulate
 from imu_velocity.strapdown import StrapdownEstimator
-from imu_velocity.types import GRAVITY
+from imu_velocity.types import GRAVITY, ImuSeries
 
 
 def standing(seconds: float, rate: float = 100.0, t0: float = 0.0, seed: int = 1):
@@ -48,10 +48,16 @@ def test_inconsistent_innovations_are_a_fault():
     assert 'innovations' in health.check(1.0, 0.0, 0.0, True)
 
 
+def mid_curve(imu: ImuSeries) -> int:
+    """The sample in the middle of case 4's curve: noiseless samples of a steady straight cruise could
+    pass for standing, a turn cannot."""
+    return int(np.argmax(np.abs(imu.gyro[:, 2])))
+
+
 def test_a_runaway_is_bounded_said_and_undone_at_the_next_standstill():
     imu, _ = simulate(4, ideal=True)
     est = StrapdownEstimator()
-    k = int(np.searchsorted(imu.t, 30.0))
+    k = mid_curve(imu)
     for i in range(k):
         est.update(imu.t[i], imu.accel[i], imu.gyro[i])
     assert est.started_still and est.health.fault is None
@@ -74,8 +80,10 @@ def test_a_filter_backing_up_faster_than_a_car_can_is_held_and_said(time_reverse
     """A car reverses slowly if at all (``health.max_reverse_speed``); in a time-reversed pass (the
     smoother's) driving forwards is what looks like reversing."""
     imu, _ = simulate(4, ideal=True)
+    if time_reversed:  # the drive as the smoother's backward pass sees it
+        imu = ImuSeries(imu.t[0] + (imu.t[-1] - imu.t[::-1]), imu.accel[::-1], -imu.gyro[::-1])
     est = StrapdownEstimator(time_reversed=time_reversed)
-    k = int(np.searchsorted(imu.t, 30.0))
+    k = mid_curve(imu)
     for i in range(k):
         est.update(imu.t[i], imu.accel[i], imu.gyro[i])
     assert est.health.fault is None and est.backing_speed < est.config.health.max_reverse_speed

@@ -1,15 +1,19 @@
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from imu_velocity.integration import cumulative_trapezoid
-from imu_velocity.simulator import CASES, scenario, simulate
+from imu_velocity.mpu6050 import accel_scale
+from imu_velocity.sensor_model import LoggerTiming, Mpu6050Unit, logger_times
+from imu_velocity.simulator import ALL_CASES, CASES, URBAN_CASE, drawn, scenario, simulate
 from imu_velocity.types import GRAVITY
 
 
 def test_sixteen_cases_in_thesis_order():
-    assert len(CASES) == 16
+    assert len(CASES) == 16 and len(ALL_CASES) == 17
     assert [c.range for c in CASES] == ['low'] * 8 + ['high'] * 8
     first = CASES[:8]
     assert [(c.shape, c.surface, c.speed) for c in first] == [
@@ -39,9 +43,13 @@ def test_truth_route_length_start_and_stop():
 
 
 def test_gravity_included_and_still_start():
+    """Standing, the unit reads gravity within what its datasheet allows (zero-g offset up to 80 mg on
+    z, 3 % sensitivity), and its 0.3 s block means agree: the still start an estimator calibrates on."""
     imu, _ = simulate(1, rate_hz=50.0)
-    still = imu.t < 4.0
-    assert np.mean(imu.accel[still, 2]) == pytest.approx(GRAVITY, abs=0.2)
+    still = imu.accel[imu.t < 5.0]
+    assert np.linalg.norm(still.mean(axis=0)) == pytest.approx(GRAVITY, abs=0.08 * GRAVITY + 0.03 * GRAVITY)
+    blocks = still[: len(still) // 15 * 15].reshape(-1, 15, 3).mean(axis=1)
+    assert np.all(blocks.std(axis=0) < 0.1)
 
 
 def test_low_range_saturates_on_dirt_spikes_high_range_does_not():
@@ -51,9 +59,77 @@ def test_low_range_saturates_on_dirt_spikes_high_range_does_not():
     assert np.max(np.abs(high.accel)) < 0.9 * high.accel_range
 
 
-def test_accelerations_integrate_to_the_truth_speed():
-    imu, truth = simulate(2, rate_hz=100.0)
-    bias = imu.accel[imu.t < 4.0, 0].mean()
-    v = cumulative_trapezoid(imu.t, imu.accel[:, 0] - bias)
+def test_ideal_accelerations_integrate_to_the_truth_speed():
+    """The exact kinematics (``ideal``): a level sensor on a flat road integrates to the truth."""
+    imu, truth = simulate(2, rate_hz=100.0, ideal=True)
+    v = cumulative_trapezoid(imu.t, imu.accel[:, 0])
     v_truth = np.interp(imu.t, truth.t, truth.speed)
-    assert np.max(np.abs(v - v_truth)) < 0.5
+    assert np.max(np.abs(v - v_truth)) < 0.05
+
+
+def test_the_road_and_the_sensor_make_double_integration_run_away():
+    """What the thesis found on the road: integrating the accelerometer twice over-estimates the distance
+    on most cases, by tens of percent (issue 13's bar on a seed of its own)."""
+    from imu_velocity.deadreckoning import baseline_inputs, planar_by_integral
+
+    errors = []
+    for sc in CASES:
+        imu, truth = simulate(sc, rate_hz=50.0, seed=23)
+        accel, gyro = baseline_inputs(imu, True)
+        path = planar_by_integral('trapezoidal', imu.t, accel, gyro, cumulative_trapezoid)
+        distance = float(np.sum(np.linalg.norm(np.diff(path.xy, axis=0), axis=1)))
+        errors.append(100.0 * (distance / truth.distance - 1.0))
+    errors = np.array(errors)
+    assert np.sum(errors > 0) >= 10
+    assert np.median(np.abs(errors)) >= 20.0
+
+
+def test_the_urban_route_stops_with_the_engine_idling():
+    sc = scenario(URBAN_CASE)
+    assert ALL_CASES[-1] == sc and sc.file_stem == 'G0A0R8'
+    imu, truth = simulate(URBAN_CASE, rate_hz=50.0)
+    assert truth.distance == pytest.approx(sc.route_m, rel=1e-3) and truth.distance > 2000.0
+    stopped = truth.speed < 1e-6
+    starts = np.flatnonzero(np.diff(stopped.astype(int)) == 1)
+    assert len(starts) >= 5  # stops inside the route, not counting the start
+    # a stop shakes the sensor well above its white noise: the engine runs
+    mid_stop = (imu.t > truth.t[starts[1]] + 1.0) & (imu.t < truth.t[starts[1]] + 4.0)
+    assert np.all(imu.accel[mid_stop].std(axis=0) > 3 * 400e-6 * GRAVITY * np.sqrt(44.0))
+
+
+def test_unit_errors_within_the_datasheet():
+    """Offsets, sensitivity and cross-axis of many drawn units: nearly all within the datasheet limits,
+    and not all the same."""
+    units = [Mpu6050Unit.draw(np.random.default_rng(k)) for k in range(300)]
+    offsets = np.array([u.accel_offset for u in units]) / (1e-3 * GRAVITY)
+    assert np.mean(np.abs(offsets) <= [50.0, 50.0, 80.0]) > 0.98
+    assert np.mean(np.abs([u.accel_sensitivity for u in units]) <= 0.03) > 0.98
+    cross = np.array([u.gyro_cross_axis for u in units])
+    assert np.all(cross[:, [0, 1, 2], [0, 1, 2]] == 0.0) and np.mean(np.abs(cross) <= 0.02) > 0.98
+    assert np.std(offsets[:, 0]) > 5.0
+
+
+def test_the_unit_reads_in_int16_steps_of_its_range():
+    imu, _ = simulate(6, rate_hz=100.0)
+    step = accel_scale(0)
+    assert np.allclose(imu.accel / step, np.round(imu.accel / step))
+
+
+def test_the_logger_stamps_in_milliseconds_and_reads_in_bursts():
+    """The sensor samples on its own clock; the stamps are whole milliseconds of the logger's, strictly
+    increasing, mostly a period apart, 1 ms apart in the bursts after an SD card stall."""
+    t, stamps = logger_times(120.0, 100.0, np.random.default_rng(3))
+    assert np.allclose(np.diff(t), np.diff(t)[0])
+    assert np.allclose(stamps * 1000.0, np.round(stamps * 1000.0)) and np.all(np.diff(stamps) > 0)
+    gaps = np.round(np.diff(stamps) * 1000.0)
+    assert np.median(gaps) == 10.0 and np.sum(gaps == 1.0) > 0 and gaps.max() >= 15.0
+    steady, _ = logger_times(10.0, 100.0, np.random.default_rng(3), LoggerTiming(stall_every_s=1e9))
+    assert steady.size == pytest.approx(1001, rel=0.01)  # the clocks differ by a fraction of a percent
+
+
+def test_a_car_or_unit_can_be_given():
+    """The same drive with a level-mounted sensor: only what the car model changes moves."""
+    base, _ = simulate(4, rate_hz=50.0)
+    level = dataclasses.replace(drawn(4)[0], mount_rpy=np.zeros(3))
+    other, _ = simulate(4, rate_hz=50.0, car=level)
+    assert base.t.size == other.t.size and not np.array_equal(base.accel, other.accel)

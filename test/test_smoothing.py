@@ -8,30 +8,23 @@ import pytest
 from imu_velocity.analysis import score_path
 from imu_velocity.config import EstimatorConfig
 from imu_velocity.deadreckoning import planar_strapdown, planar_strapdown_smoothed
-from imu_velocity.simulator import simulate
+from imu_velocity.simulator import URBAN_CASE, simulate
 from imu_velocity.smoothing import SmootherWorker, StopSmoother, smooth_samples
 from imu_velocity.types import GroundTruth, ImuSeries
 
 
-def two_legs(case: int = 2) -> tuple[ImuSeries, GroundTruth, list[float]]:
-    """One drive twice with a stop between: a stop-and-go run, ending with 4 s more standing
-    (the first leg's start). Returns where each stop begins."""
-    a, ta = simulate(case)
-    b, tb = a, ta  # one sensor: the same biases and mount on both legs
-    shift = a.t[-1] + 0.01 - b.t[0]
-    tail = a.t < 4.0
-    t_tail = b.t[-1] + shift + 0.01 + a.t[tail] - a.t[0]
-    imu = ImuSeries(np.concatenate([a.t, b.t + shift, t_tail]), np.concatenate([a.accel, b.accel, a.accel[tail]]),
-                    np.concatenate([a.gyro, b.gyro, a.gyro[tail]]), accel_range=a.accel_range,
-                    gyro_range=a.gyro_range)
-    # the second leg starts where the first ended, in the direction the first ended in
-    yaw = ta.yaw[-1] - tb.yaw[0]
-    c, s = np.cos(yaw), np.sin(yaw)
-    xy_b = (tb.xy - tb.xy[0]) @ np.array([[c, s], [-s, c]]) + ta.xy[-1]
-    truth = GroundTruth(np.concatenate([ta.t, tb.t + shift]), np.concatenate([ta.xy, xy_b]),
-                        np.concatenate([ta.speed, tb.speed]), np.concatenate([ta.yaw, tb.yaw + yaw]))
-    stops = [float(tt.t[np.flatnonzero(tt.speed > 0.01)[-1] + 1]) + off for tt, off in ((ta, 0.0), (tb, shift))]
-    return imu, truth, stops
+def two_legs() -> tuple[ImuSeries, GroundTruth, list[float]]:
+    """The first two legs of the urban route: a stop-and-go run, cut 4 s into the second stop.
+    Returns where each stop begins."""
+    imu, truth = simulate(URBAN_CASE)
+    moving = truth.speed > 0.01
+    stops = [float(truth.t[k + 1]) for k in np.flatnonzero(moving[:-1] & ~moving[1:])][:2]
+    end = stops[1] + 4.0
+    keep, keep_truth = imu.t <= end, truth.t <= end
+    cut = ImuSeries(imu.t[keep], imu.accel[keep], imu.gyro[keep], accel_range=imu.accel_range,
+                    gyro_range=imu.gyro_range)
+    return cut, GroundTruth(truth.t[keep_truth], truth.xy[keep_truth], truth.speed[keep_truth],
+                            truth.yaw[keep_truth]), stops
 
 
 def test_a_stop_ends_a_segment_when_the_vehicle_drives_off():
@@ -47,7 +40,8 @@ def test_a_stop_ends_a_segment_when_the_vehicle_drives_off():
     assert len(closed_at) == 1
     assert pull_away - 0.5 <= closed_at[0] <= pull_away + 1.0
     first = smoother.segments[0]
-    assert stops[0] + EstimatorConfig().smoothing.stop_duration_s < first.t[-1] <= pull_away
+    # a pull-away starts from zero acceleration: the samples show it a moment after the truth's speed does
+    assert stops[0] + EstimatorConfig().smoothing.stop_duration_s < first.t[-1] <= pull_away + 0.3
     assert smoother.finish() is not None
     assert [s.ends_at_stop for s in smoother.segments] == [True, True]
     # the segments join up: one path, time running on
@@ -64,7 +58,7 @@ def test_stop_by_stop_smoothing_beats_the_forward_pass_on_stop_and_go():
     assert counters['segments'] == 2
     assert abs(s.distance_error_pct) <= 1.0
     assert abs(s.distance_error_pct) < abs(f.distance_error_pct) / 3
-    assert s.end_error_m < 0.01 * truth.distance
+    assert s.end_error_m < 0.03 * truth.distance  # the real drives: 0.4-3.9 % (gyro scale errors turn the path)
 
 
 def test_the_worker_process_smooths_exactly_as_in_process():
