@@ -17,10 +17,10 @@ from imu_velocity.types import GRAVITY
 from conftest import BAGS
 
 
-def collect(ros, topic='imu/data_raw', reliable=False):
+def collect(ros, topic='imu/data_raw', reliable=False, depth=1000):
     got = []
     helper = ros.node('collector')
-    helper.create_subscription(Imu, topic, got.append, imu_qos(reliable, 1000))
+    helper.create_subscription(Imu, topic, got.append, imu_qos(reliable, depth))
     return got
 
 
@@ -86,7 +86,8 @@ def test_still_start_calibration_is_saved_and_loaded(ros, tmp_path):
 
 
 def test_bag_replay_is_fast_and_keeps_recorded_stamps(ros):
-    got = collect(ros, reliable=True)
+    # a reader that keeps the last 1000 drops the oldest when a loaded machine lets it fall behind
+    got = collect(ros, reliable=True, depth=10000)
     driver = ros.add(ImuDriverNode(context=ros.context, parameter_overrides=params(
         source='bag', bag__path=str(BAGS / 'case02_straight_asphalt_fast_low'), bag__rate=0.0, reliable=True,
         queue_depth=10000, bag__restamp=False)))
