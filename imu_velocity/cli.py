@@ -55,6 +55,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .bagwriter import write_bag
     from .importers import write_thesis_txt
     from .mpu6050 import NoiseModel
+    from .sensor_model import dlpf_for_rate
     from .simulator import scenario, simulate
 
     if not args.rate > 0:
@@ -78,7 +79,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
             shutil.rmtree(target)
         g, a = sc.range_codes
-        write_bag(target, imu, truth, accel_var=noise.accel_variance(44.0, a), gyro_var=noise.gyro_variance(42.0, g))
+        bandwidth = dlpf_for_rate(args.rate)
+        write_bag(target, imu, truth, accel_var=noise.accel_variance(bandwidth, a),
+                  gyro_var=noise.gyro_variance(bandwidth, g))
         size = sum(f.stat().st_size for f in target.iterdir())
         rows.append((sc, len(imu), imu.duration, truth.distance, size))
         print(f'{target}: {len(imu)} samples, {imu.duration:.1f} s, {truth.distance:.1f} m, {size / 1e6:.2f} MB')

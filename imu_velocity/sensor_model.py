@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mpu6050 import accel_scale, gyro_scale
+from .mpu6050 import DLPF_BANDWIDTH_HZ, accel_scale, gyro_scale
 from .types import GRAVITY
 
-__all__ = ['LoggerTiming', 'Mpu6050Unit', 'logger_times', 'measure']
+__all__ = ['LoggerTiming', 'Mpu6050Unit', 'dlpf_for_rate', 'logger_times', 'measure']
 
 MG = 1e-3 * GRAVITY
 DPS = math.radians(1.0)
@@ -62,8 +62,9 @@ class Mpu6050Unit:
     """m/s²/√Hz (datasheet: 400 µg/√Hz)"""
     gyro_noise_density: float = 0.005 * DPS
     """rad/s/√Hz (datasheet: 0.005 °/s/√Hz)"""
-    dlpf_hz: float = 44.0
-    """digital low-pass filter bandwidth (DLPF_CFG 3, as the thesis logger set it)"""
+    dlpf_hz: float | None = None
+    """digital low-pass filter bandwidth; None: the widest of the DLPF_CFG table below half the sample
+    rate (:func:`dlpf_for_rate`: 44 Hz at 100 Hz, as the thesis logger set it)"""
 
     @classmethod
     def draw(cls, rng: np.random.Generator) -> Mpu6050Unit:
@@ -94,6 +95,13 @@ class Mpu6050Unit:
         return self.warm_up_c * (1.0 - np.exp(-(t - t[0]) / self.warm_up_tau_s))
 
 
+def dlpf_for_rate(rate_hz: float) -> float:
+    """The DLPF bandwidth a logger sets for a sample rate: the widest of the datasheet's table that
+    stays below 0.45 of the rate, so vibration does not alias into the samples (5 Hz at the least)."""
+    fitting = [b for b in DLPF_BANDWIDTH_HZ if b <= 0.45 * rate_hz]
+    return max(fitting) if fitting else min(DLPF_BANDWIDTH_HZ)
+
+
 def _random_walk(rng: np.random.Generator, t: np.ndarray, density: float) -> np.ndarray:
     steps = rng.standard_normal((t.size, 3)) * np.sqrt(np.diff(t, prepend=t[0]))[:, None] * density
     return np.cumsum(steps, axis=0)
@@ -106,10 +114,12 @@ def _transfer(x: np.ndarray, sensitivity: np.ndarray, cross: np.ndarray, nonline
 
 
 def measure(unit: Mpu6050Unit, t: np.ndarray, specific_force: np.ndarray, rate: np.ndarray,
-            gyro_code: int, accel_code: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+            gyro_code: int, accel_code: int, rng: np.random.Generator,
+            bandwidth_hz: float) -> tuple[np.ndarray, np.ndarray]:
     """What the unit reports at instants ``t`` for the true specific force (m/s²) and rate (rad/s) in
-    its own axes, both already through the DLPF: the transfer errors, the biases (offset, temperature,
-    wander), white noise over the DLPF bandwidth, int16 quantisation and saturation at the range."""
+    its own axes, both already through the DLPF of ``bandwidth_hz``: the transfer errors, the biases
+    (offset, temperature, wander), white noise over that bandwidth, int16 quantisation and saturation at
+    the range."""
     a_step, g_step = accel_scale(accel_code), gyro_scale(gyro_code)
     a_fs, g_fs = 32768 * a_step, 32768 * g_step
     warm = unit.temperature_rise(t)[:, None]
@@ -117,8 +127,8 @@ def measure(unit: Mpu6050Unit, t: np.ndarray, specific_force: np.ndarray, rate: 
     gyro = _transfer(rate, unit.gyro_sensitivity, unit.gyro_cross_axis, unit.gyro_nonlinearity, g_fs)
     accel = accel + unit.accel_offset + unit.accel_tempco * warm + _random_walk(rng, t, unit.accel_bias_walk)
     gyro = gyro + unit.gyro_offset + unit.gyro_tempco * warm + _random_walk(rng, t, unit.gyro_bias_walk)
-    accel = accel + rng.standard_normal(accel.shape) * unit.accel_noise_density * math.sqrt(unit.dlpf_hz)
-    gyro = gyro + rng.standard_normal(gyro.shape) * unit.gyro_noise_density * math.sqrt(unit.dlpf_hz)
+    accel = accel + rng.standard_normal(accel.shape) * unit.accel_noise_density * math.sqrt(bandwidth_hz)
+    gyro = gyro + rng.standard_normal(gyro.shape) * unit.gyro_noise_density * math.sqrt(bandwidth_hz)
     accel = np.clip(np.round(accel / a_step), -32768, 32767) * a_step
     gyro = np.clip(np.round(gyro / g_step), -32768, 32767) * g_step
     return accel, gyro

@@ -23,7 +23,7 @@ from scipy.signal import butter, sosfilt, sosfilt_zi
 
 from .mpu6050 import accel_range, gyro_range
 from .road import CarModel, SensorMotion, sensor_motion
-from .sensor_model import Mpu6050Unit, logger_times, measure
+from .sensor_model import Mpu6050Unit, dlpf_for_rate, logger_times, measure
 from .types import GroundTruth, ImuSeries
 
 __all__ = ['ALL_CASES', 'CASES', 'URBAN_CASE', 'Scenario', 'drawn', 'scenario', 'simulate']
@@ -196,13 +196,14 @@ def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1, ideal: b
     force, rate = motion.specific_force, motion.rate
     if not ideal:
         # the sensor's DLPF, before sampling: no content above it aliases into the samples
-        force, rate = _dlpf(force, unit.dlpf_hz), _dlpf(rate, unit.dlpf_hz)
+        bandwidth = unit.dlpf_hz or dlpf_for_rate(rate_hz)
+        force, rate = _dlpf(force, bandwidth), _dlpf(rate, bandwidth)
     accel = np.stack([np.interp(instants, t_f, force[:, k]) for k in range(3)], axis=1)
     gyro = np.stack([np.interp(instants, t_f, rate[:, k]) for k in range(3)], axis=1)
     if ideal:
         return _series(sc, instants, accel, gyro, motion)
     g_code, a_code = sc.range_codes
-    accel, gyro = measure(unit, instants, accel, gyro, g_code, a_code, rng)
+    accel, gyro = measure(unit, instants, accel, gyro, g_code, a_code, rng, bandwidth)
     return _series(sc, stamps, accel, gyro, motion)
 
 

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -18,7 +19,7 @@ from imu_velocity.conversions import imu_to_msg, stamp_to_seconds
 from imu_velocity.deadreckoning import planar_strapdown, planar_strapdown_smoothed
 from imu_velocity.nodes.common import imu_qos
 from imu_velocity.nodes.estimator import VelocityEstimatorNode
-from imu_velocity.simulator import simulate
+from imu_velocity.simulator import drawn, simulate
 from imu_velocity.types import ImuSeries
 
 
@@ -76,7 +77,8 @@ def test_the_drive_is_smoothed_stop_by_stop_as_it_comes(ros, rig):
     paths = []
     helper.create_subscription(Path, 'smoothed/path', paths.append,
                                QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    leg, _ = simulate(4, rate_hz=50.0)
+    # a flat road (a car park loop), so the second leg starts on the ground the first ended on
+    leg, _ = simulate(4, rate_hz=50.0, car=dataclasses.replace(drawn(4)[0], grade_std=0.0))
     # the drive, then the same drive again from where it stopped (one sensor, one stop between)
     imu = ImuSeries(np.concatenate([leg.t, leg.t + leg.t[-1] + 0.02]), np.concatenate([leg.accel, leg.accel]),
                     np.concatenate([leg.gyro, leg.gyro]))

@@ -7,7 +7,7 @@ import pytest
 
 from imu_velocity.integration import cumulative_trapezoid
 from imu_velocity.mpu6050 import accel_scale
-from imu_velocity.sensor_model import LoggerTiming, Mpu6050Unit, logger_times
+from imu_velocity.sensor_model import LoggerTiming, Mpu6050Unit, dlpf_for_rate, logger_times
 from imu_velocity.simulator import ALL_CASES, CASES, URBAN_CASE, drawn, scenario, simulate
 from imu_velocity.types import GRAVITY
 
@@ -87,14 +87,14 @@ def test_the_road_and_the_sensor_make_double_integration_run_away():
 def test_the_urban_route_stops_with_the_engine_idling():
     sc = scenario(URBAN_CASE)
     assert ALL_CASES[-1] == sc and sc.file_stem == 'G0A0R8'
-    imu, truth = simulate(URBAN_CASE, rate_hz=50.0)
+    imu, truth = simulate(URBAN_CASE, rate_hz=100.0)
     assert truth.distance == pytest.approx(sc.route_m, rel=1e-3) and truth.distance > 2000.0
     stopped = truth.speed < 1e-6
     starts = np.flatnonzero(np.diff(stopped.astype(int)) == 1)
     assert len(starts) >= 5  # stops inside the route, not counting the start
     # a stop shakes the sensor well above its white noise: the engine runs
     mid_stop = (imu.t > truth.t[starts[1]] + 1.0) & (imu.t < truth.t[starts[1]] + 4.0)
-    assert np.all(imu.accel[mid_stop].std(axis=0) > 3 * 400e-6 * GRAVITY * np.sqrt(44.0))
+    assert np.all(imu.accel[mid_stop].std(axis=0) > 3 * 400e-6 * GRAVITY * np.sqrt(dlpf_for_rate(100.0)))
 
 
 def test_unit_errors_within_the_datasheet():
