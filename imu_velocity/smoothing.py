@@ -14,8 +14,8 @@ the previous segment.
 
 The same code smooths a whole recording offline (method ``kalman`` of
 ``imu-velocity compare``) and a drive live, in a worker process of the
-estimator node (``smoothed/path``): after the final stop both give the same
-path.
+estimator node (``smoothed/path``, :mod:`imu_velocity.smoother_worker`): after
+the final stop both give the same path.
 """
 
 from __future__ import annotations
@@ -23,11 +23,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import multiprocessing
-import os
-import queue
-import signal
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -41,7 +36,7 @@ from .rotation import rotate_planar
 from .strapdown import Estimate, StrapdownEstimator
 from .types import path_length
 
-__all__ = ['SmoothedSegment', 'SmootherWorker', 'StopSmoother', 'smooth_samples', 'smoothing_config']
+__all__ = ['SmoothedSegment', 'StopSmoother', 'smooth_samples', 'smoothing_config']
 
 SHARED_PERIOD_S = 0.02
 """The forward pass keeps its shared state at most this often; the correction is interpolated between."""
@@ -356,126 +351,3 @@ def smooth_samples(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: E
             progress(i)
     smoother.finish()
     return smoother
-
-
-# ---------------------------------------------------------------- live, in a process of its own
-
-_BATCH = 250
-_NICENESS = 10
-
-
-def _serve(config: EstimatorConfig, inbox, outbox) -> None:
-    # background work: the process that feeds it (the estimator's 1 kHz callback) goes first
-    os.nice(_NICENESS)
-    # Ctrl-C reaches the whole process group: the parent decides when this process stops (it asks
-    # for the last segment first)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    parent = multiprocessing.parent_process()
-    smoother = StopSmoother(config)
-    while True:
-        try:
-            item = inbox.get(timeout=1.0)
-        except queue.Empty:
-            if parent is not None and not parent.is_alive():
-                return
-            continue
-        if isinstance(item, tuple):
-            config = item[1]
-            smoother.reconfigure(config)
-            continue
-        if isinstance(item, str):
-            if item == 'reset':
-                smoother = StopSmoother(config)
-                continue
-            outbox.put(smoother.finish())
-            outbox.put('finished')
-            return
-        for row in item:
-            segment = smoother.add(float(row[0]), row[1:4], row[4:7])
-            if segment is not None:
-                outbox.put(segment)
-
-
-class SmootherWorker:
-    """A :class:`StopSmoother` in a process of its own, so the caller (the estimator node's IMU
-    callback) never waits on a backward pass; samples go over in batches."""
-
-    def __init__(self, config: EstimatorConfig) -> None:
-        context = multiprocessing.get_context('spawn')
-        self._inbox = context.Queue()
-        self._outbox = context.Queue()
-        self._batch: list[np.ndarray] = []
-        self._closed = False
-        self._process = context.Process(target=_serve, args=(copy.deepcopy(config), self._inbox, self._outbox),
-                                        name='imu_velocity smoother', daemon=True)
-        self._process.start()
-
-    @property
-    def alive(self) -> bool:
-        """Whether the process runs (it may have died: out of memory, killed)."""
-        return self._process.is_alive()
-
-    def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
-        self._batch.append(np.concatenate([[t], accel, gyro]))
-        if len(self._batch) >= _BATCH:
-            self.flush()
-
-    def flush(self) -> None:
-        if self._closed:
-            self._batch = []
-        elif self._batch:
-            self._inbox.put(np.array(self._batch))
-            self._batch = []
-
-    def reset(self) -> None:
-        self._batch = []
-        self._inbox.put('reset')
-
-    def configure(self, config: EstimatorConfig) -> None:
-        self.flush()
-        self._inbox.put(('config', copy.deepcopy(config)))
-
-    def results(self) -> list[SmoothedSegment]:
-        """The segments smoothed since the last call (never waits)."""
-        out = []
-        while True:
-            try:
-                item = self._outbox.get_nowait()
-            except queue.Empty:
-                return out
-            if isinstance(item, SmoothedSegment):
-                out.append(item)
-
-    def finish(self, timeout_s: float = 60.0) -> list[SmoothedSegment]:
-        """Smooth what is left and stop the process; the segments not yet collected."""
-        if not self.alive:
-            self.close()
-            return []
-        self.flush()
-        self._inbox.put('finish')
-        out = []
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                item = self._outbox.get(timeout=0.2)
-            except queue.Empty:
-                if not self.alive:  # killed with the process group (SIGTERM): no last segment
-                    break
-                continue
-            if isinstance(item, SmoothedSegment):
-                out.append(item)
-            elif item == 'finished':
-                break
-        self.close()
-        return out
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        if self._process.is_alive():
-            self._process.terminate()
-        self._process.join(timeout=5.0)
-        # whatever is still queued for a process that is gone must not hold up the caller's exit
-        self._inbox.cancel_join_thread()
-        self._inbox.close()

@@ -284,6 +284,8 @@ def test_tf_states_the_odometry_and_the_mount(ros, rig):
     late = ros.node('late_listener')
     late.create_subscription(tf_message, '/tf_static', static.append, TF_STATIC_QOS)
     assert ros.spin_until(lambda: static, timeout=10)
+    # the mount is re-judged with each diagnostics period: let one pass after the last sample
+    ros.spin_until(lambda: False, timeout=2.5)
     (mount,) = static[-1].transforms
     assert (mount.header.frame_id, mount.child_frame_id) == ('base_link', 'imu_link')
     assert mount.transform.translation.x == pytest.approx(est.estimator.lever, abs=0.05)

@@ -9,7 +9,8 @@ from imu_velocity.analysis import score_path
 from imu_velocity.config import EstimatorConfig
 from imu_velocity.deadreckoning import planar_strapdown, planar_strapdown_smoothed
 from imu_velocity.simulator import URBAN_CASE, simulate
-from imu_velocity.smoothing import SmootherWorker, StopSmoother, smooth_samples
+from imu_velocity.smoother_worker import SmootherWorker
+from imu_velocity.smoothing import StopSmoother, smooth_samples
 from imu_velocity.types import GroundTruth, ImuSeries
 
 

@@ -31,7 +31,8 @@ from ..conversions import (
     planar_poses,
     seconds_to_stamp,
 )
-from ..smoothing import SmoothedSegment, SmootherWorker
+from ..smoother_worker import SmootherWorker
+from ..smoothing import SmoothedSegment
 from ..strapdown import StrapdownEstimator
 from .common import declare_input_parameters, diagnostic_array, imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
