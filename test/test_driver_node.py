@@ -90,7 +90,7 @@ def test_bag_replay_is_fast_and_keeps_recorded_stamps(ros):
     got = collect(ros, reliable=True, depth=10000)
     driver = ros.add(ImuDriverNode(context=ros.context, parameter_overrides=params(
         source='bag', bag__path=str(BAGS / 'case02_straight_asphalt_fast_low'), bag__rate=0.0, reliable=True,
-        queue_depth=10000, bag__restamp=False)))
+        queue_depth=10000, bag__restamp=False, bag__wait_for_subscribers=1)))  # lossless: none before the match
     n = len(driver.replay.series)
     assert ros.spin_until(lambda: driver.finished and len(got) >= n, timeout=30)
     assert len(got) == n and n > 5000
