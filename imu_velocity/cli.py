@@ -68,6 +68,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         text_out.mkdir(parents=True, exist_ok=True)
     rows = []
     noise = NoiseModel()
+    bandwidth = dlpf_for_rate(args.rate)
     for case in cases:
         sc = scenario(case)
         imu, truth = simulate(sc, args.rate, args.seed)
@@ -79,7 +80,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
             shutil.rmtree(target)
         g, a = sc.range_codes
-        bandwidth = dlpf_for_rate(args.rate)
         write_bag(target, imu, truth, accel_var=noise.accel_variance(bandwidth, a),
                   gyro_var=noise.gyro_variance(bandwidth, g))
         size = sum(f.stat().st_size for f in target.iterdir())

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputFormatError
-from .mpu6050 import accel_range, accel_scale, gyro_range, gyro_scale, with_pinned_ranges
+from .mpu6050 import accel_range, accel_scale, gyro_range, gyro_scale, to_counts, with_pinned_ranges
 from .types import ImuSeries, check_timestamps
 
 __all__ = ['CSV_COLUMNS', 'THESIS_NAME', 'read_csv', 'read_thesis_txt', 'write_csv', 'write_thesis_txt']
@@ -101,8 +101,8 @@ def _parse_lines(path: Path, text: str, lines: list[tuple[int, str]], parse, not
 def write_thesis_txt(path: str | Path, series: ImuSeries, gyro_code: int, accel_code: int) -> Path:
     """Write in the logger's format (readings quantised and clipped to int16, t_ms from 0)."""
     path = Path(path)
-    accel = np.clip(np.round(series.accel / accel_scale(accel_code)), -32768, 32767).astype(int)
-    gyro = np.clip(np.round(series.gyro / gyro_scale(gyro_code)), -32768, 32767).astype(int)
+    accel = to_counts(series.accel, accel_scale(accel_code)).astype(int)
+    gyro = to_counts(series.gyro, gyro_scale(gyro_code)).astype(int)
     t_ms = np.round((series.t - series.t[0]) * 1000.0).astype(int)
     tmp = path.with_name(path.name + '.partial')
     with tmp.open('w') as f:

@@ -56,9 +56,6 @@ class InputMonitor:
         self.stamps = RateStats(window)
         self.arrivals = RateStats(window)
         self.received = 0
-        self.lost = 0
-        """messages missing from the stamps (holes of whole sample periods) and not made up by a burst
-        after them (a logger that stalls reads what waited at once), over the node's life"""
         self._missing = 0
         self._caught_up = 0
         self._lag: deque[float] = deque(maxlen=window)
@@ -79,13 +76,18 @@ class InputMonitor:
                 self._missing += max(int(round(step / self._period)) - 1 - self._unstamped, 0)
             elif step < self._period / LOSS_FACTOR and self._caught_up < self._missing:
                 self._caught_up += 1
-            self.lost = self._missing - self._caught_up
         self._unstamped = 0
         self.stamps.add(stamp)
         self.arrivals.add(arrival)
         self._lag.append(arrival - stamp)
         if self.received % 50 == 2:  # the period is a median: refresh it now and then, not per message
             self._period = self.stamps.period_s
+
+    @property
+    def lost(self) -> int:
+        """Messages missing from the stamps (holes of whole sample periods) and not made up by a burst
+        after them (a logger that stalls reads what waited at once), over the node's life."""
+        return self._missing - self._caught_up
 
     def age_s(self, now: float) -> float | None:
         """Wall time since the last message arrived (None before the first)."""

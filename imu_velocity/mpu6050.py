@@ -31,6 +31,7 @@ __all__ = [
     'accel_scale',
     'decode_burst',
     'gyro_scale',
+    'to_counts',
 ]
 
 
@@ -76,6 +77,11 @@ def accel_scale(code: int) -> float:
 
 def gyro_range(code: int) -> float:
     return math.radians(GYRO_RANGE_DPS[code])
+
+
+def to_counts(values: np.ndarray, scale: float) -> np.ndarray:
+    """SI readings as the sensor's signed 16-bit counts of ``scale`` each: rounded, clipped at the ends."""
+    return np.clip(np.round(np.asarray(values) / scale), -32768, 32767)
 
 
 def accel_range(code: int) -> float:

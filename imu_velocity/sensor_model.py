@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mpu6050 import DLPF_BANDWIDTH_HZ, accel_scale, gyro_scale
+from .mpu6050 import DLPF_BANDWIDTH_HZ, accel_scale, gyro_scale, to_counts
 from .types import GRAVITY
 
 __all__ = ['LoggerTiming', 'Mpu6050Unit', 'dlpf_for_rate', 'logger_times', 'measure']
@@ -129,9 +129,7 @@ def measure(unit: Mpu6050Unit, t: np.ndarray, specific_force: np.ndarray, rate: 
     gyro = gyro + unit.gyro_offset + unit.gyro_tempco * warm + _random_walk(rng, t, unit.gyro_bias_walk)
     accel = accel + rng.standard_normal(accel.shape) * unit.accel_noise_density * math.sqrt(bandwidth_hz)
     gyro = gyro + rng.standard_normal(gyro.shape) * unit.gyro_noise_density * math.sqrt(bandwidth_hz)
-    accel = np.clip(np.round(accel / a_step), -32768, 32767) * a_step
-    gyro = np.clip(np.round(gyro / g_step), -32768, 32767) * g_step
-    return accel, gyro
+    return to_counts(accel, a_step) * a_step, to_counts(gyro, g_step) * g_step
 
 
 MILLISECOND_LOGGER_MAX_HZ = 250.0
@@ -172,7 +170,7 @@ def logger_times(duration_s: float, rate_hz: float, rng: np.random.Generator,
     # the Arduino stamps in milliseconds; a logger fast enough for a higher rate has a finer clock
     ticks = 1000.0 if rate_hz <= MILLISECOND_LOGGER_MAX_HZ else 1e6
     stamps = np.floor((read - read[0]) * ticks)
-    for k in range(1, n):
-        if stamps[k] <= stamps[k - 1]:
-            stamps[k] = stamps[k - 1] + 1.0
+    # strictly increasing, a tick at the least: s[k] = max(s[k], s[k-1] + 1), as a running maximum
+    step = np.arange(n)
+    stamps = np.maximum.accumulate(stamps - step) + step
     return t, stamps / ticks

@@ -5,8 +5,9 @@ Each case is a route driven from standstill to standstill, the engine idling at 
 the urban route's stops), by a car with a jerk-limited speed profile. The car and road
 (:mod:`imu_velocity.road`: mount tilt, grade, suspension pitch and roll, engine and road vibration,
 potholes and speed bumps) give the specific force and rate at the sensor on a 1 kHz grid; the
-sensor's DLPF filters them there, the Arduino logger samples them at its irregular instants and
-stamps them in whole milliseconds (:func:`~imu_velocity.sensor_model.logger_times`), and the
+sensor's DLPF filters them there, the sensor samples them on its own clock and the Arduino logger
+stamps them in whole milliseconds as it reads the FIFO (:func:`~imu_velocity.sensor_model.logger_times`),
+and the
 MPU-6050 unit (:class:`~imu_velocity.sensor_model.Mpu6050Unit`: offsets, temperature drift, bias
 wander, sensitivity, non-linearity, cross-axis, noise, int16 quantisation and saturation) reports
 them. Axes: x forward / y left / z up, gravity included.

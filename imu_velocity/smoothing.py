@@ -122,8 +122,6 @@ class _Backward:
     covariance: np.ndarray
     started_still: bool
     counters: dict[str, float]
-    faulted: np.ndarray
-    """per shared state: the pass's health monitor had found it faulty (its state is not to be trusted)"""
 
 
 class StopSmoother:
@@ -148,7 +146,6 @@ class StopSmoother:
         self._shared_index: list[int] = []
         self._shared: list[np.ndarray] = []
         self._shared_covariance: list[np.ndarray] = []
-        self._shared_faulted: list[bool] = []
         self._last_shared = -math.inf
         self._moved = False
         self._broken_at_start = self._standing.broken
@@ -209,11 +206,10 @@ class StopSmoother:
         row[_CALIBRATING] = e.calibrating
         if not e.calibrating and e.t - self._last_shared >= SHARED_PERIOD_S * 0.999:
             self._last_shared = e.t
-            q, c = self.forward.shared_state()
+            q, c = _weighed_shared_state(self.forward, e)
             self._shared_index.append(self._rows.n)
             self._shared.append(q)
             self._shared_covariance.append(c)
-            self._shared_faulted.append(e.fault is not None)
 
     def _close(self, ends_at_stop: bool, upto: int | None = None) -> SmoothedSegment:
         """Smooth the rows before ``upto`` (all of them by default); the rest start the next segment."""
@@ -225,23 +221,19 @@ class StopSmoother:
         m = SHARED_SIZE
         q_f = np.array(self._shared).reshape(-1, m)
         c_f = np.array(self._shared_covariance).reshape(-1, m, m)
-        faulted = np.array(self._shared_faulted, dtype=bool)
         at = index[inside]
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
         if ends_at_stop:
             backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], self.forward.late_window_s))
         else:
-            backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {},
-                                 np.zeros(int(inside.sum()), dtype=bool))
-        fused = _combine(q_f[inside], c_f[inside], faulted[inside], backward, self.forward.started_still)
+            backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {})
+        fused = _combine(q_f[inside], c_f[inside], backward, self.forward.started_still)
         segment = self._path(rows, at, fused, ends_at_stop, backward.counters)
         self.segments.append(segment)
-        self._carry_over(everything[upto:].copy(), index[~inside] - upto, q_f[~inside], c_f[~inside],
-                         faulted[~inside])
+        self._carry_over(everything[upto:].copy(), index[~inside] - upto, q_f[~inside], c_f[~inside])
         return segment
 
-    def _carry_over(self, rows: np.ndarray, index: np.ndarray, shared: np.ndarray, covariance: np.ndarray,
-                    faulted: np.ndarray) -> None:
+    def _carry_over(self, rows: np.ndarray, index: np.ndarray, shared: np.ndarray, covariance: np.ndarray) -> None:
         """Start the next segment with the rows (and their shared states) that came after the stop."""
         last_shared = self._last_shared
         self._start_segment()
@@ -251,7 +243,6 @@ class StopSmoother:
         self._shared_index = [int(i) for i in index]
         self._shared = list(shared)
         self._shared_covariance = list(covariance)
-        self._shared_faulted = [bool(f) for f in faulted]
 
     def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> _Backward:
         n = len(rows)
@@ -268,15 +259,13 @@ class StopSmoother:
         m = SHARED_SIZE
         shared = np.full((at.size, m), np.nan)
         covariance = np.full((at.size, m, m), np.nan)
-        faulted = np.zeros(at.size, dtype=bool)
         slot = np.full(n, -1)
         slot[n - 1 - at] = np.arange(at.size)
         for i in range(n):
             e = estimator.update(float(t_back[i]), accel[i], gyro[i], bool(still_back[i]))
             if e is not None and slot[i] >= 0 and not e.calibrating:
-                shared[slot[i]], covariance[slot[i]] = estimator.shared_state()
-                faulted[slot[i]] = e.fault is not None
-        return _Backward(shared, covariance, estimator.started_still, estimator.counters.as_dict(), faulted)
+                shared[slot[i]], covariance[slot[i]] = _weighed_shared_state(estimator, e)
+        return _Backward(shared, covariance, estimator.started_still, estimator.counters.as_dict())
 
     def _path(self, rows: np.ndarray, at: np.ndarray, fused: np.ndarray, ends_at_stop: bool,
               counters: dict[str, float]) -> SmoothedSegment:
@@ -301,17 +290,20 @@ class StopSmoother:
                                ends_at_stop, counters)
 
 
-def _combine(q_f: np.ndarray, c_f: np.ndarray, forward_faulted: np.ndarray, backward: _Backward,
-             forward_started_still: bool) -> np.ndarray:
+def _weighed_shared_state(estimator: StrapdownEstimator, e: Estimate) -> tuple[np.ndarray, np.ndarray]:
+    """A pass's shared state and the covariance the combination weighs it by. A pass its health monitor
+    has found faulty counts for little: its covariance no longer describes its error, so it is widened by
+    :data:`FAULTED_DOUBT` (tilt and biases as well as velocity, which the fault itself widens)."""
+    q, c = estimator.shared_state()
+    return q, (c * FAULTED_DOUBT if e.fault is not None else c)
+
+
+def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_started_still: bool) -> np.ndarray:
     """Vehicle-frame (forward, lateral) velocity at the shared-state instants: the two passes'
-    shared states combined by their covariances (NaN where neither pass has one). A pass its health
-    monitor has found faulty counts for little: its covariance no longer describes its error, so it is
-    widened by :data:`FAULTED_DOUBT` (tilt and biases as well as velocity, which the fault itself widens)."""
+    shared states combined by their covariances (NaN where neither pass has one)."""
     flip = SHARED_TIME_REVERSAL
     q_b = backward.shared * flip
     c_b = backward.covariance * np.outer(flip, flip)
-    c_f = np.where(forward_faulted[:, None, None], c_f * FAULTED_DOUBT, c_f)
-    c_b = np.where(backward.faulted[:, None, None], c_b * FAULTED_DOUBT, c_b)
     fused = np.full((q_f.shape[0], 2), np.nan)
     known_f, known_b = np.isfinite(q_f[:, 0]), np.isfinite(q_b[:, 0])
     both = known_f & known_b

@@ -15,7 +15,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from imu_velocity.config import EstimatorConfig
-from imu_velocity.conversions import imu_to_msg, stamp_to_seconds
+from imu_velocity.conversions import imu_to_msg, seconds_to_stamp, stamp_to_seconds
 from imu_velocity.deadreckoning import planar_strapdown, planar_strapdown_smoothed
 from imu_velocity.nodes.common import imu_qos
 from imu_velocity.nodes.estimator import VelocityEstimatorNode
@@ -41,8 +41,7 @@ def rig(ros):
 def as_sent(series: ImuSeries) -> ImuSeries:
     """The series with the stamps the node reads (seconds from sec and nanosec): on millisecond stamps a
     window test can tie, and the float the node reads must be the one the offline run gets."""
-    t = np.array([stamp_to_seconds(imu_to_msg(series.t[i], series.accel[i], series.gyro[i], 'imu_link', 0, 0)
-                                   .header.stamp) for i in range(len(series))])
+    t = np.array([stamp_to_seconds(seconds_to_stamp(float(t))) for t in series.t])
     return ImuSeries(t, series.accel, series.gyro)
 
 

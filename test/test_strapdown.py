@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -243,7 +244,9 @@ SLOW_STRAIGHT = (1, 5, 9, 13)
 """the cases the smoother does worst on: two minutes without a stop or a turn"""
 
 
-def _smoothed_errors(cases, seed: int = 17) -> np.ndarray:
+@functools.cache
+def _smoothed_errors(cases: tuple[int, ...], seed: int = 17) -> np.ndarray:
+    """(kept for the session: both tests below need the slow straight cases)"""
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(2) as pool:
@@ -253,10 +256,10 @@ def _smoothed_errors(cases, seed: int = 17) -> np.ndarray:
 def test_smoother_on_the_simulated_cases():
     """Issue 13's bar on the realistic simulator (a seed of the test's own, 50 Hz): ``kalman`` median
     within 3 % over the sixteen cases, every case within 8 % but the slow straight ones (below)."""
-    others = [c for c in range(1, 17) if c not in SLOW_STRAIGHT]
+    others = tuple(c for c in range(1, 17) if c not in SLOW_STRAIGHT)
     errors = _smoothed_errors(others)
     assert np.max(np.abs(errors)) <= 8.0
-    assert np.median(np.abs(np.concatenate([errors, _smoothed_errors(list(SLOW_STRAIGHT))]))) <= 3.0
+    assert np.median(np.abs(np.concatenate([errors, _smoothed_errors(SLOW_STRAIGHT)]))) <= 3.0
 
 
 @pytest.mark.xfail(strict=True, reason=(
@@ -264,7 +267,7 @@ def test_smoother_on_the_simulated_cases():
     '+12 %): both passes drift for two minutes with nothing to tell their tilt from the road\'s grade, '
     'and the combination cannot tell which is right'))
 def test_smoother_on_the_slow_straight_cases():
-    assert np.max(np.abs(_smoothed_errors(list(SLOW_STRAIGHT)))) <= 8.0
+    assert np.max(np.abs(_smoothed_errors(SLOW_STRAIGHT))) <= 8.0
 
 
 def _smoothed_error(case: int, seed: int = 17) -> float:
