@@ -134,9 +134,46 @@ def _outcome(future, bag: str) -> tuple[object | None, dict[str, str], str | Non
         return None, {}, f'{bag}: its worker process failed ({type(exc).__name__}: {exc})'
 
 
+class _Interrupted(KeyboardInterrupt):
+    """SIGTERM, raised as Ctrl-C is: stop, and write what is done."""
+
+
 def _interrupt(_signum, _frame) -> None:
-    """SIGTERM as Ctrl-C: stop, and write what is done."""
-    raise KeyboardInterrupt
+    raise _Interrupted
+
+
+def _worker_start() -> None:
+    """In each worker: Ctrl-C is the main process's to handle (it stops the workers); SIGTERM unwinds a
+    recording like Ctrl-C (so no temporary file is left behind) and the worker then ends
+    (:func:`_compare_in_worker`); an idle worker ends at once."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, lambda _signum, _frame: os._exit(128 + signal.SIGTERM))
+
+
+def _compare_in_worker(*work) -> tuple[object | None, dict[str, str], str | None]:
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return _compare_one(*work)
+    except KeyboardInterrupt:
+        os._exit(128 + signal.SIGTERM)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _stop_workers(pool, wait_s: float = 10.0) -> None:
+    """End the workers now (an interrupted run does not wait for their recordings): SIGTERM each, then
+    SIGKILL whatever is still running after ``wait_s``."""
+    # ProcessPoolExecutor has no public way to stop running work before Python 3.14
+    processes = list(pool._processes.values()) if isinstance(getattr(pool, '_processes', None), dict) else []
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    deadline = time.monotonic() + wait_s
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: EstimatorConfig, out: Path,
@@ -154,10 +191,10 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
     else:
         from concurrent.futures import ProcessPoolExecutor
 
-        pool = ProcessPoolExecutor(jobs)
-        outcomes = (_outcome(f, bag) for f, bag in zip([pool.submit(_compare_one, *w) for w in work], bags))
+        pool = ProcessPoolExecutor(jobs, initializer=_worker_start)
+        outcomes = (_outcome(f, bag) for f, bag in zip([pool.submit(_compare_in_worker, *w) for w in work], bags))
     results, files, errors = [], {}, []
-    interrupted = False
+    interrupted: KeyboardInterrupt | None = None
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         # in the order given, whatever the order they finish in: the same output as one job
@@ -170,21 +207,22 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
             files[name] = bag_files
             print(format_table(result))
             print()
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as exc:
+        interrupted = exc
         errors.append(f'interrupted after {len(results) + len(errors)} of {len(bags)} recordings')
         print('interrupted: writing what is done', file=sys.stderr)
     finally:
         signal.signal(signal.SIGTERM, previous)
-        if jobs > 1:
-            # on an interrupt, what runs finishes on its own; nothing waits for it here
-            pool.shutdown(wait=not interrupted, cancel_futures=True)
+        if jobs > 1 and interrupted is not None:
+            _stop_workers(pool)
+        elif jobs > 1:
+            pool.shutdown(wait=True)
     complete = not errors
     if results or complete:
         write_report(results, files, out, errors)
         summary = write_summary(results, out, complete)
         print(f'summary: {summary}')
         print(f'report: {out / "report.md"}')
-    if interrupted:
-        return 130
+    if interrupted is not None:
+        return 128 + (signal.SIGTERM if isinstance(interrupted, _Interrupted) else signal.SIGINT)
     return 0 if complete else 1

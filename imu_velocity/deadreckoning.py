@@ -17,7 +17,7 @@ from .integration import TriangleArea, cumulative_trapezoid, cumulative_triangle
 from .kalman import ThesisKalmanConfig, filter_axes
 from .rotation import rotate_planar
 from .smoothing import smooth_samples
-from .strapdown import Estimate, StrapdownEstimator
+from .strapdown import StrapdownEstimator
 from .types import ImuSeries, PlanarPath
 
 __all__ = [
@@ -71,31 +71,30 @@ def planar_kalman_thesis(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
 
 
 
-def _run_estimator(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: EstimatorConfig,
-                   progress: Callable[[int], None] | None = None) -> tuple[list[Estimate], StrapdownEstimator]:
-    """The estimates of one causal pass, rejected samples left out."""
+def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
+                     progress: Callable[[int], None] | None = None) -> tuple[PlanarPath, dict[str, float]]:
+    """The estimator node's filter, run over a recording as it runs live: method ``kalman_forward``.
+    Each estimate goes straight into the path's columns (a list of them would cost a kilobyte a sample);
+    rejected samples are left out."""
     estimator = StrapdownEstimator(config)
-    estimates = []
-    for i in range(t.size):
+    t, accel, gyro = series.t, series.accel, series.gyro
+    n = t.size
+    stamps, xy, velocity, heading = np.empty(n), np.empty((n, 2)), np.empty((n, 2)), np.empty(n)
+    accel_body, still = np.empty((n, 3)), np.empty(n, dtype=bool)
+    kept = 0
+    for i in range(n):
         e = estimator.update(float(t[i]), accel[i], gyro[i])
         if progress is not None and i % 2000 == 0:
             progress(i)
-        if e is not None:
-            estimates.append(e)
-    return estimates, estimator
-
-
-def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
-                     progress: Callable[[int], None] | None = None) -> tuple[PlanarPath, dict[str, float]]:
-    """The estimator node's filter, run over a recording as it runs live: method ``kalman_forward``."""
-    estimates, estimator = _run_estimator(series.t, series.accel, series.gyro, config, progress)
-    if not estimates:
+        if e is None:
+            continue
+        stamps[kept], xy[kept], velocity[kept], heading[kept] = e.t, e.position[:2], e.velocity_world[:2], e.heading
+        accel_body[kept], still[kept] = e.accel_body, e.still
+        kept += 1
+    if not kept:
         raise ValueError(f'{series.source or "recording"}: the filter accepted none of its samples')
-    path = PlanarPath('kalman_forward', np.array([e.t for e in estimates]),
-                      np.array([e.position[:2] for e in estimates]),
-                      np.array([e.velocity_world[:2] for e in estimates]), np.array([e.heading for e in estimates]),
-                      accel_filtered=np.array([e.accel_body for e in estimates]),
-                      extras={'still': np.array([e.still for e in estimates])})
+    path = PlanarPath('kalman_forward', stamps[:kept], xy[:kept], velocity[:kept], heading[:kept],
+                      accel_filtered=accel_body[:kept], extras={'still': still[:kept]})
     counters = estimator.counters.as_dict()
     counters['mount_yaw_deg'] = float(np.degrees(estimator.mount_yaw))
     counters['lever_arm_m'] = float(estimator.lever)

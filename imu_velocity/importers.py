@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import re
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -41,11 +42,14 @@ def read_thesis_txt(path: str | Path) -> ImuSeries:
     path = Path(path)
     g_code, a_code = thesis_codes(path)
     text, skipped = _read_text(path)
-    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1) if line.split()]
-    rows, skipped = _parse_lines(path, text, lines, _thesis_row, skipped)
-    if not rows:
-        raise InputFormatError(f'{path}: no samples')
-    data = np.array(rows, dtype=float)
+    data = _plain_block(text, 0, 7, None, None)
+    if data is None or np.any(np.abs(data[:, :6]) > 32768) or np.any(data[:, :6] == 32768) \
+            or np.any(data != np.round(data)):
+        lines = [(n, line) for n, line in enumerate(_lines_of(text), start=1) if line.split()]
+        rows, skipped = _parse_lines(path, text, lines, _thesis_row, skipped)
+        if not rows:
+            raise InputFormatError(f'{path}: no samples')
+        data = np.array(rows, dtype=float)
     t = data[:, 6] / 1000.0
     check_timestamps(t, str(path))
     return ImuSeries(t, data[:, 0:3] * accel_scale(a_code), data[:, 3:6] * gyro_scale(g_code),
@@ -92,7 +96,7 @@ def _parse_lines(path: Path, text: str, lines: list[tuple[int, str]], parse, not
         try:
             rows.append(parse(path, number, line))
         except InputFormatError as exc:
-            if number != lines[-1][0] or text.endswith('\n'):
+            if number != lines[-1][0] or text.endswith(('\n', '\r')):
                 raise
             notes += (f'{exc} (an unfinished last line, skipped)',)
     return rows, notes
@@ -115,11 +119,7 @@ def write_thesis_txt(path: str | Path, series: ImuSeries, gyro_code: int, accel_
 def read_csv(path: str | Path) -> ImuSeries:
     path = Path(path)
     text, skipped = _read_text(path)
-    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
-             if line.strip() and not line.lstrip().startswith('#')]
-    if not lines:
-        raise InputFormatError(f'{path}: empty file; expected a header {",".join(CSV_COLUMNS)}')
-    header_number, header = lines[0]
+    header_number, header = _first_line(path, text)
     names = [h.strip().lower() for h in next(csv.reader([header]))]
     missing = [c for c in CSV_COLUMNS if c not in names]
     if missing:
@@ -128,29 +128,55 @@ def read_csv(path: str | Path) -> ImuSeries:
         raise InputFormatError(f'{path}:{header_number}: header lacks column(s) {", ".join(missing)}; '
                                f'expected {",".join(CSV_COLUMNS)}{hint}')
     index = [names.index(c) for c in CSV_COLUMNS]
-    data = _csv_block(lines[1:], len(names), index)
+    data = _plain_block(text, header_number, len(names), ',', '#')
     if data is None:  # something in it is not plain: line by line, for the exact error or the cut last line
-        rows, skipped = _parse_lines(path, text, lines[1:], lambda p, n, line: _csv_row(p, n, line, names, index),
+        lines = [(n, line) for n, line in enumerate(_lines_of(text), start=1)
+                 if n > header_number and line.strip() and not line.lstrip().startswith('#')]
+        rows, skipped = _parse_lines(path, text, lines, lambda p, n, line: _csv_row(p, n, line, names, index),
                                      skipped)
         if not rows:
             raise InputFormatError(f'{path}: header but no samples')
         data = np.array(rows)
+    else:
+        data = data[:, index]
     check_timestamps(data[:, 0], str(path))
     return with_pinned_ranges(ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path), skipped=skipped))
 
 
-def _csv_block(lines: list[tuple[int, str]], width: int, index: list[int]) -> np.ndarray | None:
-    """Every data line at once (numpy's C parser: a million rows in a second or two), or None when any
-    line is not ``width`` plain finite numbers (quotes, a missing field, a word, NaN)."""
-    if not lines:
-        return None
+def _first_line(path: Path, text: str) -> tuple[int, str]:
+    """The first line that is neither blank nor a ``#`` comment (a CSV's header), and its number."""
+    for number, line in enumerate(_lines_of(text), start=1):
+        if line.strip() and not line.lstrip().startswith('#'):
+            return number, line
+    raise InputFormatError(f'{path}: empty file; expected a header {",".join(CSV_COLUMNS)}')
+
+
+def _lines_of(text: str) -> Iterator[str]:
+    """The lines of a text one at a time, without their line ends (``io.StringIO`` would hold four bytes
+    a character; ``splitlines`` a list of every line). Old Mac line ends (CR alone) count as line ends."""
+    newline = '\n' if '\n' in text or '\r' not in text else '\r'
+    start, end = 0, len(text)
+    while start < end:
+        stop = text.find(newline, start)
+        stop = end if stop < 0 else stop
+        yield text[start:stop].rstrip('\r')
+        start = stop + 1
+
+
+def _plain_block(text: str, skip_lines: int, width: int, delimiter: str | None,
+                 comments: str | None) -> np.ndarray | None:
+    """Every line after the first ``skip_lines`` at once, straight from the text (numpy's C parser: a
+    million rows in a second, no Python object per line), or None when any line is not ``width`` plain
+    finite numbers (quotes, a missing field, a word, NaN, a cut last line) or there is none: the caller
+    then reads line by line, for the exact error or what can be recovered."""
     try:
-        data = np.loadtxt((line for _, line in lines), delimiter=',', ndmin=2, dtype=float)
+        data = np.loadtxt(_lines_of(text), delimiter=delimiter, comments=comments, skiprows=skip_lines,
+                          ndmin=2, dtype=float)
     except ValueError:
         return None
-    if data.shape[1] != width or not np.all(np.isfinite(data)):
+    if data.shape[0] == 0 or data.shape[1] != width or not np.all(np.isfinite(data)):
         return None
-    return data[:, index]
+    return data
 
 
 def _csv_row(path: Path, number: int, line: str, names: list[str], index: list[int]) -> list[float]:

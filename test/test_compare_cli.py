@@ -259,13 +259,17 @@ def test_a_second_compare_into_the_same_out_is_refused_while_the_first_runs(tmp_
     assert main(['compare', str(CASE2), '--out', str(out), '--no-figures']) == 0
 
 
-def test_sigterm_writes_what_is_done(tmp_path):
+@pytest.mark.parametrize('jobs', [1, 2])
+def test_sigterm_writes_what_is_done(tmp_path, jobs):
+    """SIGTERM after the first recording: exit 143 at once (a worker still on the long urban drive is
+    stopped, not waited for), the finished recording in summary.incomplete.json, no temporary file."""
     import signal
     import time
 
     out = tmp_path / 'out'
-    proc = subprocess.Popen([sys.executable, '-m', 'imu_velocity.cli', 'compare', str(CASE2), str(CASE2),
-                             '--out', str(out), '--no-figures', '--jobs', '1'],
+    urban = BAGS / 'case17_urban_asphalt_stopgo_low'
+    proc = subprocess.Popen([sys.executable, '-m', 'imu_velocity.cli', 'compare', str(CASE2), str(urban),
+                             '--out', str(out), '--jobs', str(jobs)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     first = ''
     while 'kalman' not in first:  # the first recording's table
@@ -273,12 +277,17 @@ def test_sigterm_writes_what_is_done(tmp_path):
         assert line, proc.stderr.read()
         first += line
     time.sleep(0.5)
+    signalled = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert time.monotonic() - signalled < 12.0, 'the run waited for the unfinished recording'
+    assert proc.returncode == 143, err
     assert 'Traceback' not in err and 'interrupted: writing what is done' in err
     kept = json.loads((out / 'summary.incomplete.json').read_text())
     assert [b['bag'] for b in kept['bags']] == [CASE2.name]
+    time.sleep(1.0)  # a worker left running would go on writing
+    left = sorted(p.relative_to(out).as_posix() for p in out.rglob('*'))
+    assert not [p for p in left if 'partial' in p or p.startswith(urban.name)], left
 
 
 def test_a_gap_in_the_stamps_is_said_on_the_terminal_and_in_the_summary(tmp_path, capsys):

@@ -119,6 +119,31 @@ def test_csv_columns_in_any_order_read_at_once_or_line_by_line_alike(tmp_path):
         np.testing.assert_array_equal(s.gyro, values[:, 4:7])
     from imu_velocity import importers
 
-    lines = list(enumerate(plain.read_text().splitlines()[1:], start=2))
-    assert importers._csv_block(lines, 8, [order.index(k) for k in range(7)]) is not None  # read at once
-    assert importers._csv_block(list(enumerate(quoted.read_text().splitlines()[1:], start=2)), 8, [0] * 7) is None
+    assert importers._plain_block(plain.read_text(), 1, 8, ',', '#') is not None  # read at once
+    assert importers._plain_block(quoted.read_text(), 1, 8, ',', '#') is None
+
+
+def test_text_logs_read_at_once_or_line_by_line_alike(tmp_path):
+    """A thesis log of plain integer lines is read by numpy's parser; the same lines with one that is
+    not (a word) go line by line and give the same error the line reader always gave."""
+    rows = np.array([[-508, 745, 15329, 294, 693, 247, 0], [-323, 309, 15389, 313, 638, 284, 8],
+                     [-463, -83, 16420, 461, 591, 266, 19], [-32768, 32767, 0, 0, 0, 0, 27]])
+    text = '\n'.join(' '.join(str(v) for v in row) for row in rows) + '\n'
+    from imu_velocity import importers
+
+    assert importers._plain_block(text, 0, 7, None, None) is not None
+    plain = tmp_path / 'G0A0R1.txt'
+    plain.write_text(text)
+    cr_only = tmp_path / 'G0A0R2.txt'
+    cr_only.write_text(text.replace('\n', '\r'), newline='')
+    for path in (plain, cr_only):
+        s = read_thesis_txt(path)
+        np.testing.assert_array_equal(s.t, rows[:, 6] / 1000.0)
+    out_of_range = tmp_path / 'G0A0R3.txt'
+    out_of_range.write_text(text.replace('32767', '32768'))
+    with pytest.raises(InputFormatError, match=r'G0A0R3.txt:4: readings must be signed 16-bit'):
+        read_thesis_txt(out_of_range)
+    fractional = tmp_path / 'G0A0R4.txt'
+    fractional.write_text(text.replace(' 8\n', ' 8.5\n'))
+    with pytest.raises(InputFormatError, match=r'G0A0R4.txt:2: fields must be integers'):
+        read_thesis_txt(fractional)
