@@ -277,7 +277,12 @@ def read_recording_truth(path: Path, topic: str | None = None) -> GroundTruth | 
         sidecar = path.with_name(path.stem + '.truth.yaml')
         if not sidecar.exists():
             return None
-        data = yaml.safe_load(sidecar.read_text()) or {}
+        try:
+            data = yaml.safe_load(sidecar.read_text(encoding='utf-8')) or {}
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise BagError(f'{sidecar}: cannot read the truth sidecar: {" ".join(str(exc).split())}') from None
+        if not isinstance(data, dict):
+            raise BagError(f'{sidecar}: expected a mapping with truth_distance_m, got a {type(data).__name__}')
         distance = data.get('truth_distance_m')
         if isinstance(distance, dict):
             distance = distance.get('speed_integral', distance.get('position_path'))

@@ -194,13 +194,20 @@ def results_table(summaries: Sequence[dict]) -> str:
         for bag in summary['bags']:
             truth = bag.get('truth')
             dist = truth.get('distance_m') if isinstance(truth, dict) else None
-            if not isinstance(dist, (int, float)) or not dist > 0:
-                continue  # nothing to score against
-            ms = bag.get('methods') or {}
-            errs = [ms.get(m, {}).get('distance_error_pct') for m in methods]
+            if not isinstance(dist, (int, float)) or isinstance(dist, bool) or not dist > 0:
+                print(f'note: {bag["bag"]}: no truth distance (truth.distance_m), left out of the table',
+                      file=sys.stderr)
+                continue
+            ms = bag.get('methods') if isinstance(bag.get('methods'), dict) else {}
+
+            def figure(method: str, key: str) -> float | None:
+                value = ms.get(method, {}).get(key) if isinstance(ms.get(method), dict) else None
+                return value if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+            errs = [figure(m, 'distance_error_pct') for m in methods]
             ends = []
             for m in filters:
-                end = ms.get(m, {}).get('end_error_m')
+                end = figure(m, 'end_error_m')
                 ends.append('—' if end is None else f'{end:.1f} ({100 * end / dist:.1f} %)')
             ratio = '—'
             if errs[0] is not None and errs[-1] not in (None, 0):

@@ -418,6 +418,11 @@ def load_node_parameters(path: str | Path, node_name: str) -> dict[str, Any]:
         raise ConfigError(f'{path}: cannot read parameter file: {exc}') from exc
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: expected a mapping of node names at the top level')
+    ours = [k for k in data if str(k).lstrip('/') in NODE_PARAMETERS or k == '/**']
+    if data and not ours:
+        raise ConfigError(f'{path}: no section for any node of this package (top level: '
+                          f'{", ".join(map(str, data))}); expected {" or ".join(NODE_PARAMETERS)} (or /**), '
+                          'each with ros__parameters')
     section = data.get(node_name) or data.get(f'/{node_name}') or data.get('/**') or {}
     if not isinstance(section, dict) or (section and 'ros__parameters' not in section):
         raise ConfigError(f'{path}: {node_name}: expected a ros__parameters mapping')

@@ -140,7 +140,20 @@ def read_csv(path: str | Path) -> ImuSeries:
     else:
         data = data[:, index]
     check_timestamps(data[:, 0], str(path))
+    _check_seconds(path, data[:, 0])
     return with_pinned_ranges(ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path), skipped=skipped))
+
+
+def _check_seconds(path: Path, t: np.ndarray) -> None:
+    """A CSV's ``t`` must be seconds: stamps in ms, µs or ns make an IMU look slower than 1 Hz."""
+    if t.size < 2:
+        return
+    step = float(np.median(np.diff(t)))
+    if step > 1.0:
+        raise InputFormatError(
+            f'{path}: column t steps by {step:g} (median): an IMU samples faster than once a second, so t is '
+            f'not in seconds (in ms that would be {1e3 / step:.3g} Hz, in us {1e6 / step:.3g} Hz, in ns '
+            f'{1e9 / step:.3g} Hz); write t in seconds')
 
 
 def _first_line(path: Path, text: str) -> tuple[int, str]:

@@ -28,6 +28,7 @@ __all__ = ['ImuColumns', 'NotHandled', 'RawTopics', 'decode_imu', 'scan', 'scan_
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END, _OP_FOOTER = 0x03, 0x04, 0x05, 0x06, 0x0F, 0x02
+_OP_STATISTICS = 0x0B
 _MAX_OPCODE = 0x0F
 _IMU_DOUBLES = 37
 """orientation (4), its covariance (9), angular velocity (3), its covariance (9), linear acceleration (3),
@@ -85,6 +86,8 @@ class _McapScan:
         self.counts: dict[int, int] = {}
         self.damaged: list[str] = []
         """chunks that could not be read to their end (the file's records go on after them)"""
+        self.stated_counts: dict[int, int] = {}
+        """messages per channel as the file's Statistics record (in its summary) states them"""
 
     @staticmethod
     def _string(buf: memoryview, at: int) -> tuple[str, int]:
@@ -129,12 +132,33 @@ class _McapScan:
                 elif op == _OP_SCHEMA:
                     (schema,) = struct.unpack_from('<H', content, 0)
                     self.schemas[schema], _ = self._string(content, 2)
-                elif op in (_OP_DATA_END, _OP_FOOTER) and not in_chunk:
+                elif op == _OP_DATA_END and not in_chunk:
+                    self._read_statistics(buf, body + length)
+                    return body + length, None
+                elif op == _OP_FOOTER and not in_chunk:
                     return body + length, None
             except (ValueError, struct.error, UnicodeDecodeError) as exc:
                 return at, f'a damaged record (opcode {op:#04x}): {exc}'
             at = body + length
         return at, None
+
+    def _read_statistics(self, buf: memoryview, at: int) -> None:
+        """The message count per channel from the summary's Statistics record, if the file has one: a
+        damaged message record (its opcode or channel changed) is otherwise lost without a trace. The
+        summary is not needed for anything else, so damage in it only means no counts."""
+        end = len(buf)
+        while at + 9 <= end:
+            op = buf[at]
+            (length,) = struct.unpack_from('<Q', buf, at + 1)
+            body = at + 9
+            if op == _OP_FOOTER or body + length > end:
+                return
+            if op == _OP_STATISTICS and length >= 46:
+                (size,) = struct.unpack_from('<I', buf, body + 42)
+                if 46 + size <= length and size % 10 == 0:
+                    self.stated_counts = dict(struct.iter_unpack('<HQ', bytes(buf[body + 46:body + 46 + size])))
+                return
+            at = body + length
 
     def _channel(self, content: memoryview) -> None:
         channel, schema = struct.unpack_from('<HH', content, 0)
@@ -188,7 +212,11 @@ def scan_mcap(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
         problem = 'the file ends without an MCAP footer (a recording that was cut off)'
     if problem is not None:
         problem = f'stopped at byte {stopped} of {len(data)}: {problem}'
-    problem = '; '.join(scan.damaged + ([problem] if problem else [])) or None
+    missing = [f'{stated - scan.counts.get(channel, 0)} of the {stated} messages the file states on '
+               f'{scan.channels[channel][0]} are unreadable (damaged records)'
+               for channel, stated in scan.stated_counts.items()
+               if channel in scan.keep and scan.counts.get(channel, 0) < stated]
+    problem = '; '.join(scan.damaged + missing + ([problem] if problem else [])) or None
     types = {topic: msgtype for topic, msgtype in scan.channels.values()}
     counts = dict.fromkeys(types, 0)
     for channel, n in scan.counts.items():

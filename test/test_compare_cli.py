@@ -102,6 +102,34 @@ def test_config_file_is_read(tmp_path):
     assert main(['compare', str(CASE2), '--out', str(tmp_path / 'o2'), '--config', str(cfg)]) == 1
 
 
+def test_a_config_file_for_no_node_of_the_package_is_refused(tmp_path, capsys):
+    """A section under a name none of the nodes has would be ignored by every one of them: refused."""
+    cfg = tmp_path / 'p.yaml'
+    cfg.write_text('imu_velocity:\n  ros__parameters:\n    zupt:\n      enabled: false\n')
+    assert main(['compare', str(CASE2), '--out', str(tmp_path / 'o'), '--config', str(cfg), '--no-figures']) == 1
+    err = capsys.readouterr().err
+    assert 'no section for any node of this package (top level: imu_velocity)' in err and 'velocity_estimator' in err
+    cfg.write_text('other_node:\n  ros__parameters: {a: 1}\nvelocity_estimator:\n  ros__parameters: {}\n')
+    assert main(['compare', str(CASE2), '--out', str(tmp_path / 'o'), '--config', str(cfg), '--no-figures']) == 0
+
+
+@pytest.mark.parametrize('text,said', [
+    ('truth_distance_m: [5\n', 'cannot read the truth sidecar: while parsing'),
+    ('- 1\n- 2\n', 'expected a mapping with truth_distance_m, got a list'),
+    (b'\xff\xfe\x00', "cannot read the truth sidecar: 'utf-8' codec can't decode"),
+    ('truth_distance_m: -5\n', 'truth'),
+])
+def test_a_bad_truth_sidecar_is_an_error_naming_it(tmp_path, capsys, text, said):
+    log = tmp_path / 'G0A0R1.txt'
+    log.write_text('\n'.join(f'0 0 16384 0 0 0 {10 * i}' for i in range(500)) + '\n')
+    sidecar = tmp_path / 'G0A0R1.truth.yaml'
+    sidecar.write_bytes(text if isinstance(text, bytes) else text.encode())
+    assert main(['compare', str(log), '--out', str(tmp_path / 'o'), '--no-figures']) == 1
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith('error:')]
+    assert len(err) == 1 and err[0].startswith(f'error: {sidecar}: ') and said in err[0], err
+    assert 'a bug in imu_velocity' not in err[0]
+
+
 def test_odometry_bag_holds_every_method(tmp_path):
     from imu_velocity.bagio import list_topics
 
@@ -175,8 +203,11 @@ def test_table_skips_what_it_cannot_score_and_refuses_what_is_not_a_summary(tmp_
                      {'bag': 'd', 'truth': {'distance_m': 100.0}, 'methods': {'kalman': {'distance_error_pct': 1.5}}}]}
     (tmp_path / 's.json').write_text(json.dumps(good))
     assert main(['table', str(tmp_path / 's.json')]) == 0
-    rows = [r for r in capsys.readouterr().out.splitlines() if r.startswith('| ') and '---' not in r][1:]
+    said = capsys.readouterr()
+    rows = [r for r in said.out.splitlines() if r.startswith('| ') and '---' not in r][1:]
     assert len(rows) == 1 and rows[0].startswith('| d | 100 |') and '+1.5' in rows[0]
+    assert [line.split(':')[1].strip() for line in said.err.splitlines() if 'left out of the table' in line] == [
+        'a', 'b', 'c']
     (tmp_path / 'x.json').write_text(json.dumps({'results': []}))
     assert main(['table', str(tmp_path / 'x.json')]) != 0
     assert 'not a summary.json of imu-velocity compare' in capsys.readouterr().err

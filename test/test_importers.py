@@ -147,3 +147,13 @@ def test_text_logs_read_at_once_or_line_by_line_alike(tmp_path):
     fractional.write_text(text.replace(' 8\n', ' 8.5\n'))
     with pytest.raises(InputFormatError, match=r'G0A0R4.txt:2: fields must be integers'):
         read_thesis_txt(fractional)
+
+
+@pytest.mark.parametrize('step,unit_rate', [(10.0, 'in ms that would be 100 Hz'), (1e7, 'in ns 100 Hz')])
+def test_csv_stamps_that_are_not_seconds_are_refused(tmp_path, step, unit_rate):
+    t = np.arange(100) * step
+    data = np.column_stack([t, np.zeros((100, 2)), np.full(100, 9.81), np.zeros((100, 3))])
+    path = tmp_path / 'ms.csv'
+    np.savetxt(path, data, delimiter=',', header='t,ax,ay,az,gx,gy,gz', comments='')
+    with pytest.raises(InputFormatError, match=rf'ms.csv: column t steps by .*not in seconds .*{unit_rate}'):
+        read_csv(path)

@@ -121,3 +121,20 @@ def test_decode_refuses_what_it_does_not_know():
         rawbag.decode_imu([b'\x00\x00\x00\x00' + msg])  # big-endian CDR
     with pytest.raises(rawbag.NotHandled):
         rawbag.decode_imu([b'\x00\x01\x00\x00' + b'\x00' * 20])  # shorter than an Imu
+
+
+def test_a_message_record_that_is_no_longer_one_is_counted_against_the_statistics(tmp_path):
+    """A changed opcode turns a message into a record nobody reads: the summary's Statistics record
+    still counts it, so the loss is said rather than silent."""
+    bag = _bag(tmp_path / 'bag', compress=False, n=2000)
+    data = bytearray(_file(bag).read_bytes())
+    at = data.index(b'\x05', len(data) // 2)
+    while struct.unpack_from('<Q', data, at + 1)[0] > 1000 or struct.unpack_from('<H', data, at + 9)[0] != 1:
+        at = data.index(b'\x05', at + 1)
+    data[at] = 0x07  # an attachment inside a chunk: skipped by any reader
+    damaged = tmp_path / 'damaged.mcap'
+    damaged.write_bytes(bytes(data))
+    series = read_imu(damaged, '/imu')
+    assert len(series) == 1999
+    assert any('1 of the 2000 messages the file states on /imu are unreadable' in line for line in series.skipped)
+    assert read_imu(bag, '/imu').skipped == ()
