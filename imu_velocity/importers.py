@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import re
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -166,13 +167,14 @@ def _first_line(path: Path, text: str) -> tuple[int, str]:
 
 def _lines_of(text: str) -> Iterator[str]:
     """The lines of a text one at a time, without their line ends (``io.StringIO`` would hold four bytes
-    a character; ``splitlines`` a list of every line). Old Mac line ends (CR alone) count as line ends."""
-    newline = '\n' if '\n' in text or '\r' not in text else '\r'
+    a character; ``splitlines`` a list of every line). CR LF, LF and a CR alone all end a line."""
+    if '\r' in text:
+        text = text.replace('\r\n', '\n').replace('\r', '\n')
     start, end = 0, len(text)
     while start < end:
-        stop = text.find(newline, start)
+        stop = text.find('\n', start)
         stop = end if stop < 0 else stop
-        yield text[start:stop].rstrip('\r')
+        yield text[start:stop]
         start = stop + 1
 
 
@@ -183,8 +185,10 @@ def _plain_block(text: str, skip_lines: int, width: int, delimiter: str | None,
     finite numbers (quotes, a missing field, a word, NaN, a cut last line) or there is none: the caller
     then reads line by line, for the exact error or what can be recovered."""
     try:
-        data = np.loadtxt(_lines_of(text), delimiter=delimiter, comments=comments, skiprows=skip_lines,
-                          ndmin=2, dtype=float)
+        with warnings.catch_warnings():  # "input contained no data": an empty file is the caller's to say
+            warnings.simplefilter('ignore', UserWarning)
+            data = np.loadtxt(_lines_of(text), delimiter=delimiter, comments=comments, skiprows=skip_lines,
+                              ndmin=2, dtype=float)
     except ValueError:
         return None
     if data.shape[0] == 0 or data.shape[1] != width or not np.all(np.isfinite(data)):
