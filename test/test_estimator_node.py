@@ -45,15 +45,24 @@ def as_sent(series: ImuSeries) -> ImuSeries:
     return ImuSeries(t, series.accel, series.gyro)
 
 
-def send(pub, series, start=0, stop=None):
-    for i in range(start, stop if stop is not None else len(series)):
+def send(pub, series, start=0, stop=None, received=None, ahead=50):
+    """Publish samples ``start:stop``; with ``received`` (a count of what came back), never more than
+    ``ahead`` beyond it: a reader's queue (depth 100) overflows if the estimator falls behind on a busy
+    machine, and the test would lose samples it waits for."""
+    import time
+
+    base = received() if received is not None else 0
+    for n, i in enumerate(range(start, stop if stop is not None else len(series))):
+        deadline = time.monotonic() + 10.0
+        while received is not None and n - (received() - base) > ahead and time.monotonic() < deadline:
+            time.sleep(0.001)
         pub.publish(imu_to_msg(series.t[i], series.accel[i], series.gyro[i], 'imu_link', 1e-4, 1e-6))
 
 
 def test_odometry_matches_the_offline_estimator(ros, rig):
     est, _, pub, odom, twist, _ = rig
     imu, _ = simulate(4, rate_hz=50.0)
-    send(pub, imu)
+    send(pub, imu, received=lambda: min(len(odom), len(twist)))
     assert ros.spin_until(lambda: len(odom) == len(imu) and len(twist) == len(imu), timeout=60)
     offline, _ = planar_strapdown(as_sent(imu), EstimatorConfig())
     last = odom[-1]
@@ -81,10 +90,10 @@ def test_the_drive_is_smoothed_stop_by_stop_as_it_comes(ros, rig):
     # the drive, then the same drive again from where it stopped (one sensor, one stop between)
     imu = ImuSeries(np.concatenate([leg.t, leg.t + leg.t[-1] + 0.02]), np.concatenate([leg.accel, leg.accel]),
                     np.concatenate([leg.gyro, leg.gyro]))
-    send(pub, imu, stop=len(leg))
+    send(pub, imu, stop=len(leg), received=lambda: len(odom))
     assert ros.spin_until(lambda: len(odom) == len(leg), timeout=60)
     assert not paths  # standing, not yet driven off: nothing smoothed
-    send(pub, imu, start=len(leg))
+    send(pub, imu, start=len(leg), received=lambda: len(odom))
     assert ros.spin_until(lambda: len(paths) == 1, timeout=60)
     assert paths[0].header.frame_id == 'odom'
     # it ends where the second leg drives off (the stop runs on through that leg's still start)
@@ -269,7 +278,7 @@ def test_tf_states_the_odometry_and_the_mount(ros, rig):
     tf = []
     helper.create_subscription(tf_message, '/tf', tf.append, TF_QOS)
     imu, _ = simulate(10, rate_hz=50.0)  # a drive whose filter stays sound to the end (no fault resets the mount)
-    send(pub, imu)
+    send(pub, imu, received=lambda: min(len(odom), len(tf)))
     assert ros.spin_until(lambda: len(odom) == len(imu) and len(tf) == len(imu), timeout=60)
     for o, m in zip(odom[-50:], tf[-50:]):
         (t,) = m.transforms
@@ -297,7 +306,7 @@ def test_a_reset_while_moving_keeps_what_is_known_and_says_the_speed_is_not(ros,
     imu, truth = simulate(2, rate_hz=50.0)
     k = int(np.searchsorted(imu.t, 20.0))
     assert np.interp(imu.t[k], truth.t, truth.speed) > 3.0
-    send(pub, imu, 0, k)
+    send(pub, imu, 0, k, received=lambda: len(odom))
     assert ros.spin_until(lambda: len(odom) == k, timeout=60)
     bg, mount = est.estimator.bg.copy(), est.estimator.mount.copy()
     client = helper.create_client(Trigger, '/velocity_estimator/reset')
