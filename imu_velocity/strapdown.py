@@ -29,7 +29,6 @@ result.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,6 +39,7 @@ from .config import EstimatorConfig
 from .error_state import BA, BG, L, M, N_ERR, P, TH, V, initial_covariance, shared_state
 from .health import FilterHealth
 from .recovery import FaultRecovery, MovingStartLearner
+from .rollback import LateZuptRollback
 from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
 from .spike_gate import SpikeGate
 from .standstill import NoiseFloor, StillDetector
@@ -147,8 +147,7 @@ class StrapdownEstimator:
         self._last_nhc = -math.inf
         self._nhc_sum = np.zeros(3)
         self._nhc_count = 0
-        self._history: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray, tuple]] = deque()
-        self._replaying = False
+        self.rollback = LateZuptRollback()
         self._last_accel_body = np.zeros(3)
         self.still_detector.reset()
         self.spike_gate.reset()
@@ -242,7 +241,7 @@ class StrapdownEstimator:
         if removed is not None:
             self.counters.spikes_clipped += 1
             doubt[0:3] = np.maximum(doubt[0:3], np.abs(removed))
-        self._remember(t, accel, gyro, doubt)
+        self.rollback.remember(self, t, accel, gyro, doubt)
         self._step(t, accel, gyro, dt, doubt, known_still)
         if c.health.enabled:
             self.recovery.watch(self, t, accel, gyro)
@@ -281,7 +280,7 @@ class StrapdownEstimator:
         self.p = position
         finder.reset()
         # the samples before belong to the faulty state: no rollback may return to it
-        self._history.clear()
+        self.rollback.clear()
         self.counters.reinitialisations += 1
 
     def _step(self, t: float, accel: np.ndarray, gyro: np.ndarray, dt: float, doubt: np.ndarray,
@@ -290,7 +289,7 @@ class StrapdownEstimator:
         self._predict(accel, gyro, dt, doubt)
         rate = gyro - self.bg
         speed = float(np.linalg.norm(self.v))
-        if self._replaying:
+        if self.rollback.replaying:
             still = False
         else:
             linear = accel - self.ba + self.R.T @ GRAVITY_WORLD
@@ -301,7 +300,8 @@ class StrapdownEstimator:
             still = (still and speed < c.still.max_speed) or known_still
             if self._last_still and not still and c.zupt.enabled:
                 self._last_still = False
-                self._undo_late_zupts()
+                if self.rollback.undo(self):
+                    self.counters.zupt_rollbacks += 1
                 return
         self._last_still = still
         if still:
@@ -337,51 +337,13 @@ class StrapdownEstimator:
     def _held(self, t: float, still: bool) -> bool:
         """On a noisy sensor a standstill ends only when the detector has said 'moving' for a whole
         window: one window mean of an idling engine's noise past its threshold is not a pull-away (the
-        updates of a real one are undone, :meth:`_undo_late_zupts`)."""
+        updates of a real one are undone, :class:`LateZuptRollback`)."""
         if still or not self._last_still or not self.holds_still:
             self._moving_since = None
             return still
         if self._moving_since is None:
             self._moving_since = t
         return t - self._moving_since < self.still_detector.window_s
-
-    # ------------------------------------------------------------ late zero-velocity updates
-
-    def _snapshot(self) -> tuple:
-        return (self.p.copy(), self.v.copy(), self.R.copy(), self.ba.copy(), self.bg.copy(), self.mount.copy(),
-                self.P.copy(), self._last_nhc, self.lever)
-
-    def _restore(self, snap: tuple) -> None:
-        self._nhc_sum = np.zeros(3)
-        self._nhc_count = 0
-        self.p, self.v, self.R, self.ba, self.bg, self.mount, self.P, self._last_nhc, self.lever = (
-            snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(), snap[4].copy(), snap[5].copy(),
-            snap[6].copy(), snap[7], snap[8])
-
-    def _remember(self, t: float, accel: np.ndarray, gyro: np.ndarray, doubt: np.ndarray) -> None:
-        """Keep the last window of samples with the filter state before each, for :meth:`_undo_late_zupts`."""
-        self._history.append((t, accel, gyro, doubt, self._snapshot()))
-        keep = self.late_window_s
-        while self._history and t - self._history[0][0] > keep:
-            self._history.popleft()
-
-    def _undo_late_zupts(self) -> None:
-        """The detector looks back a whole window, so it leaves 'still' late: the car was already
-        moving during the last window's zero-velocity updates. Go back to the state before that window
-        and run its samples again without them."""
-        if len(self._history) < 2:
-            return
-        self.counters.zupt_rollbacks += 1
-        history = list(self._history)
-        self._restore(history[0][4])
-        self._replaying = True
-        try:
-            prev_t = history[0][0] - (history[1][0] - history[0][0])
-            for t, accel, gyro, doubt, _ in history:
-                self._step(t, accel, gyro, t - prev_t if prev_t < t else 1e-3, doubt)
-                prev_t = t
-        finally:
-            self._replaying = False
 
     def update_speed(self, speed: float, sigma: float | None = None) -> bool:
         """Aiding: a measured forward speed of the vehicle (wheel speed, GNSS). Returns whether it was used."""
