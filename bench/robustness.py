@@ -30,7 +30,8 @@ sys.path.insert(0, str(ROOT))
 from imu_velocity.analysis import compare_recording  # noqa: E402
 from imu_velocity.bagio import read_recording_imu, read_recording_truth  # noqa: E402
 from imu_velocity.cli import fill_block  # noqa: E402
-from imu_velocity.config import CompareConfig, EstimatorConfig, load_config, parse_parameter_yaml  # noqa: E402
+from imu_velocity.config import CompareConfig, EstimatorConfig  # noqa: E402
+from imu_velocity.parameter_files import load_config, parse_parameter_yaml  # noqa: E402
 from imu_velocity.errors import ImuVelocityError  # noqa: E402
 from imu_velocity.perturbations import PERTURBATIONS  # noqa: E402
 

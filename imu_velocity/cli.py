@@ -14,7 +14,8 @@ from pathlib import Path
 
 from . import __version__
 from .batch import DEBUG_ENV, OutLock, compare_all, writable_folder
-from .config import CompareConfig, EstimatorConfig, load_config
+from .config import CompareConfig, EstimatorConfig
+from .parameter_files import load_config
 from .errors import ImuVelocityError
 
 __all__ = ['fill_block', 'main']

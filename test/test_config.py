@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from imu_velocity.config import EstimatorConfig, load_config, parse_parameter_yaml
+from imu_velocity.config import EstimatorConfig
+from imu_velocity.parameter_files import load_config, parse_parameter_yaml
 from imu_velocity.errors import ConfigError
 
 
@@ -67,7 +68,8 @@ def test_a_frame_name_cannot_be_empty(tmp_path):
 def test_node_parameters_are_the_config_and_the_listed_node_only_ones(ros, factory, config_attr):
     """One parameter file serves the nodes and the CLI: what a node declares beside its config object is
     listed in NODE_PARAMETERS, which the CLI's loader passes over."""
-    from imu_velocity.config import NODE_PARAMETERS, param_specs
+    from imu_velocity.config import param_specs
+    from imu_velocity.parameter_files import NODE_PARAMETERS
 
     if factory == 'estimator':
         from imu_velocity.nodes.estimator import VelocityEstimatorNode as cls

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +18,8 @@ from hypothesis import strategies as st
 
 from imu_velocity.analysis import compare_recording
 from imu_velocity.bagio import read_recording_imu
-from imu_velocity.config import CompareConfig, EstimatorConfig, load_config
+from imu_velocity.config import CompareConfig, EstimatorConfig
+from imu_velocity.parameter_files import load_config
 from imu_velocity.errors import ImuVelocityError
 from imu_velocity.types import GroundTruth, ImuSeries
 
