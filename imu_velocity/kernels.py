@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ['thesis_kalman_axes']
+__all__ = ['decaying_sum', 'thesis_kalman_axes']
 
 
 @njit(cache=True)
@@ -92,3 +92,16 @@ def _sandwich(f: np.ndarray, p: np.ndarray, scratch: np.ndarray) -> None:
             for c in range(3):
                 acc += scratch[a, c] * f[b, c]
             p[a, b] = acc
+
+
+@njit(cache=True)
+def decaying_sum(decay: np.ndarray, kicks: np.ndarray, first: float) -> np.ndarray:
+    """``out[0] = first``, ``out[k] = decay[k] out[k-1] + kicks[k]``: a first-order process whose memory
+    changes from step to step (the simulator's hill profile over an uneven distance grid)."""
+    out = np.empty(decay.size)
+    if decay.size == 0:
+        return out
+    out[0] = first
+    for k in range(1, decay.size):
+        out[k] = decay[k] * out[k - 1] + kicks[k]
+    return out

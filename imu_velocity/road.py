@@ -19,6 +19,7 @@ import numpy as np
 from scipy.signal import butter, sosfilt
 from scipy.spatial.transform import Rotation
 
+from .kernels import decaying_sum
 from .types import GRAVITY
 
 __all__ = ['CarModel', 'SensorMotion', 'sensor_motion']
@@ -84,10 +85,7 @@ class CarModel:
         ds = np.diff(s, prepend=s[0])
         decay = np.exp(-ds / self.grade_length_m)
         kicks = rng.standard_normal(s.size) * self.grade_std * np.sqrt(1.0 - decay**2)
-        grade = np.empty(s.size)
-        grade[0] = rng.normal(0.0, self.grade_std)
-        for k in range(1, s.size):
-            grade[k] = decay[k] * grade[k - 1] + kicks[k]
+        grade = decaying_sum(decay, kicks, rng.normal(0.0, self.grade_std))
         span = max(int(np.searchsorted(s, s[0] + 5.0)), 1)
         return np.convolve(np.pad(grade, (span, span), mode='edge'), np.ones(span) / span, mode='same')[span:-span]
 

@@ -133,3 +133,17 @@ def test_a_car_or_unit_can_be_given():
     level = dataclasses.replace(drawn(4)[0], mount_rpy=np.zeros(3))
     other, _ = simulate(4, rate_hz=50.0, car=level)
     assert base.t.size == other.t.size and not np.array_equal(base.accel, other.accel)
+
+
+def test_the_hill_profile_recurrence_compiled_is_the_loop_it_replaces():
+    from imu_velocity.kernels import decaying_sum
+
+    rng = np.random.default_rng(4)
+    decay, kicks = np.exp(-rng.uniform(0.0, 0.1, 5000)), rng.standard_normal(5000)
+    loop = np.empty(5000)
+    loop[0] = 0.3
+    for k in range(1, 5000):
+        loop[k] = decay[k] * loop[k - 1] + kicks[k]
+    np.testing.assert_array_equal(decaying_sum(decay, kicks, 0.3), loop)
+    np.testing.assert_array_equal(decaying_sum.py_func(decay, kicks, 0.3), loop)
+    assert decaying_sum(np.zeros(0), np.zeros(0), 1.0).size == 0
