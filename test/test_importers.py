@@ -157,3 +157,12 @@ def test_csv_stamps_that_are_not_seconds_are_refused(tmp_path, step, unit_rate):
     np.savetxt(path, data, delimiter=',', header='t,ax,ay,az,gx,gy,gz', comments='')
     with pytest.raises(InputFormatError, match=rf'ms.csv: column t steps by .*not in seconds .*{unit_rate}'):
         read_csv(path)
+
+
+@pytest.mark.parametrize('field', ['8.0', '1e3'])
+def test_a_text_log_field_that_is_not_an_integer_is_refused_as_the_line_reader_refuses_it(tmp_path, field):
+    """The all-at-once reader takes a thesis log only where the line reader would: plain integers."""
+    path = tmp_path / 'G0A0R1.txt'
+    path.write_text(f'0 0 16384 0 0 0 0\n0 0 16384 0 0 0 {field}\n0 0 16384 0 0 0 20\n')
+    with pytest.raises(InputFormatError, match=r'G0A0R1.txt:2: fields must be integers'):
+        read_thesis_txt(path)
