@@ -15,8 +15,8 @@ from pathlib import Path
 from . import __version__
 from .batch import DEBUG_ENV, OutLock, compare_all, writable_folder
 from .config import CompareConfig, EstimatorConfig
-from .parameter_files import load_config
 from .errors import ImuVelocityError
+from .parameter_files import load_config
 
 __all__ = ['fill_block', 'main']
 
@@ -200,15 +200,10 @@ def results_table(summaries: Sequence[dict]) -> str:
                       file=sys.stderr)
                 continue
             ms = bag.get('methods') if isinstance(bag.get('methods'), dict) else {}
-
-            def figure(method: str, key: str) -> float | None:
-                value = ms.get(method, {}).get(key) if isinstance(ms.get(method), dict) else None
-                return value if isinstance(value, (int, float)) and not isinstance(value, bool) else None
-
-            errs = [figure(m, 'distance_error_pct') for m in methods]
+            errs = [_figure(ms, m, 'distance_error_pct') for m in methods]
             ends = []
             for m in filters:
-                end = figure(m, 'end_error_m')
+                end = _figure(ms, m, 'end_error_m')
                 ends.append('—' if end is None else f'{end:.1f} ({100 * end / dist:.1f} %)')
             ratio = '—'
             if errs[0] is not None and errs[-1] not in (None, 0):
@@ -217,6 +212,13 @@ def results_table(summaries: Sequence[dict]) -> str:
             lines.append(f'| {bag["bag"]} | {dist:.0f} | ' + ' | '.join(cells) + ' | ' + ' | '.join(ends)
                          + f' | {ratio} |')
     return '\n'.join(lines)
+
+
+def _figure(methods: dict, method: str, key: str) -> float | None:
+    """One method's figure from a summary's ``methods``, or None where it is missing or not a number."""
+    entry = methods.get(method)
+    value = entry.get(key) if isinstance(entry, dict) else None
+    return value if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
 def cmd_table(args: argparse.Namespace) -> int:

@@ -23,6 +23,7 @@ __all__ = [
     'EstimatorConfig',
     'ParamSpec',
     'flatten',
+    'flatten_mapping',
     'from_flat',
     'param',
     'param_specs',
@@ -325,11 +326,13 @@ def flatten(obj: Any, prefix: str = '') -> dict[str, Any]:
     return out
 
 
-def _flatten_mapping(mapping: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+def flatten_mapping(mapping: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested mappings as dotted names, as ROS 2 flattens them: ``{'zupt': {'enabled': x}}`` is
+    ``{'zupt.enabled': x}``."""
     out: dict[str, Any] = {}
     for key, value in mapping.items():
         if isinstance(value, dict):
-            out.update(_flatten_mapping(value, f'{prefix}{key}.'))
+            out.update(flatten_mapping(value, f'{prefix}{key}.'))
         else:
             out[f'{prefix}{key}'] = value
     return out
@@ -367,7 +370,7 @@ def check_value(spec: ParamSpec, value: Any, where: str = '') -> Any:
 
 def from_flat(cls: type[T], values: dict[str, Any], where: str = '') -> T:
     """Build ``cls`` from flat (dotted) or nested values; unknown names are an error."""
-    values = _flatten_mapping(values)
+    values = flatten_mapping(values)
     specs = {s.name: s for s in param_specs(cls)}
     unknown = sorted(set(values) - set(specs))
     if unknown:

@@ -13,7 +13,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from .config import _flatten_mapping, from_flat
+from .config import flatten_mapping, from_flat
 from .errors import ConfigError
 
 __all__ = ['NODE_PARAMETERS', 'load_config', 'load_node_parameters', 'parse_parameter_yaml']
@@ -57,7 +57,7 @@ def load_node_parameters(path: str | Path, node_name: str) -> dict[str, Any]:
     if not isinstance(values, dict):
         raise ConfigError(f'{path}: {node_name}: ros__parameters: expected a mapping of parameter names, '
                           f'got {values!r}')
-    return _flatten_mapping(values)
+    return flatten_mapping(values)
 
 
 NODE_PARAMETERS: dict[str, frozenset[str]] = {

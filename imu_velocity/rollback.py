@@ -19,19 +19,6 @@ if TYPE_CHECKING:
 __all__ = ['LateZuptRollback']
 
 
-def _snapshot(est: StrapdownEstimator) -> tuple:
-    return (est.p.copy(), est.v.copy(), est.R.copy(), est.ba.copy(), est.bg.copy(), est.mount.copy(),
-            est.P.copy(), est._last_nhc, est.lever)
-
-
-def _restore(est: StrapdownEstimator, snap: tuple) -> None:
-    est._nhc_sum = np.zeros(3)
-    est._nhc_count = 0
-    est.p, est.v, est.R, est.ba, est.bg, est.mount, est.P, est._last_nhc, est.lever = (
-        snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(), snap[4].copy(), snap[5].copy(),
-        snap[6].copy(), snap[7], snap[8])
-
-
 class LateZuptRollback:
     """The last :attr:`StrapdownEstimator.late_window_s` of samples, each with the state before it."""
 
@@ -47,7 +34,7 @@ class LateZuptRollback:
     def remember(self, est: StrapdownEstimator, t: float, accel: np.ndarray, gyro: np.ndarray,
                  doubt: np.ndarray) -> None:
         """One sample about to be processed, with the filter's state before it."""
-        self._history.append((t, accel, gyro, doubt, _snapshot(est)))
+        self._history.append((t, accel, gyro, doubt, est._snapshot()))
         keep = est.late_window_s
         while self._history and t - self._history[0][0] > keep:
             self._history.popleft()
@@ -58,7 +45,7 @@ class LateZuptRollback:
         if len(self._history) < 2:
             return False
         history = list(self._history)
-        _restore(est, history[0][4])
+        est._restore(history[0][4])
         self.replaying = True
         try:
             prev_t = history[0][0] - (history[1][0] - history[0][0])

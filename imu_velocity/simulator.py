@@ -169,13 +169,18 @@ def _curvature(s: np.ndarray, turns: list[tuple[float, int]]) -> np.ndarray:
     return kappa
 
 
+def _draws(sc: Scenario, seed: int) -> tuple[np.random.Generator, tuple, CarModel, Mpu6050Unit]:
+    """The seeded stream of one case, and what comes first from it: the route, the car, the unit."""
+    rng = np.random.default_rng([seed, sc.case])
+    route = _route(sc, rng)
+    return rng, route, CarModel.draw(rng), Mpu6050Unit.draw(rng)
+
+
 def drawn(sc: Scenario | int, seed: int = 1) -> tuple[CarModel, Mpu6050Unit]:
     """The car and the unit :func:`simulate` draws for this case and seed (to change one term and keep
     the rest)."""
-    sc = scenario(sc) if isinstance(sc, int) else sc
-    rng = np.random.default_rng([seed, sc.case])
-    _route(sc, rng)
-    return CarModel.draw(rng), Mpu6050Unit.draw(rng)
+    _, _, car, unit = _draws(scenario(sc) if isinstance(sc, int) else sc, seed)
+    return car, unit
 
 
 def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1, ideal: bool = False,
@@ -188,9 +193,7 @@ def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1, ideal: b
     """
     if isinstance(sc, int):
         sc = scenario(sc)
-    rng = np.random.default_rng([seed, sc.case])
-    t_f, v_f, yaw_rate_f = _route(sc, rng)
-    drawn_car, drawn_unit = CarModel.draw(rng), Mpu6050Unit.draw(rng)
+    rng, (t_f, v_f, yaw_rate_f), drawn_car, drawn_unit = _draws(sc, seed)
     car, unit = car or drawn_car, unit or drawn_unit
     motion = sensor_motion(car, t_f, v_f, yaw_rate_f, sc.route_m, sc.surface == 'dirt', rng, ideal)
     instants, stamps = logger_times(float(t_f[-1]), rate_hz, rng)

@@ -345,6 +345,18 @@ class StrapdownEstimator:
             self._moving_since = t
         return t - self._moving_since < self.still_detector.window_s
 
+    def _snapshot(self) -> tuple:
+        """What :class:`LateZuptRollback` goes back to: the state the updates change."""
+        return (self.p.copy(), self.v.copy(), self.R.copy(), self.ba.copy(), self.bg.copy(), self.mount.copy(),
+                self.P.copy(), self._last_nhc, self.lever)
+
+    def _restore(self, snap: tuple) -> None:
+        self._nhc_sum = np.zeros(3)
+        self._nhc_count = 0
+        self.p, self.v, self.R, self.ba, self.bg, self.mount, self.P, self._last_nhc, self.lever = (
+            snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(), snap[4].copy(), snap[5].copy(),
+            snap[6].copy(), snap[7], snap[8])
+
     def update_speed(self, speed: float, sigma: float | None = None) -> bool:
         """Aiding: a measured forward speed of the vehicle (wheel speed, GNSS). Returns whether it was used."""
         if not self.initialised or not math.isfinite(speed):
