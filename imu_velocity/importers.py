@@ -27,6 +27,9 @@ from .types import ImuSeries, check_timestamps
 
 __all__ = ['CSV_COLUMNS', 'THESIS_NAME', 'read_csv', 'read_thesis_txt', 'write_csv', 'write_thesis_txt']
 
+_NOT_INTEGERS = re.compile(r'[^0-9+\-\s]')
+"""a character no integer field of a thesis log has"""
+
 THESIS_NAME = re.compile(r'G([0-3])A([0-3])R(\d+)', re.IGNORECASE)
 CSV_COLUMNS = ('t', 'ax', 'ay', 'az', 'gx', 'gy', 'gz')
 
@@ -43,15 +46,17 @@ def read_thesis_txt(path: str | Path) -> ImuSeries:
     path = Path(path)
     g_code, a_code = thesis_codes(path)
     text, skipped = _read_text(path)
-    counts = _plain_block(text, 0, 7, None, None, np.int64)
-    if counts is None or np.any((counts[:, :6] < -32768) | (counts[:, :6] > 32767)):
+    # all at once only where every field is an integer (digits and signs: what int() takes); numpy's
+    # own int64 parser crashed the interpreter under the fuzz tests (numpy 2, loadtxt), so floats are
+    # parsed and the text checked
+    data = None if _NOT_INTEGERS.search(text) else _plain_block(text, 0, 7, None, None)
+    if data is None or np.any((data[:, :6] < -32768) | (data[:, :6] > 32767)):
         # not all plain integers within int16: line by line, for the exact error or the cut last line
         lines = [(n, line) for n, line in enumerate(_lines_of(text), start=1) if line.split()]
         rows, skipped = _parse_lines(path, text, lines, _thesis_row, skipped)
         if not rows:
             raise InputFormatError(f'{path}: no samples')
-        counts = np.array(rows)
-    data = counts.astype(float)
+        data = np.array(rows, dtype=float)
     t = data[:, 6] / 1000.0
     check_timestamps(t, str(path))
     return ImuSeries(t, data[:, 0:3] * accel_scale(a_code), data[:, 3:6] * gyro_scale(g_code),
@@ -179,18 +184,17 @@ def _lines_of(text: str) -> Iterator[str]:
         start = stop + 1
 
 
-def _plain_block(text: str, skip_lines: int, width: int, delimiter: str | None, comments: str | None,
-                 dtype: type = float) -> np.ndarray | None:
+def _plain_block(text: str, skip_lines: int, width: int, delimiter: str | None,
+                 comments: str | None) -> np.ndarray | None:
     """Every line after the first ``skip_lines`` at once, straight from the text (numpy's C parser: a
     million rows in a second, no Python object per line), or None when any line is not ``width`` plain
-    finite numbers of ``dtype`` (quotes, a missing field, a word, NaN, a fraction where integers are
-    read, a cut last line) or there is none: the caller then reads line by line, for the exact error or
-    what can be recovered."""
+    finite numbers (quotes, a missing field, a word, NaN, a cut last line) or there is none: the caller
+    then reads line by line, for the exact error or what can be recovered."""
     try:
         with warnings.catch_warnings():  # "input contained no data": an empty file is the caller's to say
             warnings.simplefilter('ignore', UserWarning)
             data = np.loadtxt(_lines_of(text), delimiter=delimiter, comments=comments, skiprows=skip_lines,
-                              ndmin=2, dtype=dtype)
+                              ndmin=2, dtype=float)
     except ValueError:
         return None
     if data.shape[0] == 0 or data.shape[1] != width or not np.all(np.isfinite(data)):
