@@ -85,9 +85,9 @@ def test_still_start_calibration_is_saved_and_loaded(ros, tmp_path):
     np.testing.assert_allclose(cal.gyro_bias, np.radians([0.5, -0.4, 0.2]), atol=np.radians(0.01))
 
 
-def test_bag_replay_is_fast_and_keeps_recorded_stamps(ros):
+def test_bag_replay_is_fast_and_keeps_recorded_stamps(ros, ros_peer):
     # a reader that keeps the last 1000 drops the oldest when a loaded machine lets it fall behind
-    got = collect(ros, reliable=True, depth=10000)
+    got = collect(ros_peer, reliable=True, depth=10000)
     driver = ros.add(ImuDriverNode(context=ros.context, parameter_overrides=params(
         source='bag', bag__path=str(BAGS / 'case02_straight_asphalt_fast_low'), bag__rate=0.0, reliable=True,
         queue_depth=10000, bag__restamp=False, bag__wait_for_subscribers=1)))  # lossless: none before the match
