@@ -1,14 +1,11 @@
-"""What the strapdown filter does about its health, and what a start that was not still learns later.
+"""What the strapdown filter does about its health.
 
 :class:`FaultRecovery` acts on :class:`~imu_velocity.health.FilterHealth`'s judgement: on a fault it
 widens the velocity covariance (the odometry says it does not know), keeps the speed within the
 vehicle's limit, and re-initialises the filter at the next standstill the samples show. It also makes
 the one judgement the filter's own updates cannot: a filter sure it still moves gets no zero-velocity
 update at a stop, so a standstill the samples alone show beyond doubt for ``health.standstill_s`` is a
-fault of its own.
-
-:class:`MovingStartLearner` gives a start that was not still what a still start measures: the
-accelerometer's noise (from its first seconds) and the noise floor (at its first stop). ROS-free.
+fault of its own. ROS-free.
 """
 
 from __future__ import annotations
@@ -23,12 +20,12 @@ from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
 from .error_state import BG, V, rotation_angle
 from .health import covariance_ok
-from .standstill import NoiseFloor, strict_spread_threshold
+from .standstill import strict_spread_threshold
 
 if TYPE_CHECKING:
     from .strapdown import StrapdownEstimator
 
-__all__ = ['FaultRecovery', 'MovingStartLearner']
+__all__ = ['FaultRecovery']
 
 DRIVING_BLOCK_S = 1.0
 DRIVING_BLOCKS = 600
@@ -123,44 +120,3 @@ class FaultRecovery:
         """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s."""
         doubt = 3.0 * math.sqrt(max(float(np.trace(est.P[BG, BG])), 0.0))
         return self.standing.still_span(est.bg, self.config.still.gyro_rate + doubt)
-
-
-class MovingStartLearner:
-    """Feed it the samples of a filter that did not start still (:meth:`add`); ``floor`` and
-    ``accel_density`` are set once learnt."""
-
-    def __init__(self, config: EstimatorConfig) -> None:
-        self.config = config
-        self.floor: NoiseFloor | None = None
-        self.accel_density: float | None = None
-        self._first_stop = StillStretch(config.still, start=True)
-        self._steps = RunningMoments()
-        self._last_accel: np.ndarray | None = None
-
-    def add(self, t: float, accel: np.ndarray, gyro: np.ndarray, speed: float) -> None:
-        if self.floor is None:
-            self._learn_floor(t, accel, gyro, speed)
-        if self.accel_density is None and self.config.noise.adapt_from_still_start:
-            self._learn_noise(t, accel)
-
-    def _learn_floor(self, t: float, accel: np.ndarray, gyro: np.ndarray, speed: float) -> None:
-        """At the first stop that looks like one (a still stretch of the calibration's length, as loose
-        as a still start may be) while the filter's own speed allows standing."""
-        finder = self._first_stop
-        finder.add(t, accel, gyro)
-        if speed >= self.config.still.max_speed:
-            finder.reset()
-        elif finder.stretch.span >= self.config.calibration.duration_s:
-            self.floor = finder.noise_floor()
-
-    def _learn_noise(self, t: float, accel: np.ndarray) -> None:
-        """From the sample-to-sample differences of the first calibration time of driving: white noise
-        and vibration pass, the vehicle's own smooth acceleration does not."""
-        if self._last_accel is not None:
-            self._steps.add(t, accel - self._last_accel, np.zeros(3))
-        self._last_accel = accel
-        steps = self._steps
-        if steps.span >= self.config.calibration.duration_s and steps.n > 1:
-            fs = (steps.n - 1) / steps.span
-            white_var = float(np.mean(steps.var[0:3])) / 2.0
-            self.accel_density = math.sqrt(white_var * 2.0 / fs)

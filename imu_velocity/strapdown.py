@@ -38,11 +38,13 @@ from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
 from .error_state import BA, BG, L, M, N_ERR, P, TH, V, initial_covariance, shared_state
 from .health import FilterHealth
-from .recovery import FaultRecovery, MovingStartLearner
+from .noise_adaptation import MovingStartLearner
+from .recovery import FaultRecovery
 from .rollback import LateZuptRollback
 from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
 from .spike_gate import SpikeGate
 from .standstill import NoiseFloor, StillDetector
+from .still_start import StillStart
 from .types import GRAVITY
 
 __all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator']
@@ -138,9 +140,8 @@ class StrapdownEstimator:
         self.P = np.zeros((N_ERR, N_ERR))
         self.t: float | None = None
         self.counters = _Counters()
-        self._still_start = StillStretch(self.config.still, start=True)
+        self._still_start = StillStart(self.config)
         self._learner = MovingStartLearner(self.config)
-        self._calib_started: float | None = None
         self._rejections: dict[str, int] = {}
         self._last_still = False
         self._moving_since: float | None = None
@@ -379,35 +380,17 @@ class StrapdownEstimator:
     def _calibrate(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> Estimate:
         c = self.config
         self.counters.calibrating += 1
-        if self._calib_started is None:
-            self._calib_started = t
         self.t = t
         if c.initial_speed > 0 or not c.calibration.enabled:
             self._initialise(t, accel, gyro, still=False)
             return self._estimate(gyro, calibrating=True)
-        finder = self._still_start
-        finder.add(t, accel, gyro)
-        stats = finder.stretch
-        waited = t - self._calib_started
-        if stats.span >= c.calibration.duration_s or waited >= c.calibration.max_wait_s:
-            still = stats.span >= c.calibration.duration_s
-            if stats.n == 0:
-                stats.add(t, accel, gyro)
-            var = stats.var
-            if still:
-                self.noise_floor = self.still_detector.floor = finder.noise_floor()
-            if still and c.noise.adapt_from_still_start and stats.span > 0:
-                # white noise sampled at fs spreads N^2 * fs / 2 over each sample
-                fs = (stats.n - 1) / stats.span
-                self.accel_density = max(c.noise.accel_noise_density,
-                                         math.sqrt(float(np.mean(var[0:3])) * 2.0 / fs))
-                # the gyro's vibration averages out within a window; what tilts the filter is the noise
-                # left in the window means (white noise of density N leaves N^2 / 2T in a T-long mean)
-                floor = self.noise_floor
-                self.gyro_density = max(c.noise.gyro_noise_density, float(np.sqrt(np.mean(
-                    floor.gyro_block_std**2) * 2.0 * floor.block_s)))
-            self._initialise_from(t, stats, still)
-            finder.reset()
+        found = self._still_start.add(t, accel, gyro)
+        if found is not None:
+            if found.floor is not None:
+                self.noise_floor = self.still_detector.floor = found.floor
+            if found.densities is not None:
+                self.accel_density, self.gyro_density = found.densities
+            self._initialise_from(t, found.stats, found.still)
         return self._estimate(gyro, calibrating=True)
 
     def _initialise_from(self, t: float, stats: RunningMoments, still: bool) -> None:
@@ -588,7 +571,7 @@ class StrapdownEstimator:
             pose_covariance=pose_cov,
             twist_covariance=twist_cov,
             # while calibrating: still as far as the samples so far are one still stretch
-            still=self._last_still or (calibrating and self._still_start.stretch.n > 0),
+            still=self._last_still or (calibrating and self._still_start.standing),
             calibrating=calibrating,
             fault=self.health.fault,
         )
