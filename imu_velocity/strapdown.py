@@ -29,7 +29,6 @@ result.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.stats import chi2
@@ -37,7 +36,9 @@ from scipy.stats import chi2
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
 from .error_state import BA, BG, L, M, N_ERR, P, TH, V, initial_covariance, shared_state
+from .estimate import Estimate, FilterCounters
 from .health import FilterHealth
+from .measurements import forward_speed, non_holonomic, zero_rate, zero_velocity
 from .noise_adaptation import MovingStartLearner
 from .recovery import FaultRecovery
 from .rollback import LateZuptRollback
@@ -54,51 +55,6 @@ UNKNOWN_POSE_VARIANCE = 1e-6
 """m², rad²: the pose variance before the filter starts (the odometry frame starts at the vehicle)"""
 _I3 = np.eye(3)
 _I_ERR = np.eye(N_ERR)
-
-
-@dataclass
-class Estimate:
-    """The estimator's output for one sample, in REP-105 terms (odom → base_link)."""
-
-    t: float
-    position: np.ndarray
-    heading: float
-    velocity_world: np.ndarray
-    velocity_body: np.ndarray
-    yaw_rate: float
-    accel_body: np.ndarray
-    pose_covariance: np.ndarray
-    """3x3 covariance of (x, y, heading)."""
-    twist_covariance: np.ndarray
-    """4x4 covariance of (vx, vy, vz body, yaw rate)."""
-    still: bool
-    calibrating: bool
-    fault: str | None = None
-    """why the filter is not to be trusted (:mod:`imu_velocity.health`); its covariance says so too"""
-
-
-@dataclass
-class _Counters:
-    samples: int = 0
-    calibrating: int = 0
-    bad_values: int = 0
-    nonpositive_dt: int = 0
-    gaps: int = 0
-    spikes_clipped: int = 0
-    saturated: int = 0
-    still: int = 0
-    zupt_updates: int = 0
-    zupt_rollbacks: int = 0
-    nhc_updates: int = 0
-    speed_updates: int = 0
-    faults: int = 0
-    reinitialisations: int = 0
-    gated: dict[str, int] = field(default_factory=lambda: {'zupt': 0, 'zaru': 0, 'nhc': 0, 'speed': 0})
-
-    def as_dict(self) -> dict[str, int]:
-        out = {k: v for k, v in self.__dict__.items() if k != 'gated'}
-        out.update({f'gated_{k}': v for k, v in self.gated.items()})
-        return out
 
 
 class StrapdownEstimator:
@@ -139,7 +95,7 @@ class StrapdownEstimator:
         self.still_detector.floor = None
         self.P = np.zeros((N_ERR, N_ERR))
         self.t: float | None = None
-        self.counters = _Counters()
+        self.counters = FilterCounters()
         self._still_start = StillStart(self.config)
         self._learner = MovingStartLearner(self.config)
         self._rejections: dict[str, int] = {}
@@ -363,14 +319,7 @@ class StrapdownEstimator:
         if not self.initialised or not math.isfinite(speed):
             return False
         sigma = sigma if sigma is not None else self.config.aiding.speed_sigma
-        c_m = self.vehicle_from_sensor
-        u = self.R.T @ self.v
-        w = c_m @ u
-        h = np.zeros((1, N_ERR))
-        h[0, V] = (c_m @ self.R.T)[0]
-        h[0, TH] = (c_m @ skew(u))[0]
-        h[0, M] = -skew(w)[0]
-        used = self._correct('speed', np.array([speed - w[0]]), h, np.array([[sigma * sigma]]))
+        used = self._correct('speed', *forward_speed(self.R, self.v, self.vehicle_from_sensor, speed, sigma))
         if used:
             self.counters.speed_updates += 1
         return used
@@ -482,43 +431,17 @@ class StrapdownEstimator:
         return True
 
     def _zupt(self, gyro: np.ndarray) -> None:
-        c = self.config
-        h = np.zeros((3, N_ERR))
-        h[:, V] = _I3
-        if self._correct('zupt', -self.v, h, _I3 * c.zupt.velocity_sigma**2):
+        if self._correct('zupt', *zero_velocity(self.v, self.config.zupt.velocity_sigma)):
             self.counters.zupt_updates += 1
-        h = np.zeros((3, N_ERR))
-        h[:, BG] = _I3
-        self._correct('zaru', gyro - self.bg, h, np.diag(self.gyro_sample_var))
+        self._correct('zaru', *zero_rate(gyro, self.bg, self.gyro_sample_var))
 
     def _nhc(self, mean_body_velocity: np.ndarray, yaw_rate: float) -> None:
         """Mean vehicle-frame (lateral, vertical) velocity and yaw rate over the last period."""
-        c = self.config.nhc
-        c_m = self.vehicle_from_sensor
-        u = self.R.T @ self.v
-        w = c_m @ u
-        h = np.zeros((2, N_ERR))
-        h[:, V] = (c_m @ self.R.T)[1:3]
-        h[:, TH] = (c_m @ skew(u))[1:3]
-        h[:, M] = -skew(w)[1:3]
-        # the rear axle does not slide: the sensor, ahead of it, slides sideways at yaw rate x lever arm
-        h[0, L] = -yaw_rate
-        lateral = c.lateral_sigma**2
-        r = np.diag([lateral, c.vertical_sigma**2])
-        innovation = -(mean_body_velocity - np.array([yaw_rate * self.lever, 0.0]))
-        if c.level_tilt_sigma_deg > 0:
-            # a loose prior that the car stays as level as it stood at the start: it keeps the
-            # gyro's slow tilt drift from turning into forward acceleration
-            u = c_m.T[:, 2]
-            z_vehicle = self.R @ u
-            h = np.vstack([h, np.zeros((2, N_ERR))])
-            h[2:4, TH] = -(self.R @ skew(u))[0:2]
-            sigma = math.radians(c.level_tilt_sigma_deg)
-            r = np.diag([lateral, c.vertical_sigma**2, sigma**2, sigma**2])
-            innovation = np.concatenate([innovation, -z_vehicle[0:2]])
+        measurement = non_holonomic(self.R, self.v, self.vehicle_from_sensor, self.lever, mean_body_velocity,
+                                    yaw_rate, self.config.nhc)
         # a car cannot slide sideways or fly: an innovation past the gate means the filter is off,
         # and dropping the constraint would let it drift further, so it is weakened, not dropped
-        if self._correct('nhc', innovation, h, r, deweight=True):
+        if self._correct('nhc', *measurement, deweight=True):
             self.counters.nhc_updates += 1
 
     # ------------------------------------------------------------ smoothing
