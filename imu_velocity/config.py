@@ -195,6 +195,12 @@ class SmoothingConfig:
     max_segment_s: float = param(
         600.0, 'a drive this long without a stop closes its segment forward-only (the samples are let go: '
         'memory stays flat at any rate), s', low=10.0, high=1e6)
+    cautious_reinit: bool = param(
+        True, 'in the smoother\'s passes a faulty filter re-initialises only at a standstill the samples show '
+        'beyond doubt, shaking clearly less than the driving did, or at one of health.standstill_s: a '
+        're-initialisation says the vehicle stands, and where a noisy sensor shows a cruise as standing that '
+        'costs the smoothed distance more than a faulty pass (which the combination already doubts); the '
+        'live filter re-initialises at the first standstill. Chosen leave-one-drive-out (make loo)')
     live: bool = param(
         False, 'the estimator node smooths the drive stop by stop in a worker process (smoothed/path); '
         'it runs the filter once more per sample, so at 1 kHz on a small machine it can cost the odom path '

@@ -5,7 +5,8 @@ widens the velocity covariance (the odometry says it does not know), keeps the s
 vehicle's limit, and re-initialises the filter at the next standstill the samples show. It also makes
 the one judgement the filter's own updates cannot: a filter sure it still moves gets no zero-velocity
 update at a stop, so a standstill the samples alone show beyond doubt for ``health.standstill_s`` is a
-fault of its own. ROS-free.
+fault of its own. In the smoother's passes (``smoothing.cautious_reinit``) only a standstill that
+settles it re-initialises a faulty filter (:meth:`FaultRecovery.settles_it`). ROS-free.
 """
 
 from __future__ import annotations
@@ -36,8 +37,10 @@ MIN_DRIVING_BLOCKS = 20
 class FaultRecovery:
     """Watches one :class:`StrapdownEstimator` sample by sample (:meth:`watch`)."""
 
-    def __init__(self, config: EstimatorConfig) -> None:
+    def __init__(self, config: EstimatorConfig, cautious: bool = False) -> None:
         self.config = config
+        self.cautious = cautious
+        """re-initialise only at a standstill that settles it (:meth:`settles_it`)"""
         self.standing = StillStretch(config.still)
         """the current still stretch of the samples alone, whatever the filter believes"""
         self.beyond_doubt = StillStretch(config.still, strict=True)
@@ -94,12 +97,23 @@ class FaultRecovery:
             est.hold_backing_speed(c.health.max_reverse_speed)
         if not covariance_ok(est.P):
             est.P = np.diag(np.where(np.isfinite(np.diag(est.P)), np.abs(np.diag(est.P)), 1e6))
+        if self.cautious and not self.settles_it(est, beyond_doubt):
+            return
         if beyond_doubt >= c.calibration.duration_s:
             est.reinitialise(t, self.beyond_doubt)
             self.standing.reset()
         elif self.standing_for(est) >= c.calibration.duration_s:
             est.reinitialise(t, self.standing)
             self.beyond_doubt.reset()
+
+    def settles_it(self, est: StrapdownEstimator, beyond_doubt: float) -> bool:
+        """Whether the standstill so far is one a cautious filter re-initialises at: beyond doubt for the
+        calibration time and clearly quieter than the driving (:meth:`_clearly_quieter`), or standing for
+        ``health.standstill_s``. A noisy sensor shows a steady cruise as standing for seconds."""
+        c = self.config
+        if max(beyond_doubt, self.standing_for(est)) >= c.health.standstill_s:
+            return True
+        return beyond_doubt >= c.calibration.duration_s and self._clearly_quieter(est)
 
     def _driving(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         """One sample of what the filter takes for driving: the spread of |a| per second of it."""

@@ -122,6 +122,8 @@ class _Backward:
     covariance: np.ndarray
     started_still: bool
     counters: dict[str, float]
+    faulted: np.ndarray
+    """per shared state: whether the pass was faulty there"""
 
 
 class StopSmoother:
@@ -129,7 +131,7 @@ class StopSmoother:
 
     def __init__(self, config: EstimatorConfig) -> None:
         self.config = smoothing_config(config)
-        self.forward = StrapdownEstimator(self.config)
+        self.forward = StrapdownEstimator(self.config, cautious_reinit=self.config.smoothing.cautious_reinit)
         self.segments: list[SmoothedSegment] = []
         self._end: tuple[float, np.ndarray, np.ndarray] | None = None
         # stops are found the way the backward pass's still-start calibration will see them, from the
@@ -146,6 +148,7 @@ class StopSmoother:
         self._shared_index: list[int] = []
         self._shared: list[np.ndarray] = []
         self._shared_covariance: list[np.ndarray] = []
+        self._shared_faulted: list[bool] = []
         self._last_shared = -math.inf
         self._moved = False
         self._broken_at_start = self._standing.broken
@@ -210,6 +213,7 @@ class StopSmoother:
             self._shared_index.append(self._rows.n)
             self._shared.append(q)
             self._shared_covariance.append(c)
+            self._shared_faulted.append(e.fault is not None)
 
     def _close(self, ends_at_stop: bool, upto: int | None = None) -> SmoothedSegment:
         """Smooth the rows before ``upto`` (all of them by default); the rest start the next segment."""
@@ -222,18 +226,22 @@ class StopSmoother:
         q_f = np.array(self._shared).reshape(-1, m)
         c_f = np.array(self._shared_covariance).reshape(-1, m, m)
         at = index[inside]
+        faulted_f = np.array(self._shared_faulted, dtype=bool)
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
         if ends_at_stop:
             backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], self.forward.late_window_s))
         else:
-            backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {})
-        fused = _combine(q_f[inside], c_f[inside], backward, self.forward.started_still)
+            backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {},
+                                 np.zeros(int(inside.sum()), dtype=bool))
+        fused = _combine(q_f[inside], c_f[inside], backward, self.forward.started_still, faulted_f[inside])
         segment = self._path(rows, at, fused, ends_at_stop, backward.counters)
         self.segments.append(segment)
-        self._carry_over(everything[upto:].copy(), index[~inside] - upto, q_f[~inside], c_f[~inside])
+        self._carry_over(everything[upto:].copy(), index[~inside] - upto, q_f[~inside], c_f[~inside],
+                         faulted_f[~inside])
         return segment
 
-    def _carry_over(self, rows: np.ndarray, index: np.ndarray, shared: np.ndarray, covariance: np.ndarray) -> None:
+    def _carry_over(self, rows: np.ndarray, index: np.ndarray, shared: np.ndarray, covariance: np.ndarray,
+                    faulted: np.ndarray) -> None:
         """Start the next segment with the rows (and their shared states) that came after the stop."""
         last_shared = self._last_shared
         self._start_segment()
@@ -243,6 +251,7 @@ class StopSmoother:
         self._shared_index = [int(i) for i in index]
         self._shared = list(shared)
         self._shared_covariance = list(covariance)
+        self._shared_faulted = [bool(f) for f in faulted]
 
     def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> _Backward:
         n = len(rows)
@@ -255,17 +264,19 @@ class StopSmoother:
         c = self.config
         config = replace(c, initial_speed=0.0, calibration=replace(
             c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._standing.block_s))
-        estimator = StrapdownEstimator(config, time_reversed=True)
+        estimator = StrapdownEstimator(config, time_reversed=True, cautious_reinit=c.smoothing.cautious_reinit)
         m = SHARED_SIZE
         shared = np.full((at.size, m), np.nan)
         covariance = np.full((at.size, m, m), np.nan)
+        faulted = np.zeros(at.size, dtype=bool)
         slot = np.full(n, -1)
         slot[n - 1 - at] = np.arange(at.size)
         for i in range(n):
             e = estimator.update(float(t_back[i]), accel[i], gyro[i], bool(still_back[i]))
             if e is not None and slot[i] >= 0 and not e.calibrating:
                 shared[slot[i]], covariance[slot[i]] = _weighed_shared_state(estimator, e)
-        return _Backward(shared, covariance, estimator.started_still, estimator.counters.as_dict())
+                faulted[slot[i]] = e.fault is not None
+        return _Backward(shared, covariance, estimator.started_still, estimator.counters.as_dict(), faulted)
 
     def _path(self, rows: np.ndarray, at: np.ndarray, fused: np.ndarray, ends_at_stop: bool,
               counters: dict[str, float]) -> SmoothedSegment:
@@ -298,7 +309,8 @@ def _weighed_shared_state(estimator: StrapdownEstimator, e: Estimate) -> tuple[n
     return q, (c * FAULTED_DOUBT if e.fault is not None else c)
 
 
-def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_started_still: bool) -> np.ndarray:
+def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_started_still: bool,
+             faulted_f: np.ndarray) -> np.ndarray:
     """Vehicle-frame (forward, lateral) velocity at the shared-state instants: the two passes'
     shared states combined by their covariances (NaN where neither pass has one)."""
     flip = SHARED_TIME_REVERSAL
@@ -311,6 +323,7 @@ def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_star
     info_f, info_b = np.linalg.inv(c_f[both] + eye), np.linalg.inv(c_b[both] + eye)
     combined = np.linalg.solve(info_f + info_b, info_f @ q_f[both][:, :, None] + info_b @ q_b[both][:, :, None])
     fused[both] = combined[:, 0:2, 0]
+    _velocities_alone(fused, both & (faulted_f | backward.faulted), q_f, c_f, q_b, c_b)
     # where one pass is still calibrating it knows the vehicle stands (if its start was still);
     # otherwise the other pass is all there is
     only_f = known_f & ~known_b
@@ -318,6 +331,24 @@ def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_star
     fused[only_f] = 0.0 if backward.started_still else q_f[only_f, 0:2]
     fused[only_b] = 0.0 if forward_started_still else q_b[only_b, 0:2]
     return fused
+
+
+def _velocities_alone(fused: np.ndarray, where: np.ndarray, q_f: np.ndarray, c_f: np.ndarray, q_b: np.ndarray,
+                      c_b: np.ndarray) -> None:
+    """Where a faulty pass's combination left the span of the two passes' velocities, combine the velocities
+    alone, by their own covariances. A faulty pass's covariance no longer describes its error, and through
+    the cross-covariances of the whole shared state (tilt, biases) the combination can land far from both
+    (35 m/s where the passes said 3 and 0.7, at the join of two drives)."""
+    v_f, v_b = q_f[where][:, 0:2], q_b[where][:, 0:2]
+    outside = np.any((fused[where] < np.minimum(v_f, v_b) - 1e-9) | (fused[where] > np.maximum(v_f, v_b) + 1e-9),
+                     axis=1)
+    if not outside.any():
+        return
+    idx = np.flatnonzero(where)[outside]
+    eye = np.eye(2) * 1e-12
+    info_f = np.linalg.inv(c_f[idx][:, 0:2, 0:2] + eye)
+    info_b = np.linalg.inv(c_b[idx][:, 0:2, 0:2] + eye)
+    fused[idx] = np.linalg.solve(info_f + info_b, info_f @ q_f[idx][:, 0:2, None] + info_b @ q_b[idx][:, 0:2, None])[:, :, 0]
 
 
 def _without_late_ends(still: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:

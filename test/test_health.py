@@ -75,6 +75,29 @@ def test_a_runaway_is_bounded_said_and_undone_at_the_next_standstill():
     assert np.linalg.norm(e.velocity_world) < 0.05
 
 
+def test_a_cautious_filter_waits_for_a_standstill_that_settles_it():
+    """In the smoother's passes (smoothing.cautious_reinit) the runaway above is not re-initialised at a
+    5 s standstill no quieter than its (ideal, vibration-free) driving: a noisy sensor shows a cruise as
+    standing that long. It is at health.standstill_s."""
+    imu, _ = simulate(4, ideal=True)
+    est = StrapdownEstimator(cautious_reinit=True)
+    k = mid_curve(imu)
+    for i in range(k):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    est.v = est.v * 40.0
+    est.P[3:6, 3:6] = np.eye(3) * 1e-4
+    est.update(imu.t[k], imu.accel[k], imu.gyro[k])
+    t2, accel2, gyro2 = standing(est.config.health.standstill_s + 3.0, t0=imu.t[k] + 0.01)
+    short = int(np.searchsorted(t2, t2[0] + 5.0))
+    for i in range(short):
+        est.update(t2[i], accel2[i], gyro2[i])
+    assert est.counters.faults == 1 and est.counters.reinitialisations == 0
+    for i in range(short, t2.size):
+        e = est.update(t2[i], accel2[i], gyro2[i])
+    assert est.counters.reinitialisations == 1 and e.fault is None
+    assert np.linalg.norm(e.velocity_world) < 0.05
+
+
 @pytest.mark.parametrize('time_reversed', [False, True])
 def test_a_filter_backing_up_faster_than_a_car_can_is_held_and_said(time_reversed):
     """A car reverses slowly if at all (``health.max_reverse_speed``); in a time-reversed pass (the

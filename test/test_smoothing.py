@@ -164,3 +164,26 @@ def test_a_long_drive_without_a_stop_is_let_go_forward_only():
     assert t.size == len(imu) and np.all(np.diff(t) > 0)
     uncapped = smooth_samples(imu.t, imu.accel, imu.gyro, EstimatorConfig())
     assert len(uncapped.segments) < len(smoother.segments)
+
+
+def test_a_faulty_pass_lends_the_combination_no_extrapolation():
+    """Two passes whose shared states disagree on tilt, with a strong velocity-tilt correlation: the full
+    combination lands outside both velocities. Where a pass is faulty only the velocities are combined, and
+    the result lies between them; where both are healthy the full combination stands."""
+    from imu_velocity.error_state import SHARED_SIZE, SHARED_TIME_REVERSAL
+    from imu_velocity.smoothing import _Backward, _combine
+
+    m = SHARED_SIZE
+    c_f = np.eye(m) * 0.01
+    c_f[0, 0] = 25.0
+    c_f[0, 3] = c_f[3, 0] = 0.45  # the forward pass's velocity error follows its tilt error (correlation 0.9)
+    c_b = np.eye(m) * 0.01
+    c_b[0, 0], c_b[3, 3] = 25.0, 1e-4  # the backward pass knows the tilt well, the velocity loosely
+    q_f, q_b = np.zeros((2, m)), np.zeros((2, m))
+    q_f[:, 0], q_b[:, 0] = 3.0, 0.7
+    q_b[:, 3] = 0.2
+    flip = SHARED_TIME_REVERSAL
+    backward = _Backward(q_b * flip, np.stack([c_b * np.outer(flip, flip)] * 2), True, {}, np.array([False, False]))
+    fused = _combine(q_f, np.stack([c_f, c_f]), backward, True, np.array([False, True]))
+    assert not 0.7 <= fused[0, 0] <= 3.0  # healthy: the full combination, outside both
+    assert 0.7 <= fused[1, 0] <= 3.0
