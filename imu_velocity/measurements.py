@@ -41,12 +41,8 @@ def non_holonomic(r: np.ndarray, v: np.ndarray, vehicle_from_sensor: np.ndarray,
     last period is zero, but for the sensor's slide at yaw rate x lever arm ahead of the rear axle; with
     ``level_tilt_sigma_deg``, also a loose prior that the vehicle stays as level as it stood at the start."""
     c_m = vehicle_from_sensor
-    u = r.T @ v
-    w = c_m @ u
-    h = np.zeros((2, N_ERR))
-    h[:, V] = (c_m @ r.T)[1:3]
-    h[:, TH] = (c_m @ skew(u))[1:3]
-    h[:, M] = -skew(w)[1:3]
+    _, body = _vehicle_velocity(r, v, c_m)
+    h = body[1:3]
     h[0, L] = -yaw_rate
     lateral = c.lateral_sigma**2
     cov = np.diag([lateral, c.vertical_sigma**2])
@@ -66,11 +62,17 @@ def non_holonomic(r: np.ndarray, v: np.ndarray, vehicle_from_sensor: np.ndarray,
 def forward_speed(r: np.ndarray, v: np.ndarray, vehicle_from_sensor: np.ndarray, speed: float,
                   sigma: float) -> Measurement:
     """Aiding: the vehicle's measured forward speed (wheel speed, GNSS), to ``sigma`` (m/s)."""
+    w, body = _vehicle_velocity(r, v, vehicle_from_sensor)
+    return np.array([speed - w[0]]), body[0:1], np.array([[sigma * sigma]])
+
+
+def _vehicle_velocity(r: np.ndarray, v: np.ndarray, vehicle_from_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vehicle-frame velocity (x forward) and its Jacobian over the error state (3 x N_ERR)."""
     c_m = vehicle_from_sensor
     u = r.T @ v
     w = c_m @ u
-    h = np.zeros((1, N_ERR))
-    h[0, V] = (c_m @ r.T)[0]
-    h[0, TH] = (c_m @ skew(u))[0]
-    h[0, M] = -skew(w)[0]
-    return np.array([speed - w[0]]), h, np.array([[sigma * sigma]])
+    h = np.zeros((3, N_ERR))
+    h[:, V] = c_m @ r.T
+    h[:, TH] = c_m @ skew(u)
+    h[:, M] = -skew(w)
+    return w, h

@@ -37,10 +37,12 @@ MIN_DRIVING_BLOCKS = 20
 class FaultRecovery:
     """Watches one :class:`StrapdownEstimator` sample by sample (:meth:`watch`)."""
 
-    def __init__(self, config: EstimatorConfig, cautious: bool = False) -> None:
+    def __init__(self, config: EstimatorConfig, smoother_pass: bool = False) -> None:
         self.config = config
-        self.cautious = cautious
-        """re-initialise only at a standstill that settles it (:meth:`settles_it`)"""
+        self.smoother_pass = smoother_pass
+        """watching one of the smoother's passes: with ``smoothing.cautious_reinit`` (read at every sample, so
+        a node's new setting applies at once) it re-initialises only at a standstill that settles it
+        (:meth:`settles_it`)"""
         self.standing = StillStretch(config.still)
         """the current still stretch of the samples alone, whatever the filter believes"""
         self.beyond_doubt = StillStretch(config.still, strict=True)
@@ -97,7 +99,7 @@ class FaultRecovery:
             est.hold_backing_speed(c.health.max_reverse_speed)
         if not covariance_ok(est.P):
             est.P = np.diag(np.where(np.isfinite(np.diag(est.P)), np.abs(np.diag(est.P)), 1e6))
-        if self.cautious and not self.settles_it(est, beyond_doubt):
+        if self.smoother_pass and c.smoothing.cautious_reinit and not self.settles_it(est, beyond_doubt):
             return
         if beyond_doubt >= c.calibration.duration_s:
             est.reinitialise(t, self.beyond_doubt)
@@ -107,9 +109,9 @@ class FaultRecovery:
             self.beyond_doubt.reset()
 
     def settles_it(self, est: StrapdownEstimator, beyond_doubt: float) -> bool:
-        """Whether the standstill so far is one a cautious filter re-initialises at: beyond doubt for the
-        calibration time and clearly quieter than the driving (:meth:`_clearly_quieter`), or standing for
-        ``health.standstill_s``. A noisy sensor shows a steady cruise as standing for seconds."""
+        """Whether the standstill so far is one a smoother pass re-initialises at (``smoothing.cautious_reinit``):
+        beyond doubt for the calibration time and clearly quieter than the driving (:meth:`_clearly_quieter`),
+        or standing for ``health.standstill_s``. A noisy sensor shows a steady cruise as standing for seconds."""
         c = self.config
         if max(beyond_doubt, self.standing_for(est)) >= c.health.standstill_s:
             return True

@@ -131,7 +131,7 @@ class StopSmoother:
 
     def __init__(self, config: EstimatorConfig) -> None:
         self.config = smoothing_config(config)
-        self.forward = StrapdownEstimator(self.config, cautious_reinit=self.config.smoothing.cautious_reinit)
+        self.forward = StrapdownEstimator(self.config, smoother_pass=True)
         self.segments: list[SmoothedSegment] = []
         self._end: tuple[float, np.ndarray, np.ndarray] | None = None
         # stops are found the way the backward pass's still-start calibration will see them, from the
@@ -264,7 +264,7 @@ class StopSmoother:
         c = self.config
         config = replace(c, initial_speed=0.0, calibration=replace(
             c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._standing.block_s))
-        estimator = StrapdownEstimator(config, time_reversed=True, cautious_reinit=c.smoothing.cautious_reinit)
+        estimator = StrapdownEstimator(config, time_reversed=True, smoother_pass=True)
         m = SHARED_SIZE
         shared = np.full((at.size, m), np.nan)
         covariance = np.full((at.size, m, m), np.nan)
@@ -319,10 +319,7 @@ def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_star
     fused = np.full((q_f.shape[0], 2), np.nan)
     known_f, known_b = np.isfinite(q_f[:, 0]), np.isfinite(q_b[:, 0])
     both = known_f & known_b
-    eye = np.eye(q_f.shape[1]) * 1e-12
-    info_f, info_b = np.linalg.inv(c_f[both] + eye), np.linalg.inv(c_b[both] + eye)
-    combined = np.linalg.solve(info_f + info_b, info_f @ q_f[both][:, :, None] + info_b @ q_b[both][:, :, None])
-    fused[both] = combined[:, 0:2, 0]
+    fused[both] = _fuse(q_f[both], c_f[both], q_b[both], c_b[both])[:, 0:2]
     _velocities_alone(fused, both & (faulted_f | backward.faulted), q_f, c_f, q_b, c_b)
     # where one pass is still calibrating it knows the vehicle stands (if its start was still);
     # otherwise the other pass is all there is
@@ -345,10 +342,14 @@ def _velocities_alone(fused: np.ndarray, where: np.ndarray, q_f: np.ndarray, c_f
     if not outside.any():
         return
     idx = np.flatnonzero(where)[outside]
-    eye = np.eye(2) * 1e-12
-    info_f = np.linalg.inv(c_f[idx][:, 0:2, 0:2] + eye)
-    info_b = np.linalg.inv(c_b[idx][:, 0:2, 0:2] + eye)
-    fused[idx] = np.linalg.solve(info_f + info_b, info_f @ q_f[idx][:, 0:2, None] + info_b @ q_b[idx][:, 0:2, None])[:, :, 0]
+    fused[idx] = _fuse(q_f[idx][:, 0:2], c_f[idx][:, 0:2, 0:2], q_b[idx][:, 0:2], c_b[idx][:, 0:2, 0:2])
+
+
+def _fuse(q_f: np.ndarray, c_f: np.ndarray, q_b: np.ndarray, c_b: np.ndarray) -> np.ndarray:
+    """Two estimates of the same rows combined by their covariances (information form), row by row."""
+    eye = np.eye(q_f.shape[1]) * 1e-12
+    info_f, info_b = np.linalg.inv(c_f + eye), np.linalg.inv(c_b + eye)
+    return np.linalg.solve(info_f + info_b, info_f @ q_f[:, :, None] + info_b @ q_b[:, :, None])[:, :, 0]
 
 
 def _without_late_ends(still: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:

@@ -61,10 +61,10 @@ class StrapdownEstimator:
     """Sample-by-sample estimator; public ``x`` (nominal pieces), ``P``; per-call ``dt`` from stamps."""
 
     def __init__(self, config: EstimatorConfig | None = None, time_reversed: bool = False,
-                 cautious_reinit: bool = False) -> None:
+                 smoother_pass: bool = False) -> None:
         self.config = config or EstimatorConfig()
-        self.cautious_reinit = cautious_reinit
-        """re-initialise after a fault only at a standstill that settles it (:class:`FaultRecovery`)"""
+        self.smoother_pass = smoother_pass
+        """one of the smoother's passes: ``smoothing.cautious_reinit`` applies (:class:`FaultRecovery`)"""
         self.driving_sign = -1.0 if time_reversed else 1.0
         """+1, or -1 in a pass over the time-reversed samples (the vehicle then drives backwards)"""
         c = self.config
@@ -112,7 +112,7 @@ class StrapdownEstimator:
         self.still_detector.reset()
         self.spike_gate.reset()
         self.health = FilterHealth(self.config.health)
-        self.recovery = FaultRecovery(self.config, cautious=self.cautious_reinit)
+        self.recovery = FaultRecovery(self.config, smoother_pass=self.smoother_pass)
 
     @property
     def vehicle_from_sensor(self) -> np.ndarray:

@@ -80,7 +80,7 @@ def test_a_cautious_filter_waits_for_a_standstill_that_settles_it():
     5 s standstill no quieter than its (ideal, vibration-free) driving: a noisy sensor shows a cruise as
     standing that long. It is at health.standstill_s."""
     imu, _ = simulate(4, ideal=True)
-    est = StrapdownEstimator(cautious_reinit=True)
+    est = StrapdownEstimator(smoother_pass=True)
     k = mid_curve(imu)
     for i in range(k):
         est.update(imu.t[i], imu.accel[i], imu.gyro[i])
@@ -96,6 +96,24 @@ def test_a_cautious_filter_waits_for_a_standstill_that_settles_it():
         e = est.update(t2[i], accel2[i], gyro2[i])
     assert est.counters.reinitialisations == 1 and e.fault is None
     assert np.linalg.norm(e.velocity_world) < 0.05
+
+
+def test_cautious_reinit_is_read_as_the_filter_runs():
+    """A node's new smoothing.cautious_reinit reaches a smoother pass already running: turned off, the
+    runaway is re-initialised at the 5 s standstill as the live filter is."""
+    imu, _ = simulate(4, ideal=True)
+    est = StrapdownEstimator(smoother_pass=True)
+    k = mid_curve(imu)
+    for i in range(k):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    est.config.smoothing.cautious_reinit = False
+    est.v = est.v * 40.0
+    est.P[3:6, 3:6] = np.eye(3) * 1e-4
+    est.update(imu.t[k], imu.accel[k], imu.gyro[k])
+    t2, accel2, gyro2 = standing(5.0, t0=imu.t[k] + 0.01)
+    for i in range(t2.size):
+        est.update(t2[i], accel2[i], gyro2[i])
+    assert est.counters.faults == 1 and est.counters.reinitialisations == 1
 
 
 @pytest.mark.parametrize('time_reversed', [False, True])
