@@ -186,7 +186,11 @@ def _read_imu_columns(path: Path, topic: str | None) -> tuple[ImuColumns, list[s
             raise BagError(f'{path}: the IMU topic has no messages')
     except BagError as exc:
         raise BagError(f'{exc}' + (f' ({"; ".join(notes)})' if notes else '')) from None
-    return rawbag.decode_imu(kept), notes
+    columns = rawbag.decode_imu(kept)
+    if columns.undecodable:
+        notes.append(f'{columns.undecodable} of {len(kept)} IMU messages are not sensor_msgs/Imu CDR (damaged), '
+                     'left out')
+    return columns, notes
 
 
 def _read_imu_objects(path: Path, topic: str | None) -> ImuColumns:

@@ -55,12 +55,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .bagwriter import write_bag
     from .importers import write_thesis_txt
-    from .mpu6050 import NoiseModel
+    from .mpu6050 import MAX_SAMPLE_RATE_HZ, NoiseModel
     from .sensor_model import dlpf_for_rate
     from .simulator import scenario, simulate
 
-    if not args.rate > 0:
-        raise ImuVelocityError(f'--rate: expected a sensor rate above 0 Hz, got {args.rate:g}')
+    if not 0 < args.rate <= MAX_SAMPLE_RATE_HZ:
+        raise ImuVelocityError(f'--rate: expected a sensor rate above 0 Hz and at most {MAX_SAMPLE_RATE_HZ:g} Hz '
+                               f'(the MPU-6050\'s highest sample rate), got {args.rate:g}')
     cases = _parse_cases(args.cases)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import InputFormatError
 from .mpu6050 import accel_range, accel_scale, gyro_range, gyro_scale, to_counts, with_pinned_ranges
-from .types import ImuSeries, check_timestamps
+from .types import ImuSeries
 
 __all__ = ['CSV_COLUMNS', 'THESIS_NAME', 'read_csv', 'read_thesis_txt', 'write_csv', 'write_thesis_txt']
 
@@ -57,11 +57,9 @@ def read_thesis_txt(path: str | Path) -> ImuSeries:
         if not rows:
             raise InputFormatError(f'{path}: no samples')
         data = np.array(rows, dtype=float)
-    t = data[:, 6] / 1000.0
-    check_timestamps(t, str(path))
-    return ImuSeries(t, data[:, 0:3] * accel_scale(a_code), data[:, 3:6] * gyro_scale(g_code),
+    return ImuSeries(data[:, 6] / 1000.0, data[:, 0:3] * accel_scale(a_code), data[:, 3:6] * gyro_scale(g_code),
                      source=str(path), accel_range=accel_range(a_code), gyro_range=gyro_range(g_code),
-                     skipped=skipped)
+                     skipped=skipped).usable()
 
 
 def _thesis_row(path: Path, number: int, line: str) -> list[int]:
@@ -97,7 +95,8 @@ def _read_text(path: Path) -> tuple[str, tuple[str, ...]]:
 
 def _parse_lines(path: Path, text: str, lines: list[tuple[int, str]], parse, notes: tuple[str, ...]):
     """Every line through ``parse``; a last line without its newline that does not parse is what a
-    writer killed mid-line leaves: only it is lost (said in the notes)."""
+    writer killed mid-line leaves: only it is lost (said in the notes). A line with its newline was
+    written whole: if it does not parse, it is an error."""
     rows = []
     for number, line in lines:
         try:
@@ -105,7 +104,7 @@ def _parse_lines(path: Path, text: str, lines: list[tuple[int, str]], parse, not
         except InputFormatError as exc:
             if number != lines[-1][0] or text.endswith(('\n', '\r')):
                 raise
-            notes += (f'{exc} (an unfinished last line, skipped)',)
+            notes += (f'line {str(exc).removeprefix(f"{path}:")} (an unfinished last line, skipped)',)
     return rows, notes
 
 
@@ -146,9 +145,9 @@ def read_csv(path: str | Path) -> ImuSeries:
         data = np.array(rows)
     else:
         data = data[:, index]
-    check_timestamps(data[:, 0], str(path))
-    _check_seconds(path, data[:, 0])
-    return with_pinned_ranges(ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path), skipped=skipped))
+    series = ImuSeries(data[:, 0], data[:, 1:4], data[:, 4:7], source=str(path), skipped=skipped).usable()
+    _check_seconds(path, series.t)
+    return with_pinned_ranges(series)
 
 
 def _check_seconds(path: Path, t: np.ndarray) -> None:
@@ -211,9 +210,7 @@ def _csv_row(path: Path, number: int, line: str, names: list[str], index: list[i
         values = [float(fields[i]) for i in index]
     except ValueError:
         raise InputFormatError(f'{path}:{number}: not a number in {line.strip()!r}') from None
-    if not np.all(np.isfinite(values)):
-        raise InputFormatError(f'{path}:{number}: NaN or infinite value')
-    return values
+    return values  # a NaN or infinite value is one skipped sample (ImuSeries.usable)
 
 
 def write_csv(path: str | Path, series: ImuSeries) -> Path:

@@ -19,6 +19,7 @@ from .errors import DeviceError
 from .types import GRAVITY, ImuSeries
 
 __all__ = [
+    'MAX_SAMPLE_RATE_HZ',
     'pinned_range',
     'with_pinned_ranges',
     'ACCEL_LSB_PER_G',
@@ -33,6 +34,9 @@ __all__ = [
     'gyro_scale',
     'to_counts',
 ]
+
+MAX_SAMPLE_RATE_HZ = 8000.0
+"""the highest sample rate (the gyro's, with the DLPF off; the accelerometer updates at 1 kHz)"""
 
 
 class Reg:
@@ -213,7 +217,7 @@ class Mpu6050:
         w = self.bus.write_byte_data
         w(self.address, Reg.PWR_MGMT_1, CLOCK_PLL_XGYRO)  # awake, gyro-x PLL clock
         w(self.address, Reg.CONFIG, dlpf_cfg)
-        base = 8000.0 if dlpf_cfg in (0, 7) else 1000.0
+        base = MAX_SAMPLE_RATE_HZ if dlpf_cfg in (0, 7) else 1000.0
         divider = int(min(max(round(base / sample_rate_hz) - 1, 0), 255))
         w(self.address, Reg.SMPLRT_DIV, divider)
         w(self.address, Reg.GYRO_CONFIG, gyro_code << 3)

@@ -74,6 +74,26 @@ def _decompress(name: str, data: bytes, partial: bool = False) -> bytes:
     raise NotHandled(f'MCAP chunk compression {name!r}')
 
 
+def _decompressed_prefix(name: str, data: bytes, piece: int = 4096) -> bytes:
+    """What a compressed chunk with damage in it gives up to the damage: the data is fed a piece at a
+    time, and the output of the pieces before the one that fails is kept (a codec's error loses the
+    output of the call that raised it)."""
+    if name == 'zstd':
+        decompressor = _zstd().ZstdDecompressor()
+    elif name == 'lz4':
+        import lz4.frame  # type: ignore[import-untyped]
+        decompressor = lz4.frame.LZ4FrameDecompressor()
+    else:
+        return b''
+    out = []
+    for start in range(0, len(data), piece):
+        try:
+            out.append(decompressor.decompress(data[start:start + piece]))
+        except Exception:  # noqa: BLE001 - each codec raises its own error type
+            break
+    return b''.join(out)
+
+
 class _McapScan:
     """One pass over the records of an MCAP file (and of the chunks in it)."""
 
@@ -175,12 +195,16 @@ class _McapScan:
         (n,) = struct.unpack_from('<Q', content, at)
         if at + 8 + n > len(content):
             raise ValueError('the chunk is cut short')
+        payload = bytes(content[at + 8:at + 8 + n])
         try:
-            records = _decompress(compression, bytes(content[at + 8:at + 8 + n]))
+            records = _decompress(compression, payload)
         except NotHandled:
             raise
         except Exception as exc:  # noqa: BLE001 - each codec raises its own error type
-            raise ValueError(f'cannot decompress its {compression} data ({exc})') from exc
+            before = sum(self.counts.values())
+            self.records(memoryview(_decompressed_prefix(compression, payload)), 0, in_chunk=True)
+            raise ValueError(f'cannot decompress its {compression} data ({exc}); the '
+                             f'{sum(self.counts.values()) - before} messages before the damage are read') from exc
         (crc,) = struct.unpack_from('<I', content, 24)
         if crc and zlib.crc32(records) != crc:
             # a changed byte may sit in a reading: a plausible wrong value would bias the result unseen,
@@ -268,6 +292,8 @@ class ImuColumns:
     accel: np.ndarray
     gyro: np.ndarray
     frame_id: str
+    undecodable: int = 0
+    """messages left out as no Imu's bytes (not little-endian CDR, or too short for the layout)"""
 
     @property
     def stamp(self) -> np.ndarray:
@@ -278,32 +304,31 @@ class ImuColumns:
 
 def decode_imu(messages: list[bytes]) -> ImuColumns:
     """sensor_msgs/Imu messages (little-endian CDR) as columns. The doubles start after the frame_id
-    string, 8-aligned; messages are grouped by that offset, each group decoded in one numpy view."""
+    string, 8-aligned; messages are grouped by that offset, each group decoded in one numpy view. A
+    message that is not little-endian CDR or too short for its layout (a damaged record's bytes) is left
+    out and counted (:attr:`ImuColumns.undecodable`); NotHandled when none is (big-endian CDR, say)."""
     n = len(messages)
     if n == 0:
         raise NotHandled('no messages')
-    head = np.frombuffer(b''.join(m[:16] for m in messages), dtype=np.uint8)
-    if head.size != 16 * n:
-        raise NotHandled('a message shorter than an Imu header')
-    head = head.reshape(n, 16)
-    if not np.all(head[:, :2] == np.frombuffer(_CDR_LE, dtype=np.uint8)):
-        raise NotHandled('not little-endian CDR')
+    head = np.frombuffer(b''.join(m[:16].ljust(16, b'\xff') for m in messages), dtype=np.uint8).reshape(n, 16)
     sec = head[:, 4:8].copy().view('<i4').ravel()
     nanosec = head[:, 8:12].copy().view('<u4').ravel()
     name_len = head[:, 12:16].copy().view('<u4').ravel().astype(np.int64)
     # offsets count from after the 4-byte encapsulation header
     doubles_at = 4 + ((12 + name_len + 7) // 8) * 8
+    lengths = np.fromiter(map(len, messages), dtype=np.int64, count=n)
+    good = np.all(head[:, :2] == np.frombuffer(_CDR_LE, dtype=np.uint8), axis=1) & (
+        lengths >= doubles_at + 8 * _IMU_DOUBLES)
+    if not good.any():
+        raise NotHandled('no message is a little-endian CDR Imu')
     values = np.empty((n, _IMU_DOUBLES))
-    for offset in np.unique(doubles_at):
-        rows = np.flatnonzero(doubles_at == offset)
+    for offset in np.unique(doubles_at[good]):
+        rows = np.flatnonzero(good & (doubles_at == offset))
         end = int(offset) + 8 * _IMU_DOUBLES
         block = b''.join(messages[i][offset:end] for i in rows)
-        if len(block) != 8 * _IMU_DOUBLES * rows.size:
-            raise NotHandled('a message shorter than its Imu layout')
         values[rows] = np.frombuffer(block, dtype='<f8').reshape(rows.size, _IMU_DOUBLES)
-    first = messages[0]
-    frame_id = ''
-    if name_len[0] > 0:
-        frame_id = bytes(first[16:16 + int(name_len[0]) - 1]).decode(errors='replace')
+    first = int(np.argmax(good))
+    frame_id = bytes(messages[first][16:16 + max(int(name_len[first]) - 1, 0)]).decode(errors='replace')
     stamp_ns = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
-    return ImuColumns(stamp_ns, values[:, 25:28].copy(), values[:, 13:16].copy(), frame_id)
+    return ImuColumns(stamp_ns[good], values[good, 25:28], values[good, 13:16], frame_id,
+                      undecodable=int(n - good.sum()))

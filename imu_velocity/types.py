@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field, replace
 
@@ -16,6 +17,7 @@ __all__ = [
     'ImuSeries',
     'PlanarPath',
     'check_timestamps',
+    'out_of_order',
     'split_stamp',
 ]
 
@@ -130,22 +132,29 @@ class ImuSeries:
             yield ImuSample(float(self.t[i]), self.accel[i], self.gyro[i])
 
     def usable(self, min_samples: int = 1) -> ImuSeries:
-        """This series without the samples no IMU gives (a NaN or infinite value, an acceleration past
-        :data:`MAX_ACCEL`, a rate past :data:`MAX_RATE`), each loss said in ``skipped``, its stamps checked
-        (TimestampError); InputFormatError when fewer than ``min_samples`` are left."""
+        """This series without the samples no IMU gives, each loss said in ``skipped``: a NaN or infinite
+        value, an acceleration past :data:`MAX_ACCEL` or a rate past :data:`MAX_RATE`, and stamps out of
+        order when they are few (:func:`out_of_order`: damaged stamps, a swapped pair, a repeated message).
+        Stamps that go back in a longer run raise TimestampError; InputFormatError when fewer than
+        ``min_samples`` are left."""
         where = self.source or 'IMU series'
-        bad = ~(np.all(np.isfinite(self.accel), axis=1) & np.all(np.isfinite(self.gyro), axis=1))
+        bad = ~(np.isfinite(self.t) & np.all(np.isfinite(self.accel), axis=1) & np.all(np.isfinite(self.gyro), axis=1))
         wild = ~bad & ((np.max(np.abs(np.nan_to_num(self.accel)), axis=1) > MAX_ACCEL)
                        | (np.max(np.abs(np.nan_to_num(self.gyro)), axis=1) > MAX_RATE))
+        misplaced = np.zeros_like(bad)
+        kept = np.flatnonzero(~(bad | wild))
+        misplaced[kept] = out_of_order(self.t[kept])
         skipped = self.skipped
+        for mask, what in ((bad, 'a NaN or infinite value'),
+                           (wild, f'a reading past {MAX_ACCEL:g} m/s^2 or {MAX_RATE:g} rad/s'),
+                           (misplaced, 'a stamp out of order')):
+            if mask.any():
+                skipped += (f'{int(mask.sum())} IMU sample(s) with {what} skipped (the first: sample '
+                            f'{int(np.flatnonzero(mask)[0])})',)
         series = self
-        if bad.any() or wild.any():
-            for mask, what in ((bad, 'a NaN or infinite reading'),
-                               (wild, f'a reading past {MAX_ACCEL:g} m/s^2 or {MAX_RATE:g} rad/s')):
-                if mask.any():
-                    skipped += (f'{int(mask.sum())} IMU sample(s) with {what} skipped (the first: sample '
-                                f'{int(np.flatnonzero(mask)[0])})',)
-            keep = ~(bad | wild)
+        drop = bad | wild | misplaced
+        if drop.any():
+            keep = ~drop
             series = replace(self, t=self.t[keep], accel=self.accel[keep], gyro=self.gyro[keep], skipped=skipped,
                              stamp_ns=None if self.stamp_ns is None else self.stamp_ns[keep])
         if len(series) < max(min_samples, 1):
@@ -153,6 +162,40 @@ class ImuSeries:
                                    f'{max(min_samples, 1)} needed')
         series.validate()
         return series
+
+
+MAX_OUT_OF_ORDER = 0.01
+"""the largest share of a recording's samples that :func:`out_of_order` leaves out"""
+
+
+def out_of_order(t: np.ndarray) -> np.ndarray:
+    """The fewest samples whose removal leaves the stamps strictly increasing (the complement of their
+    longest increasing subsequence), when they are at most :data:`MAX_OUT_OF_ORDER` of them: what damaged
+    stamps, a swapped pair or a repeated message cost. More than that is not damage (two recordings
+    joined, a clock set back): nothing is marked and the stamp check says where they go back."""
+    out = np.zeros(t.shape, dtype=bool)
+    if t.size < 2 or np.all(np.diff(t) > 0):
+        return out
+    tails: list[float] = []
+    tail_index: list[int] = []
+    previous = np.full(t.size, -1, dtype=np.int64)
+    for i, value in enumerate(t.tolist()):
+        k = bisect.bisect_left(tails, value)
+        if k == len(tails):
+            tails.append(value)
+            tail_index.append(i)
+        else:
+            tails[k] = value
+            tail_index[k] = i
+        previous[i] = tail_index[k - 1] if k else -1
+    if t.size - len(tails) > MAX_OUT_OF_ORDER * t.size:
+        return out
+    out[:] = True
+    i = tail_index[-1]
+    while i >= 0:
+        out[i] = False
+        i = int(previous[i])
+    return out
 
 
 @dataclass(frozen=True)

@@ -129,3 +129,18 @@ def test_readings_pinned_at_a_full_scale_are_taken_as_saturated(tmp_path):
     assert any('10 gyro readings pinned at +-250 deg/s' in line for line in back.skipped)
     plain = read_imu(write_bag(tmp_path / 'plain', s))
     assert plain.gyro_range is None and not plain.skipped
+
+
+def test_a_few_stamps_out_of_order_are_skipped_a_run_going_back_is_an_error(tmp_path):
+    s = ImuSeries(np.arange(1000) * 0.01, np.zeros((1000, 3)), np.zeros((1000, 3)), source='x')
+    t = s.t.copy()
+    t[300] = 99.0  # a damaged stamp
+    t[500], t[501] = t[501], t[500]  # a swapped pair
+    kept = ImuSeries(t, s.accel, s.gyro, source='x').usable()
+    assert len(kept) == 998 and 99.0 not in kept.t
+    assert any('2 IMU sample(s) with a stamp out of order skipped (the first: sample 300)' in line
+               for line in kept.skipped)
+    t = s.t.copy()
+    t[600:] -= 3.0  # a clock set back: 400 samples, not damage
+    with pytest.raises(TimestampError, match='non-monotonic timestamp at sample 600'):
+        ImuSeries(t, s.accel, s.gyro, source='x').usable()

@@ -188,7 +188,8 @@ def test_jobs_give_the_same_summary_as_one_job(tmp_path):
     ('1-x', '100', "'1-x' is not a case number"), ('-1', '100', "'-1' is not a case number"),
     ('1-2-3', '100', "'1-2-3' is not a case number"), ('', '100', "'' is not a case number"),
     ('3-1', '100', "'3-1' runs backwards"), ('18', '100', 'out of range 1..17'),
-    ('1', '0', '--rate: expected a sensor rate above 0 Hz'), ('1', '-5', '--rate: expected')])
+    ('1', '0', '--rate: expected a sensor rate above 0 Hz'), ('1', '-5', '--rate: expected'),
+    ('1', 'inf', 'at most 8000 Hz'), ('1', '1e9', 'at most 8000 Hz'), ('1', 'nan', '--rate: expected')])
 def test_simulate_refuses_what_it_cannot_generate(tmp_path, capsys, cases, rate, message):
     assert main(['simulate', '--out', str(tmp_path / 'o'), '--cases', cases, '--rate', rate]) != 0
     err = capsys.readouterr().err.strip().splitlines()

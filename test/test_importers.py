@@ -166,3 +166,16 @@ def test_a_text_log_field_that_is_not_an_integer_is_refused_as_the_line_reader_r
     path.write_text(f'0 0 16384 0 0 0 0\n0 0 16384 0 0 0 {field}\n0 0 16384 0 0 0 20\n')
     with pytest.raises(InputFormatError, match=r'G0A0R1.txt:2: fields must be integers'):
         read_thesis_txt(path)
+
+
+def test_a_csv_sample_with_nan_is_skipped_and_said(tmp_path):
+    path = write_csv(tmp_path / 'imu.csv', sample_series())
+    lines = path.read_text().splitlines()
+    fields = lines[5].split(',')
+    fields[2] = 'nan'
+    lines[5] = ','.join(fields)
+    path.write_text('\n'.join(lines) + '\n')
+    s = read_csv(path)
+    assert len(s) == len(sample_series()) - 1
+    assert any('1 IMU sample(s) with a NaN or infinite value skipped (the first: sample 4)' in line
+               for line in s.skipped)

@@ -138,3 +138,39 @@ def test_a_message_record_that_is_no_longer_one_is_counted_against_the_statistic
     assert len(series) == 1999
     assert any('1 of the 2000 messages the file states on /imu are unreadable' in line for line in series.skipped)
     assert read_imu(bag, '/imu').skipped == ()
+
+
+def test_a_message_that_is_no_imu_cdr_is_left_out_and_counted():
+    good = [bytes(_serialize(imu_message(1.0 + i * 0.01, (0, 0, 9.8), (0, 0, i), 'imu_link'))) for i in range(5)]
+    damaged = list(good)
+    damaged[2] = b'\x07\x01' + good[2][2:]  # its encapsulation header
+    damaged[3] = good[3][:40]  # cut short
+    columns = rawbag.decode_imu(damaged)
+    assert columns.undecodable == 2
+    assert np.array_equal(columns.gyro[:, 2], [0, 1, 4])
+    assert columns.frame_id == 'imu_link'
+
+
+def _serialize(msg):
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY).serialize_cdr(msg, IMU_TYPE)
+
+
+def test_a_compressed_chunk_damaged_inside_gives_its_messages_before_the_damage(tmp_path):
+    bag = _bag(tmp_path / 'bag', compress=True, n=20000)
+    whole = read_imu(bag, '/imu')
+    data = bytearray(_file(bag).read_bytes())
+    chunk = 8 + 9 + struct.unpack_from('<Q', data, 9)[0]
+    assert data[chunk] == 0x06
+    (length,) = struct.unpack_from('<Q', data, chunk + 1)
+    data[chunk + 9 + length // 2:chunk + 9 + length // 2 + 64] = b'\xa5' * 64
+    damaged = tmp_path / 'damaged.mcap'
+    damaged.write_bytes(bytes(data))
+    series = read_imu(damaged, '/imu')
+    assert 0 < len(series) < len(whole)
+    at = np.searchsorted(whole.t, series.t)
+    assert np.array_equal(whole.t[at], series.t) and np.array_equal(whole.accel[at], series.accel)
+    assert at[0] == 0  # the damaged chunk is the first: its messages before the damage are there
+    assert any('cannot decompress' in line and 'messages before the damage are read' in line
+               for line in series.skipped)
