@@ -1,7 +1,8 @@
 """Reading recordings: rosbag2 (sqlite3, MCAP) and ROS 1 bags, the thesis logger's text files, CSV.
 
-Any topic name is read. IMU messages of MCAP and sqlite3 files go straight into columns
-(:mod:`rawbag`); everything else, and truth, through rosbags. Writing is :mod:`bagwriter`.
+Any topic name is read. The messages of MCAP and sqlite3 files are read by :mod:`rawbag` (what is
+readable of a damaged file); IMU messages go straight into columns, truth through rosbags' deserialiser.
+Other bags are read by rosbags. Writing is :mod:`bagwriter`.
 """
 
 from __future__ import annotations
@@ -44,14 +45,25 @@ class TopicInfo:
     count: int
 
 
+def _split_files(folder: Path) -> list[Path]:
+    """A rosbag2 folder's storage files in split order (name_0, name_1, … name_10), for a folder whose
+    metadata.yaml is missing: what a recorder killed before it wrote one leaves."""
+    return sorted((f for f in folder.iterdir() if f.suffix in ('.mcap', '.db3') and f.is_file()),
+                  key=lambda f: (len(f.stem), f.stem))
+
+
 def _open(path: Path) -> AnyReader:
     path = Path(path)
     if not path.exists():
         raise BagError(f'{path}: no such file or folder')
     if path.is_file() and path.suffix not in BAG_SUFFIXES:
         raise BagError(f'{path}: not a bag (expected a rosbag2 folder, .mcap, .db3 or ROS 1 .bag)')
+    paths = [path]
+    if path.is_dir() and not (path / 'metadata.yaml').exists():
+        # a recorder killed before it wrote metadata.yaml: its storage files, read one by one
+        paths = _split_files(path) or paths
     try:
-        reader = AnyReader([path], default_typestore=TYPESTORE)
+        reader = AnyReader(paths, default_typestore=TYPESTORE)
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated error types for unreadable files
         raise BagError(f'{path}: cannot read bag: {exc}') from exc
@@ -137,37 +149,44 @@ def iter_imu_messages(path: Path, topic: str | None = None) -> Iterator[tuple[fl
         reader.close()
 
 
-def _storage_files(path: Path) -> list[Path]:
-    """The files of a bag the fast reader (:mod:`rawbag`) can read, in order; NotHandled otherwise."""
+def _storage_files(path: Path) -> tuple[list[Path], dict[str, int]]:
+    """The files of a bag the fast reader (:mod:`rawbag`) can read, in order, and the message count per
+    topic its metadata.yaml states (none for a bare file); NotHandled otherwise."""
     if path.is_file():
-        return [path]
+        return [path], {}
     meta = path / 'metadata.yaml'
     if not meta.is_file():
-        raise NotHandled('no metadata.yaml')
+        files = _split_files(path)
+        if not files:
+            raise NotHandled('no metadata.yaml')
+        return files, {}
     import yaml
 
     try:
         info = (yaml.safe_load(meta.read_text()) or {}).get('rosbag2_bagfile_information') or {}
         files = [path / str(f) for f in info.get('relative_file_paths') or []]
+        stated = {str(t['topic_metadata']['name']): int(t['message_count'])
+                  for t in info.get('topics_with_message_count') or []}
     except Exception as exc:  # noqa: BLE001 - whatever is wrong with it, rosbags reports it better
         raise NotHandled(f'metadata.yaml: {exc}') from exc
     if info.get('compression_format') or not files or not all(f.is_file() for f in files):
         raise NotHandled('compressed or incomplete rosbag2 folder')
-    return files
+    return files, stated
 
 
-def _read_imu_columns(path: Path, topic: str | None) -> tuple[ImuColumns, list[str]]:
-    """The fast path of :func:`read_imu`: the IMU topic's raw messages decoded as columns, and what
-    was lost (a file cut off: what comes before the cut is read)."""
-    files = _storage_files(path)
+def _raw_messages(path: Path, topic: str | None, msgtype: str, required: bool) -> tuple[list[bytes], list[str]]:
+    """The fast path's messages: the raw CDR of the chosen ``msgtype`` topic (:func:`_choose_topic`),
+    and what was lost (a file cut off: what comes before the cut is read). NotHandled for what
+    :mod:`rawbag` does not read."""
+    files, stated = _storage_files(path)
 
-    def wanted(name: str, msgtype: str) -> bool:
-        return name in _topic_names(topic) if topic else msgtype == IMU_TYPE
+    def wanted(name: str, kind: str) -> bool:
+        return name in _topic_names(topic) if topic else kind == msgtype
 
     types: dict[str, str] = {}
     counts: dict[str, int] = {}
     messages: dict[str, list[bytes]] = {}
-    notes = []
+    problems = []
     for file in files:
         raw = rawbag.scan(file, wanted)
         types.update(raw.types)
@@ -176,16 +195,26 @@ def _read_imu_columns(path: Path, topic: str | None) -> tuple[ImuColumns, list[s
         for name, kept in raw.messages.items():
             messages.setdefault(name, []).extend(kept)
         if raw.problem is not None:
-            notes.append(f'{file.name}: {raw.problem}; {sum(map(len, raw.messages.values()))} IMU messages read '
-                         'from it')
-    topics = [TopicInfo(name, msgtype, counts.get(name, 0)) for name, msgtype in types.items()]
+            problems.append((file.name, raw.problem, sum(map(len, raw.messages.values()))))
+    what = 'IMU' if msgtype == IMU_TYPE else msgtype
+    notes = [f'{name}: {problem}; {n} {what} messages read from it' for name, problem, n in problems]
+    topics = [TopicInfo(name, kind, counts.get(name, 0)) for name, kind in types.items()]
     try:
-        chosen = _choose_topic(path, topics, topic, IMU_TYPE, required=True)
-        kept = [m for t in chosen for m in messages.get(t.name, [])]
-        if not kept:
-            raise BagError(f'{path}: the IMU topic has no messages')
+        chosen = _choose_topic(path, topics, topic, msgtype, required)
     except BagError as exc:
         raise BagError(f'{exc}' + (f' ({"; ".join(notes)})' if notes else '')) from None
+    notes += [f'{stated[t.name] - len(messages.get(t.name, []))} of the {stated[t.name]} messages metadata.yaml '
+              f'states on {t.name} are not in the file' for t in chosen
+              if len(messages.get(t.name, [])) < stated.get(t.name, 0)]
+    return [m for t in chosen for m in messages.get(t.name, [])], notes
+
+
+def _read_imu_columns(path: Path, topic: str | None) -> tuple[ImuColumns, list[str]]:
+    """The fast path of :func:`read_imu`: the IMU topic's raw messages decoded as columns, and what
+    was lost."""
+    kept, notes = _raw_messages(path, topic, IMU_TYPE, required=True)
+    if not kept:
+        raise BagError(f'{path}: the IMU topic has no messages' + (f' ({"; ".join(notes)})' if notes else ''))
     columns = rawbag.decode_imu(kept)
     if columns.undecodable:
         notes.append(f'{columns.undecodable} of {len(kept)} IMU messages are not sensor_msgs/Imu CDR (damaged), '
@@ -230,29 +259,54 @@ def read_imu(path: Path, topic: str | None = None) -> ImuSeries:
 
 
 def read_truth(path: Path, topic: str | None = None) -> GroundTruth | None:
-    """Ground truth from a nav_msgs/Odometry topic, or None when the bag has none."""
+    """Ground truth from a nav_msgs/Odometry topic, or None when the bag has none. MCAP and sqlite3 files
+    are read as :func:`read_imu` reads them (the readable part of a damaged file, what was lost warned
+    of); anything else by rosbags."""
     path = Path(path)
+    if not path.exists():
+        raise BagError(f'{path}: no such file or folder')
+    try:
+        raw, notes = _raw_messages(path, topic, ODOM_TYPE, required=bool(topic))
+    except NotHandled:
+        return _truth_of(path, _truth_objects(path, topic))
+    messages, undecodable = [], 0
+    for data in raw:
+        try:
+            messages.append(TYPESTORE.deserialize_cdr(data, ODOM_TYPE))
+        except Exception:  # noqa: BLE001 - a damaged message: rosbags' codecs raise many unrelated types
+            undecodable += 1
+    if undecodable:
+        notes.append(f'{undecodable} of {len(raw)} messages do not decode (damaged), left out')
+    if not messages and notes:
+        raise BagError(f'{path}: no ground truth message is readable ({"; ".join(notes)}); --truth-distance '
+                       'compares without it')
+    return _truth_of(path, messages, tuple(f'ground truth: {note}' for note in notes))
+
+
+def _truth_objects(path: Path, topic: str | None) -> list:
     reader = _open(path)
     try:
         conns = _pick_topic(path, reader, topic, ODOM_TYPE, required=bool(topic))
-        if not conns:
-            return None
-        t, xy, speed, yaw = [], [], [], []
-        for msg in _messages(path, reader, conns):
-            t.append(_stamp(msg.header))
-            p = msg.pose.pose.position
-            q = msg.pose.pose.orientation
-            xy.append((p.x, p.y))
-            v = msg.twist.twist.linear
-            speed.append(float(np.hypot(v.x, v.y)))
-            yaw.append(yaw_from_quaternion(q.x, q.y, q.z, q.w))
+        return list(_messages(path, reader, conns)) if conns else []
     finally:
         reader.close()
-    if not t:
+
+
+def _truth_of(path: Path, messages: list, notes: tuple[str, ...] = ()) -> GroundTruth | None:
+    if not messages:
         return None
+    t, xy, speed, yaw = [], [], [], []
+    for msg in messages:
+        t.append(_stamp(msg.header))
+        p = msg.pose.pose.position
+        q = msg.pose.pose.orientation
+        xy.append((p.x, p.y))
+        v = msg.twist.twist.linear
+        speed.append(float(np.hypot(v.x, v.y)))
+        yaw.append(yaw_from_quaternion(q.x, q.y, q.z, q.w))
     t_arr = np.array(t)
     check_timestamps(t_arr, f'{path}: ground truth')
-    return GroundTruth(t_arr, np.array(xy), np.array(speed), np.array(yaw))
+    return GroundTruth(t_arr, np.array(xy), np.array(speed), np.array(yaw), notes=notes)
 
 
 # ---------------------------------------------------------------- any recording

@@ -13,6 +13,7 @@ import signal
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from .config import CompareConfig, EstimatorConfig
@@ -56,6 +57,10 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
             truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=compare.truth_distance)
         else:
             truth = read_recording_truth(Path(bag), compare.truth_topic or None)
+            if truth is not None and truth.notes:
+                series = replace(series, skipped=series.skipped + truth.notes)
+                for line in truth.notes:
+                    print(f'warning: {bag}: {line}', file=sys.stderr)
         result = compare_recording(name, series, truth, compare, estimator, _progress(name) if progress else None)
         for line in result.series.skipped[len(series.skipped):]:
             print(f'warning: {bag}: {line}', file=sys.stderr)

@@ -8,7 +8,8 @@ An MCAP file is read record by record from the start, not through its summary at
 a killed recorder left (no summary, a cut last chunk) gives every message before the cut, and the
 scan says where and why it stopped (:attr:`RawTopics.problem`). A chunk whose records fail their
 CRC is left out whole, and said. A sqlite3 (``.db3``) file is read
-with one query per topic. Anything this reader does not handle (file-compressed bags, big-endian
+with one query per topic; one SQLite refuses as damaged (a file cut short, a damaged page) is read page
+by page (:mod:`sqlite_salvage`), and what that could not read is said. Anything this reader does not handle (file-compressed bags, big-endian
 CDR, unknown compression) raises :class:`NotHandled`, and the caller reads with rosbags instead.
 ROS-free: no rclpy, no rosbags.
 """
@@ -23,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .sqlite_salvage import salvage
 
 __all__ = ['ImuColumns', 'NotHandled', 'RawTopics', 'decode_imu', 'scan', 'scan_mcap', 'scan_sqlite']
 
@@ -270,9 +273,36 @@ def scan_sqlite(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
                         'SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp, id', (topic_id,))]
         finally:
             db.close()
-    except sqlite3.Error as exc:
+    except sqlite3.OperationalError as exc:  # not a rosbag2 file (no such table, say)
         raise NotHandled(f'sqlite3: {exc}') from exc
+    except sqlite3.DatabaseError as exc:  # damaged: "database disk image is malformed", a file cut short
+        return _salvaged(Path(path), wanted, exc)
     return RawTopics(types, counts, messages)
+
+
+def _salvaged(path: Path, wanted: Callable[[str, str], bool], exc: Exception) -> RawTopics:
+    """A damaged sqlite3 file read page by page (:mod:`sqlite_salvage`), and what that could not read."""
+    try:
+        found = salvage(path.read_bytes())
+    except ValueError as not_sqlite:
+        raise NotHandled(f'sqlite3: {exc} ({not_sqlite})') from exc
+    types = {name: msgtype for name, msgtype, _ in found.topics.values()}
+    counts = {name: len(found.messages.get(topic_id, [])) for topic_id, (name, _, _) in found.topics.items()}
+    messages = {name: [data for _, _, data in sorted(found.messages.get(topic_id, []))]
+                for topic_id, (name, msgtype, encoding) in found.topics.items()
+                if encoding == 'cdr' and wanted(name, msgtype)}
+    rowids = [rowid for rows in found.messages.values() for _, rowid, _ in rows]
+    unknown = sum(len(rows) for topic_id, rows in found.messages.items() if topic_id not in found.topics)
+    problem = [f'SQLite cannot read it ({exc}), so it was read page by page: {len(rowids)} messages in its whole pages']
+    if found.stated_pages > found.pages:
+        problem.append(f'the file is cut short at page {found.pages} of {found.stated_pages}')
+    if rowids and max(rowids) > len(rowids):
+        problem.append(f'{max(rowids) - len(rowids)} message rows before the last one found are lost (damaged pages)')
+    if found.lost_rows or found.damaged_pages:
+        problem.append(f'{found.lost_rows} rows and {found.damaged_pages} pages do not parse')
+    if unknown:
+        problem.append(f'{unknown} messages of topics whose definition is lost')
+    return RawTopics(types, counts, messages, '; '.join(problem))
 
 
 def scan(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:

@@ -208,6 +208,8 @@ class GroundTruth:
     yaw: np.ndarray | None = None
     distance_m: float | None = None
     """Known route length, when only that is known (``--truth-distance``)."""
+    notes: tuple[str, ...] = ()
+    """what reading it left out (messages of a damaged file), one line each"""
 
     @property
     def has_path(self) -> bool:

@@ -240,7 +240,7 @@ def test_a_nan_sample_is_skipped_and_said_not_the_recording_lost(tmp_path, capsy
     write_bag(tmp_path / 'nan', ImuSeries(series.t, accel, series.gyro))
     assert main(['compare', str(tmp_path / 'nan'), '--out', str(tmp_path / 'o'), '--no-figures']) == 0
     err = capsys.readouterr().err
-    assert '1 IMU sample(s) with a NaN or infinite reading skipped (the first: sample 100)' in err
+    assert '1 IMU sample(s) with a NaN or infinite value skipped (the first: sample 100)' in err
     bag = json.loads((tmp_path / 'o' / 'summary.json').read_text())['bags'][0]
     assert bag['samples'] == len(series) - 1 and bag['skipped'] and bag['methods']['kalman']['distance_m'] > 0
 

@@ -174,3 +174,64 @@ def test_a_compressed_chunk_damaged_inside_gives_its_messages_before_the_damage(
     assert at[0] == 0  # the damaged chunk is the first: its messages before the damage are there
     assert any('cannot decompress' in line and 'messages before the damage are read' in line
                for line in series.skipped)
+
+
+@pytest.mark.parametrize('damage', ['cut', 'page'])
+def test_a_damaged_sqlite3_bag_is_read_page_by_page_and_the_loss_said(tmp_path, damage):
+    """SQLite refuses a file cut short (the messages table's interior pages are at its end) and one
+    with a damaged page; the whole leaf pages still hold their rows."""
+    bag = _bag(tmp_path / 'bag', 'sqlite3', compress=False, n=6000)
+    whole = read_imu(bag, '/imu')
+    file = _file(bag)
+    data = bytearray(file.read_bytes())
+    if damage == 'cut':
+        data = data[:len(data) // 2]
+    else:
+        data[len(data) // 2:len(data) // 2 + 512] = b'\xa5' * 512
+    file.write_bytes(bytes(data))
+    series = read_imu(bag, '/imu')
+    assert 0.3 * len(whole) < len(series) < len(whole)
+    at = np.searchsorted(whole.t, series.t)
+    assert np.array_equal(whole.t[at], series.t) and np.array_equal(whole.gyro[at], series.gyro)
+    said = ' '.join(series.skipped)
+    assert 'read page by page' in said
+    assert ('cut short at page' in said) if damage == 'cut' else ('message rows before the last one found are lost' in said)
+    assert f'{6000 - len(series)} of the 6000 messages metadata.yaml states on /imu are not in the file' in said
+
+
+def test_a_folder_without_metadata_and_a_cut_file_still_gives_imu_and_truth(tmp_path):
+    """What a killed recorder leaves: no metadata.yaml, its MCAP cut off mid-chunk."""
+    from imu_velocity.bagio import read_truth
+    from imu_velocity.bagwriter import write_bag
+    from imu_velocity.simulator import simulate
+
+    imu, truth = simulate(2, rate_hz=100.0, seed=1)
+    bag = write_bag(tmp_path / 'rec', imu, truth)
+    (bag / 'metadata.yaml').unlink()
+    file = _file(bag)
+    file.write_bytes(file.read_bytes()[:len(file.read_bytes()) * 2 // 3])
+    series, cut_truth = read_imu(bag), read_truth(bag)
+    assert 0.3 * len(imu) < len(series) < len(imu)
+    assert 0.3 * len(truth.t) < len(cut_truth.t) < len(truth.t)
+    assert np.array_equal(cut_truth.xy, truth.xy[:len(cut_truth.t)])
+    assert any('runs past the end of the file' in note for note in cut_truth.notes)
+
+
+def test_salvage_of_a_whole_file_gives_what_sqlite_gives(tmp_path):
+    import sqlite3
+
+    from imu_velocity.sqlite_salvage import salvage
+
+    file = _file(_bag(tmp_path / 'bag', 'sqlite3', compress=False, n=3000))
+    found = salvage(file.read_bytes())
+    db = sqlite3.connect(file)
+    topics = {i: (name, kind, fmt) for i, name, kind, fmt in db.execute(
+        'SELECT id, name, type, serialization_format FROM topics')}
+    rows = db.execute('SELECT topic_id, timestamp, id, data FROM messages ORDER BY id').fetchall()
+    db.close()
+    assert found.topics == topics
+    assert found.stated_pages == found.pages and found.lost_rows == found.damaged_pages == 0
+    assert sorted((topic, *row) for topic, got in found.messages.items() for row in got) == \
+        sorted((topic, stamp, rowid, bytes(data)) for topic, stamp, rowid, data in rows)
+    with pytest.raises(ValueError, match='not an SQLite file'):
+        salvage(b'not a database' * 20)
