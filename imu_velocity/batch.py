@@ -198,13 +198,16 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
 
         pool = ProcessPoolExecutor(jobs, initializer=_worker_start)
         outcomes = (_outcome(f, bag) for f, bag in zip([pool.submit(_compare_in_worker, *w) for w in work], bags))
-    results, files, errors = [], {}, []
+    results, files, failed = [], {}, []
+    errors: list[str] = []
+    not_done: list[str] = []
     interrupted: KeyboardInterrupt | None = None
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         # in the order given, whatever the order they finish in: the same output as one job
         for name, (result, bag_files, error) in zip(names, outcomes):
             if error is not None:
+                failed.append((name, error))
                 errors.append(error)
                 print(f'error: {error}', file=sys.stderr)
                 continue
@@ -214,7 +217,8 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
             print()
     except KeyboardInterrupt as exc:
         interrupted = exc
-        errors.append(f'interrupted after {len(results) + len(errors)} of {len(bags)} recordings')
+        not_done = names[len(results) + len(failed):]
+        errors.append(f'interrupted after {len(results) + len(failed)} of {len(bags)} recordings')
         print('interrupted: writing what is done', file=sys.stderr)
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -223,11 +227,10 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
         elif jobs > 1:
             pool.shutdown(wait=True)
     complete = not errors
-    if results or complete:
-        write_report(results, files, out, errors)
-        summary = write_summary(results, out, complete)
-        print(f'summary: {summary}')
-        print(f'report: {out / "report.md"}')
+    write_report(results, files, out, errors)
+    summary = write_summary(results, out, complete, failed, not_done)
+    print(f'summary: {summary}')
+    print(f'report: {out / "report.md"}')
     if interrupted is not None:
         return 128 + (signal.SIGTERM if isinstance(interrupted, _Interrupted) else signal.SIGINT)
     return 0 if complete else 1

@@ -184,8 +184,15 @@ def write_bag_outputs(result: BagResult, out: Path) -> dict[str, str]:
     return {k: str(v.relative_to(out)) for k, v in files.items()}
 
 
-def write_summary(results: Sequence[BagResult], out: Path, complete: bool) -> Path:
-    payload = _strict_json({'bags': [r.summary() for r in results]})
+def write_summary(results: Sequence[BagResult], out: Path, complete: bool,
+                  failed: Sequence[tuple[str, str]] = (), not_done: Sequence[str] = ()) -> Path:
+    """``summary.json`` when every recording was compared; else ``summary.incomplete.json`` with the
+    finished ones, each failed recording and its error, and those an interruption left undone."""
+    content: dict[str, Any] = {'bags': [r.summary() for r in results]}
+    if not complete:
+        content['failed'] = [{'bag': name, 'error': error} for name, error in failed]
+        content['not_done'] = list(not_done)
+    payload = _strict_json(content)
     target = out / ('summary.json' if complete else 'summary.incomplete.json')
     _atomic_write_text(target, json.dumps(payload, indent=2, allow_nan=False) + '\n')
     if complete:

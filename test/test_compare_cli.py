@@ -63,6 +63,8 @@ def test_bad_input_fails_cleanly_and_keeps_good_results(tmp_path, capsys):
     assert not (out / 'summary.json').exists()
     kept = json.loads((out / 'summary.incomplete.json').read_text())
     assert [b['bag'] for b in kept['bags']] == [CASE2.name]
+    assert [f['bag'] for f in kept['failed']] == ['junk.mcap'] and 'cannot read bag' in kept['failed'][0]['error']
+    assert kept['not_done'] == []
 
 
 @pytest.mark.parametrize('problem', ['missing_topic', 'empty', 'non_monotonic'])
@@ -317,6 +319,7 @@ def test_sigterm_writes_what_is_done(tmp_path, jobs):
     assert 'Traceback' not in err and 'interrupted: writing what is done' in err
     kept = json.loads((out / 'summary.incomplete.json').read_text())
     assert [b['bag'] for b in kept['bags']] == [CASE2.name]
+    assert kept['failed'] == [] and kept['not_done'] == [urban.name]
     time.sleep(1.0)  # a worker left running would go on writing
     left = sorted(p.relative_to(out).as_posix() for p in out.rglob('*'))
     assert not [p for p in left if 'partial' in p or p.startswith(urban.name)], left
