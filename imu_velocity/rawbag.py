@@ -275,7 +275,8 @@ def scan_sqlite(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
             db.close()
     except sqlite3.OperationalError as exc:  # not a rosbag2 file (no such table, say)
         raise NotHandled(f'sqlite3: {exc}') from exc
-    except sqlite3.DatabaseError as exc:  # damaged: "database disk image is malformed", a file cut short
+    except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
+        # damaged: "database disk image is malformed", a file cut short, a topic name no longer text
         return _salvaged(Path(path), wanted, exc)
     return RawTopics(types, counts, messages)
 

@@ -103,6 +103,8 @@ class _Pages:
         """A table leaf cell's row id and its whole payload (overflow pages followed)."""
         length, at = _varint(page, at)
         rowid, at = _varint(page, at)
+        if length > len(self.data):
+            raise ValueError('a cell longer than the file')
         local_max = self.usable - 35
         if length <= local_max:
             if at + length > self.usable:

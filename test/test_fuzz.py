@@ -3,7 +3,7 @@
 ``make test`` runs a small sample of each (``FUZZ_EXAMPLES``, 25 by default); ``make fuzz`` runs
 10,000 of each. Inputs: IMU series with extreme, non-finite, repeated or shuffled values straight into
 the Python API; text files (CSV, the thesis logger's format) with random lines; estimator parameter
-files; bag files with random bytes changed, cut or appended.
+files; MCAP and sqlite3 bag files with random bytes changed, cut or appended.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from imu_velocity.analysis import compare_recording
-from imu_velocity.bagio import read_recording_imu
+from imu_velocity.bagio import read_recording_imu, read_recording_truth
 from imu_velocity.config import CompareConfig, EstimatorConfig
 from imu_velocity.parameter_files import load_config
 from imu_velocity.errors import ImuVelocityError
@@ -124,12 +124,54 @@ def test_a_damaged_bag_gives_what_it_can_or_a_clear_error(tmp_path_factory, chan
         del data[cut:]
     path = tmp_path_factory.mktemp('bag') / 'damaged.mcap'
     path.write_bytes(bytes(data) + tail)
+    _read_or_clear_error(path)
+
+
+def _read_or_clear_error(path) -> None:
+    """The IMU samples and truth of a damaged file, or an error naming it."""
     try:
         s = read_recording_imu(path)
     except ImuVelocityError as exc:
-        assert 'damaged.mcap' in str(exc)
+        assert path.name in str(exc)
         return
     assert len(s) > 0 and np.all(np.isfinite(s.accel)) and np.all(np.diff(s.t) > 0)
+    try:
+        truth = read_recording_truth(path)
+    except ImuVelocityError as exc:
+        assert path.name in str(exc)
+        return
+    assert truth is None or np.all(np.diff(truth.t) > 0)
+
+
+def _sqlite_bag_bytes() -> bytes:
+    import tempfile
+    from pathlib import Path
+
+    from imu_velocity.bagwriter import write_bag
+
+    s = read_recording_imu(BAG)
+    with tempfile.TemporaryDirectory() as folder:
+        bag = write_bag(Path(folder) / 'b', ImuSeries(s.t[:2000], s.accel[:2000], s.gyro[:2000]),
+                        GroundTruth(s.t[:2000:20], np.zeros((100, 2)), np.zeros(100), np.zeros(100)),
+                        storage='sqlite3', compress=False)
+        return next(bag.glob('*.db3')).read_bytes()
+
+
+DB3_BYTES = _sqlite_bag_bytes()
+
+
+@FUZZ
+@given(st.lists(st.tuples(st.integers(0, len(DB3_BYTES) - 1), st.binary(min_size=1, max_size=600)), max_size=4),
+       st.one_of(st.none(), st.integers(0, len(DB3_BYTES))))
+def test_a_damaged_sqlite3_bag_gives_what_it_can_or_a_clear_error(tmp_path_factory, changes, cut):
+    data = bytearray(DB3_BYTES)
+    for at, junk in changes:
+        data[at:at + len(junk)] = junk
+    if cut is not None:
+        del data[cut:]
+    path = tmp_path_factory.mktemp('bag') / 'damaged.db3'
+    path.write_bytes(bytes(data))
+    _read_or_clear_error(path)
 
 
 def test_the_sample_size_is_what_make_asks_for():
