@@ -75,36 +75,56 @@ def _thesis_row(path: Path, number: int, line: str) -> list[int]:
     return values
 
 
+MAX_DAMAGED_LINES = 0.01
+"""the largest share of a text log's lines that may be damaged (a line that does not parse, bytes that
+are not UTF-8): those lines are skipped and said; more is an error naming the first"""
+
+
 def _read_text(path: Path) -> tuple[str, tuple[str, ...]]:
     """A text file as a logger leaves it: a UTF-8 byte-order mark is dropped, and so is the run of NUL
-    bytes an SD card's unwritten block leaves at the end (said in the notes)."""
+    or 0xFF bytes an SD card's unwritten block leaves at the end (said in the notes). Bytes that are
+    not UTF-8 in a few lines become U+FFFD, so those lines fail to parse and are skipped (said)."""
     try:
         data = path.read_bytes()
     except OSError as exc:
         raise InputFormatError(f'{path}: cannot read: {exc.strerror or exc}') from exc
     notes: tuple[str, ...] = ()
-    padding = len(data) - len(data.rstrip(b'\x00'))
+    padding = len(data) - len(data.rstrip(b'\x00\xff'))
     if padding:
+        kinds = ' and '.join(name for byte, name in ((0x00, 'NUL'), (0xFF, '0xFF')) if byte in data[-padding:])
         data = data[:len(data) - padding]
-        notes = (f'{padding} NUL bytes at the end ignored (an unwritten block of the logger\'s card)',)
+        notes = (f'{padding} {kinds} bytes at the end ignored (an unwritten block of the logger\'s card)',)
     try:
         return data.decode('utf-8-sig'), notes
     except UnicodeDecodeError as exc:
-        raise InputFormatError(f'{path}: not UTF-8 text (byte {exc.start}): {exc.reason}') from None
+        first = exc.start
+        error = InputFormatError(f'{path}: not UTF-8 text (byte {first}): {exc.reason}')
+    text = data.decode('utf-8-sig', errors='replace')
+    damaged = sum(1 for line in _lines_of(text) if '\ufffd' in line)
+    if damaged > MAX_DAMAGED_LINES * (text.count('\n') + 1):
+        raise error
+    return text, notes + (f'bytes that are not UTF-8 in {damaged} line(s) (the first at byte {first})',)
 
 
 def _parse_lines(path: Path, text: str, lines: list[tuple[int, str]], parse, notes: tuple[str, ...]):
-    """Every line through ``parse``; a last line without its newline that does not parse is what a
-    writer killed mid-line leaves: only it is lost (said in the notes). A line with its newline was
-    written whole: if it does not parse, it is an error."""
-    rows = []
+    """Every line through ``parse``. A last line without its newline that does not parse is what a
+    writer killed mid-line leaves: only it is lost (said in the notes). Other lines that do not parse
+    are skipped and said when they are at most :data:`MAX_DAMAGED_LINES` of them; else the first is
+    the error."""
+    rows, failed = [], []
     for number, line in lines:
         try:
             rows.append(parse(path, number, line))
         except InputFormatError as exc:
-            if number != lines[-1][0] or text.endswith(('\n', '\r')):
-                raise
-            notes += (f'line {str(exc).removeprefix(f"{path}:")} (an unfinished last line, skipped)',)
+            if number == lines[-1][0] and not text.endswith(('\n', '\r')):
+                notes += (f'line {str(exc).removeprefix(f"{path}:")} (an unfinished last line, skipped)',)
+            else:
+                failed.append(exc)
+    if failed:
+        if len(failed) > MAX_DAMAGED_LINES * len(lines):
+            raise failed[0]
+        notes += (f'{len(failed)} damaged line(s) skipped (the first: line '
+                  f'{str(failed[0]).removeprefix(f"{path}:")})',)
     return rows, notes
 
 

@@ -179,3 +179,23 @@ def test_a_csv_sample_with_nan_is_skipped_and_said(tmp_path):
     assert len(s) == len(sample_series()) - 1
     assert any('1 IMU sample(s) with a NaN or infinite value skipped (the first: sample 4)' in line
                for line in s.skipped)
+
+
+def test_a_few_damaged_lines_are_skipped_and_said_many_are_an_error(tmp_path):
+    path = write_csv(tmp_path / 'imu.csv', sample_series(1000))
+    lines = path.read_bytes().split(b'\n')
+    damaged = list(lines)
+    damaged[10] = b'0.1,\xff\xfe,3'  # bytes that are not UTF-8, and fields lost
+    damaged[20] = damaged[20].rstrip(b'\r') + b',7\r'  # a field too many
+    path.write_bytes(b'\n'.join(damaged) + b'\xff' * 300)
+    s = read_csv(path)
+    assert len(s) == 998
+    said = ' '.join(s.skipped)
+    assert '300 0xFF bytes at the end ignored' in said and 'bytes that are not UTF-8 in 1 line(s)' in said
+    assert '2 damaged line(s) skipped (the first: line 11: expected 7 fields, got 3)' in said
+    many = list(lines)
+    for i in range(5, 1000, 50):  # 20 lines of 1000: more than damage
+        many[i] = b'x'
+    path.write_bytes(b'\n'.join(many))
+    with pytest.raises(InputFormatError, match=r'imu.csv:6: expected 7 fields'):
+        read_csv(path)
