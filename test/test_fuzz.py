@@ -117,14 +117,16 @@ BAG_BYTES = next(BAG.glob('*.mcap')).read_bytes()
 @given(st.lists(st.tuples(st.integers(0, len(BAG_BYTES) - 1), st.binary(min_size=1, max_size=16)), max_size=4),
        st.one_of(st.none(), st.integers(0, len(BAG_BYTES))), st.binary(max_size=64))
 def test_a_damaged_bag_gives_what_it_can_or_a_clear_error(tmp_path_factory, changes, cut, tail):
-    data = bytearray(BAG_BYTES)
-    for at, junk in changes:
-        data[at:at + len(junk)] = junk
-    if cut is not None:
-        del data[cut:]
     path = tmp_path_factory.mktemp('bag') / 'damaged.mcap'
-    path.write_bytes(bytes(data) + tail)
+    path.write_bytes(_damaged(BAG_BYTES, changes, cut) + tail)
     _read_or_clear_error(path)
+
+
+def _damaged(data: bytes, changes: list[tuple[int, bytes]], cut: int | None) -> bytes:
+    out = bytearray(data)
+    for at, junk in changes:
+        out[at:at + len(junk)] = junk
+    return bytes(out[:cut])
 
 
 def _read_or_clear_error(path) -> None:
@@ -164,13 +166,8 @@ DB3_BYTES = _sqlite_bag_bytes()
 @given(st.lists(st.tuples(st.integers(0, len(DB3_BYTES) - 1), st.binary(min_size=1, max_size=600)), max_size=4),
        st.one_of(st.none(), st.integers(0, len(DB3_BYTES))))
 def test_a_damaged_sqlite3_bag_gives_what_it_can_or_a_clear_error(tmp_path_factory, changes, cut):
-    data = bytearray(DB3_BYTES)
-    for at, junk in changes:
-        data[at:at + len(junk)] = junk
-    if cut is not None:
-        del data[cut:]
     path = tmp_path_factory.mktemp('bag') / 'damaged.db3'
-    path.write_bytes(bytes(data))
+    path.write_bytes(_damaged(DB3_BYTES, changes, cut))
     _read_or_clear_error(path)
 
 
