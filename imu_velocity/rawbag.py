@@ -7,10 +7,11 @@ bytes (:func:`scan`) and :func:`decode_imu` turns them into numpy columns at onc
 An MCAP file is read record by record from the start, not through its summary at the end: a file
 a killed recorder left (no summary, a cut last chunk) gives every message before the cut, and the
 scan says where and why it stopped (:attr:`RawTopics.problem`). A chunk whose records fail their
-CRC is left out whole, and said. A sqlite3 (``.db3``) file is read
-with one query per topic; one SQLite refuses as damaged (a file cut short, a damaged page) is read page
-by page (:mod:`sqlite_salvage`), and what that could not read is said. Anything this reader does not handle (file-compressed bags, big-endian
-CDR, unknown compression) raises :class:`NotHandled`, and the caller reads with rosbags instead.
+CRC is left out whole, and said. A sqlite3 (``.db3``) file is read with one query per topic; one
+SQLite refuses as damaged (a file cut short, a damaged page) is read page by page
+(:mod:`sqlite_salvage`), and what that could not read is said. Anything this reader does not handle
+(file-compressed bags, big-endian CDR, unknown compression) raises :class:`NotHandled`, and the caller
+reads with rosbags instead.
 ROS-free: no rclpy, no rosbags.
 """
 

@@ -195,7 +195,7 @@ def test_a_damaged_sqlite3_bag_is_read_page_by_page_and_the_loss_said(tmp_path, 
     assert np.array_equal(whole.t[at], series.t) and np.array_equal(whole.gyro[at], series.gyro)
     said = ' '.join(series.skipped)
     assert 'read page by page' in said
-    assert ('cut short at page' in said) if damage == 'cut' else ('message rows before the last one found are lost' in said)
+    assert ('cut short at page' if damage == 'cut' else 'message rows before the last one found are lost') in said
     assert f'{6000 - len(series)} of the 6000 messages metadata.yaml states on /imu are not in the file' in said
 
 
