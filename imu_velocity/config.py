@@ -201,6 +201,11 @@ class SmoothingConfig:
         're-initialisation says the vehicle stands, and where a noisy sensor shows a cruise as standing that '
         'costs the smoothed distance more than a faulty pass (which the combination already doubts); the '
         'live filter re-initialises at the first standstill. Chosen leave-one-drive-out (make loo)')
+    reverse_limit: bool = param(
+        False, 'the smoother\'s passes hold to health.max_reverse_speed as the live filter does (a pass past it is '
+        'faulty and held there); off, a pass that drifts backwards is left to the combination, which corrects '
+        'it through the other pass\'s tilt and biases (a held velocity no longer fits them, and a fault\'s '
+        'doubt discards them). Chosen leave-one-drive-out (make loo)')
     live: bool = param(
         False, 'the estimator node smooths the drive stop by stop in a worker process (smoothed/path); '
         'it runs the filter once more per sample, so at 1 kHz on a small machine it can cost the odom path '

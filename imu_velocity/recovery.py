@@ -84,7 +84,7 @@ class FaultRecovery:
                 # than standing does
                 needed = c.health.clear_standstill_s if self._clearly_quieter(est) else c.health.standstill_s
                 stopped = beyond_doubt if beyond_doubt >= needed else 0.0
-        backing = est.backing_speed
+        backing = est.backing_speed if c.smoothing.reverse_limit or not self.smoother_pass else 0.0
         est.health.check(speed, shift, bias_shift, covariance_ok(est.P), stopped, backing)
         if est.health.fault is None:
             return

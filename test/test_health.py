@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imu_velocity.config import HealthConfig
+from imu_velocity.config import EstimatorConfig, HealthConfig
 from imu_velocity.health import FilterHealth, covariance_ok
 from imu_velocity.simulator import simulate
 from imu_velocity.strapdown import StrapdownEstimator
@@ -134,6 +134,27 @@ def test_a_filter_backing_up_faster_than_a_car_can_is_held_and_said(time_reverse
     assert e.fault is not None and 'backing up' in e.fault
     assert est.backing_speed == pytest.approx(est.config.health.max_reverse_speed, abs=0.2)
     assert e.twist_covariance[0, 0] >= 1.0
+
+
+@pytest.mark.parametrize('reverse_limit', [False, True])
+def test_a_smoother_pass_drifting_backwards_is_held_only_when_asked(reverse_limit):
+    """In the smoother's passes (``smoothing.reverse_limit`` off) a pass that drifts backwards keeps its
+    state: the combination corrects it through the other pass's tilt and biases, which a held velocity
+    and a fault's doubt would take from it. The live filter is held either way."""
+    imu, _ = simulate(4, ideal=True)
+    k = mid_curve(imu)
+    for smoother_pass in (True, False):
+        config = EstimatorConfig()
+        config.smoothing.reverse_limit = reverse_limit
+        est = StrapdownEstimator(config, smoother_pass=smoother_pass)
+        for i in range(k):
+            est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+        forward = est.R @ est.vehicle_from_sensor.T @ np.array([1.0, 0.0, 0.0])
+        est.v = -12.0 * forward
+        e = est.update(imu.t[k], imu.accel[k], imu.gyro[k])
+        held = reverse_limit or not smoother_pass
+        assert (e.fault is not None) == held
+        assert est.backing_speed == pytest.approx(3.0 if held else 12.0, abs=0.3)
 
 
 def pulling_away(seconds: float, t0: float, accel_mps2: float = 1.0, rate: float = 100.0, seed: int = 5):

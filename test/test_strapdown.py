@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import math
 
 import numpy as np
@@ -240,34 +239,18 @@ def test_smoother_removes_the_drift_the_causal_filter_cannot_see():
     assert smoothed.end_error_m < causal.end_error_m
 
 
-SLOW_STRAIGHT = (1, 5, 9, 13)
-"""the cases the smoother does worst on: two minutes without a stop or a turn"""
-
-
-@functools.cache
-def _smoothed_errors(cases: tuple[int, ...], seed: int = 17) -> np.ndarray:
-    """(kept for the session: both tests below need the slow straight cases)"""
+def test_smoother_on_the_simulated_cases():
+    """Issue 13's bar on the realistic simulator (a seed of the test's own, 50 Hz): ``kalman`` median
+    within 3 % over the sixteen cases, every case within 8 %. The slow straight ones (1, 5, 9, 13: two
+    minutes without a stop or a turn) are the hardest: both passes drift, the combination corrects them
+    through each other's tilt and biases (``smoothing.reverse_limit`` off; held to the reverse limit,
+    case 9 was +12 %)."""
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(2) as pool:
-        return np.array(list(pool.map(_smoothed_error, cases, [seed] * len(cases))))
-
-
-def test_smoother_on_the_simulated_cases():
-    """Issue 13's bar on the realistic simulator (a seed of the test's own, 50 Hz): ``kalman`` median
-    within 3 % over the sixteen cases, every case within 8 % but the slow straight ones (below)."""
-    others = tuple(c for c in range(1, 17) if c not in SLOW_STRAIGHT)
-    errors = _smoothed_errors(others)
-    assert np.max(np.abs(errors)) <= 8.0
-    assert np.median(np.abs(np.concatenate([errors, _smoothed_errors(SLOW_STRAIGHT)]))) <= 3.0
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    'issue 13 (not met): on some seeds a slow straight case misses the 8 % bar (seed 17 at 50 Hz: case 9 '
-    '+12 %): both passes drift for two minutes with nothing to tell their tilt from the road\'s grade, '
-    'and the combination cannot tell which is right'))
-def test_smoother_on_the_slow_straight_cases():
-    assert np.max(np.abs(_smoothed_errors(SLOW_STRAIGHT))) <= 8.0
+        errors = np.abs(np.array(list(pool.map(_smoothed_error, range(1, 17)))))
+    assert np.max(errors) <= 8.0
+    assert np.median(errors) <= 3.0
 
 
 def _smoothed_error(case: int, seed: int = 17) -> float:
