@@ -199,7 +199,6 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
         pool = ProcessPoolExecutor(jobs, initializer=_worker_start)
         outcomes = (_outcome(f, bag) for f, bag in zip([pool.submit(_compare_in_worker, *w) for w in work], bags))
     results, files, failed = [], {}, []
-    errors: list[str] = []
     not_done: list[str] = []
     interrupted: KeyboardInterrupt | None = None
     previous = signal.signal(signal.SIGTERM, _interrupt)
@@ -208,7 +207,6 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
         for name, (result, bag_files, error) in zip(names, outcomes):
             if error is not None:
                 failed.append((name, error))
-                errors.append(error)
                 print(f'error: {error}', file=sys.stderr)
                 continue
             results.append(result)
@@ -218,7 +216,6 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
     except KeyboardInterrupt as exc:
         interrupted = exc
         not_done = names[len(results) + len(failed):]
-        errors.append(f'interrupted after {len(results) + len(failed)} of {len(bags)} recordings')
         print('interrupted: writing what is done', file=sys.stderr)
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -226,6 +223,9 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
             _stop_workers(pool)
         elif jobs > 1:
             pool.shutdown(wait=True)
+    errors = [error for _, error in failed]
+    if interrupted is not None:
+        errors.append(f'interrupted after {len(results) + len(failed)} of {len(bags)} recordings')
     complete = not errors
     write_report(results, files, out, errors)
     summary = write_summary(results, out, complete, failed, not_done)

@@ -117,15 +117,19 @@ def _parse_lines(path: Path, text: str, lines: list[tuple[int, str]], parse, not
             rows.append(parse(path, number, line))
         except InputFormatError as exc:
             if number == lines[-1][0] and not text.endswith(('\n', '\r')):
-                notes += (f'line {str(exc).removeprefix(f"{path}:")} (an unfinished last line, skipped)',)
+                notes += (f'line {_where_in(path, exc)} (an unfinished last line, skipped)',)
             else:
                 failed.append(exc)
     if failed:
         if len(failed) > MAX_DAMAGED_LINES * len(lines):
             raise failed[0]
-        notes += (f'{len(failed)} damaged line(s) skipped (the first: line '
-                  f'{str(failed[0]).removeprefix(f"{path}:")})',)
+        notes += (f'{len(failed)} damaged line(s) skipped (the first: line {_where_in(path, failed[0])})',)
     return rows, notes
+
+
+def _where_in(path: Path, exc: InputFormatError) -> str:
+    """A line's error without the file name it starts with (``12: expected 7 fields``)."""
+    return str(exc).removeprefix(f'{path}:')
 
 
 def write_thesis_txt(path: str | Path, series: ImuSeries, gyro_code: int, accel_code: int) -> Path:

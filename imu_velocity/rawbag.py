@@ -65,23 +65,24 @@ def _zstd():
     return zstd
 
 
-def _decompress(name: str, data: bytes, partial: bool = False) -> bytes:
-    """A chunk's records; ``partial``: of a chunk cut off, as much as its compressed part holds."""
+def _decompress(name: str, data: bytes) -> bytes:
+    """A chunk's records (the codec's error when its data is damaged)."""
     if name == '':
         return data
     if name == 'zstd':
-        zstd = _zstd()
-        return zstd.ZstdDecompressor().decompress(data) if partial else zstd.decompress(data)
+        return _zstd().decompress(data)
     if name == 'lz4':
         import lz4.frame  # type: ignore[import-untyped]
-        return lz4.frame.LZ4FrameDecompressor().decompress(data) if partial else lz4.frame.decompress(data)
+        return lz4.frame.decompress(data)
     raise NotHandled(f'MCAP chunk compression {name!r}')
 
 
 def _decompressed_prefix(name: str, data: bytes, piece: int = 4096) -> bytes:
-    """What a compressed chunk with damage in it gives up to the damage: the data is fed a piece at a
-    time, and the output of the pieces before the one that fails is kept (a codec's error loses the
-    output of the call that raised it)."""
+    """As much of a chunk's records as its compressed data gives, up to a cut or to damage: the data is
+    fed a piece at a time, and the output of the pieces before one that fails is kept (a codec's error
+    loses the output of the call that raised it). Nothing for an unknown compression."""
+    if name == '':
+        return data
     if name == 'zstd':
         decompressor = _zstd().ZstdDecompressor()
     elif name == 'lz4':
@@ -223,7 +224,7 @@ class _McapScan:
         """The whole records in what is left of a chunk the file's end cut off."""
         try:
             compression, at = self._string(content, 28)
-            records = _decompress(compression, bytes(content[at + 8:]), partial=True)
+            records = _decompressed_prefix(compression, bytes(content[at + 8:]))
         except Exception:  # noqa: BLE001 - what cannot be read of a cut chunk is lost with the cut
             return
         self.records(memoryview(records), 0, in_chunk=True)

@@ -42,7 +42,7 @@ class FaultRecovery:
         self.smoother_pass = smoother_pass
         """watching one of the smoother's passes: with ``smoothing.cautious_reinit`` (read at every sample, so
         a node's new setting applies at once) it re-initialises only at a standstill that settles it
-        (:meth:`settles_it`)"""
+        (:meth:`settles_it`); without ``smoothing.reverse_limit`` it leaves a pass that backs up free"""
         self.standing = StillStretch(config.still)
         """the current still stretch of the samples alone, whatever the filter believes"""
         self.beyond_doubt = StillStretch(config.still, strict=True)

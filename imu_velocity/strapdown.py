@@ -64,7 +64,8 @@ class StrapdownEstimator:
                  smoother_pass: bool = False) -> None:
         self.config = config or EstimatorConfig()
         self.smoother_pass = smoother_pass
-        """one of the smoother's passes: ``smoothing.cautious_reinit`` applies (:class:`FaultRecovery`)"""
+        """one of the smoother's passes: ``smoothing.cautious_reinit`` and ``smoothing.reverse_limit`` apply
+        (:class:`FaultRecovery`)"""
         self.driving_sign = -1.0 if time_reversed else 1.0
         """+1, or -1 in a pass over the time-reversed samples (the vehicle then drives backwards)"""
         c = self.config
