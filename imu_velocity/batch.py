@@ -178,7 +178,12 @@ def _stop_workers(pool, wait_s: float = 10.0) -> None:
         process.join(max(0.0, deadline - time.monotonic()))
         if process.is_alive():
             process.kill()
+    manager = getattr(pool, '_executor_manager_thread', None)
     pool.shutdown(wait=False, cancel_futures=True)
+    # the manager thread closes its wake-up pipe as it ends; left running, it races the interpreter's exit
+    # hook that writes to that pipe ("OSError: Bad file descriptor" printed at exit)
+    if manager is not None:
+        manager.join(wait_s)
 
 
 def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: EstimatorConfig, out: Path,

@@ -102,16 +102,6 @@ def ros():
 
 
 @pytest.fixture
-def ros_peer():
-    """A second harness: its own context, so its own DDS participant, as a node in another process has.
-    Between endpoints of one participant Fast DDS lost the tail of a fast reliable burst for good in
-    3 of 25 runs (over UDP too, 1 of 25); to another participant, none in 25."""
-    harness = RosHarness()
-    yield harness
-    harness.close()
-
-
-@pytest.fixture
 def isolated_ros(monkeypatch):
     """A harness on a domain of its own, set in the environment for child processes too.
 

@@ -1,9 +1,11 @@
 """Helper process for the multi-process tests: collects odometry over DDS and saves it.
 
-usage: dds_collector.py OUT.npz COUNT TIMEOUT_S
+usage: dds_collector.py OUT.npz COUNT TIMEOUT_S [IMU_TOPIC]
 Writes OUT.npz.ready once an odometry publisher is discovered, then OUT.npz
 with stamps and positions when COUNT messages arrived (or on timeout); with
 tf2_msgs installed, the same of /tf (``tf``) and the /tf_static frames (``static``).
+With IMU_TOPIC, it collects that topic's sensor_msgs/Imu instead (reliable, keep
+10000) and saves their stamps in nanoseconds (``stamp_ns``).
 """
 from __future__ import annotations
 
@@ -18,10 +20,27 @@ from nav_msgs.msg import Odometry
 from imu_velocity.nodes.common import imu_qos
 
 
+def collect_imu(node, out: Path, topic: str, count: int, timeout: float) -> None:
+    from sensor_msgs.msg import Imu
+
+    stamps: list[int] = []
+    node.create_subscription(Imu, topic, lambda m: stamps.append(
+        m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), imu_qos(True, 10000))
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and len(stamps) < count:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    np.savez(out, stamp_ns=np.array(stamps, dtype=np.int64))
+
+
 def main() -> int:
     out, count, timeout = Path(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
     rclpy.init()
     node = rclpy.create_node('dds_collector')
+    if len(sys.argv) > 4:
+        collect_imu(node, out, sys.argv[4], count, timeout)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 0
     rows: list[tuple[float, float, float]] = []
 
     def on_odom(msg: Odometry) -> None:

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import errno
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -85,22 +86,33 @@ def test_still_start_calibration_is_saved_and_loaded(ros, tmp_path):
     np.testing.assert_allclose(cal.gyro_bias, np.radians([0.5, -0.4, 0.2]), atol=np.radians(0.01))
 
 
-def test_bag_replay_is_fast_and_keeps_recorded_stamps(ros, ros_peer):
-    # a reader that keeps the last 1000 drops the oldest when a loaded machine lets it fall behind
-    got = collect(ros_peer, reliable=True, depth=10000)
-    driver = ros.add(ImuDriverNode(context=ros.context, parameter_overrides=params(
-        source='bag', bag__path=str(BAGS / 'case02_straight_asphalt_fast_low'), bag__rate=0.0, reliable=True,
-        queue_depth=10000, bag__restamp=False, bag__wait_for_subscribers=1)))  # lossless: none before the match
-    n = len(driver.replay.series)
-    assert ros.spin_until(lambda: driver.finished and len(got) >= n, timeout=30)
-    assert len(got) == n and n > 5000
-    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got])
-    assert stamps[0] == pytest.approx(driver.replay.series.t[0])
-    assert np.all(np.diff(stamps) > 0)
+def test_bag_replay_is_fast_and_keeps_recorded_stamps(isolated_ros, tmp_path):
+    """A lossless replay as fast as it goes, received in another process (within one process Fast DDS
+    lost the tail of such a burst now and then, between participants too): every message, the recorded
+    stamps exactly."""
+    import subprocess
+    import sys
+
     from imu_velocity import bagio
 
-    recorded = bagio._read_imu_objects(BAGS / 'case02_straight_asphalt_fast_low', None).stamp_ns
-    assert [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in got] == list(recorded)  # exact
+    bag = BAGS / 'case02_straight_asphalt_fast_low'
+    recorded = bagio._read_imu_objects(bag, None).stamp_ns
+    result = tmp_path / 'imu.npz'
+    collector = subprocess.Popen([sys.executable, str(Path(__file__).with_name('dds_collector.py')), str(result),
+                                  str(len(recorded)), '60', 'imu/data_raw'])
+    try:
+        driver = isolated_ros.add(ImuDriverNode(context=isolated_ros.context, parameter_overrides=params(
+            source='bag', bag__path=str(bag), bag__rate=0.0, reliable=True, queue_depth=10000,
+            bag__restamp=False, bag__wait_for_subscribers=1)))  # lossless: none before the match
+        assert isolated_ros.spin_until(lambda: driver.finished, timeout=60)
+        assert collector.wait(timeout=70) == 0
+    finally:
+        if collector.poll() is None:
+            collector.kill()
+    got = np.load(result)['stamp_ns']
+    assert len(got) == len(driver.replay.series) and len(got) > 5000
+    assert got[0] * 1e-9 == pytest.approx(driver.replay.series.t[0])
+    assert list(got) == list(recorded)  # exact, in order
 
 
 def test_replay_stamps_on_the_node_clock_and_takes_its_speed_live(ros):
