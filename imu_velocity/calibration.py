@@ -171,7 +171,7 @@ class StillStretch:
         blocks = self.block_means
         block_samples = self.stretch.n / max(blocks.n, 1)
         return NoiseFloor.from_moments(self.stretch.var, blocks.var if blocks.n >= 4 else None, block_samples,
-                                       self.block_s)
+                                       self.block_s, self.stretch.n)
 
     def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         block = self._block
@@ -199,9 +199,9 @@ class StillStretch:
     def _quiet(self, moments: RunningMoments) -> bool:
         c = self.config
         if self.strict:
-            return math.sqrt(float(moments.var[6])) < strict_spread_threshold(c.accel_std, self.floor)
+            return math.sqrt(float(moments.var[6])) < strict_spread_threshold(c.accel_std, self.floor, moments.n)
         if self.floor is not None:
-            limit = spread_threshold(c.accel_std, self.floor)
+            limit = spread_threshold(c.accel_std, self.floor, moments.n)
         else:
             limit = max(c.accel_std, c.max_vibration) if self.start else c.accel_std
         return math.sqrt(float(moments.var[6])) <= limit

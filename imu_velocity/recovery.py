@@ -130,7 +130,8 @@ class FaultRecovery:
         if len(self.driving_spread) < MIN_DRIVING_BLOCKS:
             return False
         quiet_driving = float(np.percentile(self.driving_spread, 10))
-        return strict_spread_threshold(self.config.still.accel_std, est.noise_floor) < 0.5 * quiet_driving
+        spread = strict_spread_threshold(self.config.still.accel_std, est.noise_floor, self.beyond_doubt.stretch.n)
+        return spread < 0.5 * quiet_driving
 
     def standing_for(self, est: StrapdownEstimator) -> float:
         """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s."""

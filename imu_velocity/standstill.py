@@ -23,12 +23,17 @@ import numpy as np
 
 from .config import StillConfig
 
-__all__ = ['NoiseFloor', 'StillDetector', 'mean_threshold', 'spread_threshold', 'strict_spread_threshold']
+__all__ = ['NoiseFloor', 'StillDetector', 'mean_threshold', 'spread_factor', 'spread_threshold',
+           'strict_spread_threshold']
 
 MEAN_SIGMAS = 3.0
 """a window mean may be this many standard errors of the floor's noise from standing"""
 SPREAD_FACTOR = 1.25
-"""a window's spread of |a| may be this many times the floor's"""
+"""a window's spread of |a| may be at most this many times the floor's"""
+SPREAD_SIGMAS = 3.0
+"""the variance of |a| may exceed the floor's by this many standard errors of their ratio; many samples
+on both sides narrow the margin below :data:`SPREAD_FACTOR` (a cruise on a noisy board shakes only a
+little more than its standstill)"""
 QUIET_FRACTION = 0.5
 """with no noise floor known, a standstill beyond doubt shakes less than this part of ``still.accel_std``"""
 MIN_WINDOW_SAMPLES = 6
@@ -50,17 +55,19 @@ class NoiseFloor:
     accel_block_std: np.ndarray
     gyro_block_std: np.ndarray
     block_s: float
+    samples: int = 0
+    """how many samples the spreads were measured on (0: unknown)"""
 
     @classmethod
     def from_moments(cls, var: np.ndarray, block_var: np.ndarray | None, block_samples: float,
-                     block_s: float) -> NoiseFloor:
+                     block_s: float, samples: int = 0) -> NoiseFloor:
         """From the variances of the rows [accel xyz, gyro xyz, |accel|] (:class:`RunningMoments`) of the
         samples and, when there were enough blocks, of the block means; else white noise is assumed."""
         var = np.maximum(np.asarray(var, dtype=float), 0.0)
         white = var / max(block_samples, 1.0)
         block = white if block_var is None else np.maximum(np.asarray(block_var, dtype=float), 0.0)
         return cls(np.sqrt(var[0:3]), np.sqrt(var[3:6]), math.sqrt(float(var[6])), np.sqrt(block[0:3]),
-                   np.sqrt(block[3:6]), block_s)
+                   np.sqrt(block[3:6]), block_s, int(samples))
 
     @cached_property
     def accel_block_norm(self) -> float:
@@ -95,16 +102,26 @@ def mean_threshold(absolute: float, error: float) -> float:
     return max(absolute, MEAN_SIGMAS * error)
 
 
-def spread_threshold(absolute: float, floor: NoiseFloor | None) -> float:
-    """The largest std of |a| that still counts as standing."""
-    return absolute if floor is None else max(absolute, SPREAD_FACTOR * floor.accel_norm_std)
+def spread_factor(floor: NoiseFloor, samples: int | None) -> float:
+    """How many times the floor's spread of |a| a stretch of ``samples`` may show and still be standing:
+    :data:`SPREAD_SIGMAS` standard errors of the ratio of the two variances (white noise: 2/n each), at
+    most :data:`SPREAD_FACTOR`."""
+    if not samples or samples < 2 or floor.samples < 2:
+        return SPREAD_FACTOR
+    error = math.sqrt(2.0 / (samples - 1) + 2.0 / (floor.samples - 1))
+    return min(SPREAD_FACTOR, math.sqrt(1.0 + SPREAD_SIGMAS * error))
 
 
-def strict_spread_threshold(absolute: float, floor: NoiseFloor | None) -> float:
+def spread_threshold(absolute: float, floor: NoiseFloor | None, samples: int | None = None) -> float:
+    """The largest std of |a| over ``samples`` samples that still counts as standing."""
+    return absolute if floor is None else max(absolute, spread_factor(floor, samples) * floor.accel_norm_std)
+
+
+def strict_spread_threshold(absolute: float, floor: NoiseFloor | None, samples: int | None = None) -> float:
     """The std of |a| a standstill shows beyond doubt: no more than the floor's own (or, with no floor
     known, :data:`QUIET_FRACTION` of the configured threshold). Driving shakes a sensor at least twice as
     hard as standing does on every shared drive, at every rate down to 10 Hz."""
-    return QUIET_FRACTION * absolute if floor is None else SPREAD_FACTOR * floor.accel_norm_std
+    return QUIET_FRACTION * absolute if floor is None else spread_factor(floor, samples) * floor.accel_norm_std
 
 
 class StillDetector:
@@ -166,6 +183,6 @@ class StillDetector:
         span = self._t[-1] - self._t[0]
         rate_error = 0.0 if floor is None else floor.mean_error(floor.gyro_block_norm, span)
         accel_error = 0.0 if floor is None else floor.mean_error(floor.accel_block_norm, span)
-        return (std < spread_threshold(c.accel_std, floor)
+        return (std < spread_threshold(c.accel_std, floor, len(self._t))
                 and float(np.linalg.norm(mean[2:5])) < mean_threshold(c.gyro_rate, rate_error)
                 and float(np.linalg.norm(mean[5:8])) < mean_threshold(c.linear_accel, accel_error))

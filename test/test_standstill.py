@@ -7,7 +7,7 @@ import pytest
 
 from imu_velocity.calibration import StillStretch
 from imu_velocity.config import StillConfig
-from imu_velocity.standstill import NoiseFloor, StillDetector
+from imu_velocity.standstill import SPREAD_FACTOR, NoiseFloor, StillDetector, spread_factor
 from imu_velocity.strapdown import StrapdownEstimator
 from imu_velocity.types import GRAVITY
 
@@ -46,6 +46,43 @@ def test_the_window_grows_with_the_noise_floor():
                                     config.window_s)
     assert quiet.window_s(config) == pytest.approx(config.window_s)
     assert config.window_s < noisy.window_s(config) <= config.max_window_s
+
+
+def test_the_spread_margin_narrows_with_the_samples_behind_it():
+    """A window or a stretch may shake more than the floor by what the two sample counts leave in doubt,
+    never by more than SPREAD_FACTOR (a floor of unknown size, or a short window, keeps that)."""
+    var = np.full(7, 0.4**2)
+    unknown = NoiseFloor.from_moments(var, None, 30, 0.3)
+    measured = NoiseFloor.from_moments(var, None, 30, 0.3, samples=200)
+    assert spread_factor(unknown, 2000) == SPREAD_FACTOR
+    assert spread_factor(measured, None) == SPREAD_FACTOR
+    assert spread_factor(measured, 10) == SPREAD_FACTOR
+    factors = [spread_factor(measured, n) for n in (100, 300, 1000, 10000)]
+    assert all(a > b for a, b in zip(factors, factors[1:]))
+    assert 1.0 < factors[-1] < 1.15
+
+
+@pytest.mark.parametrize('seed', [3, 4, 5])
+def test_a_cruise_on_a_noisy_board_is_no_standstill_beyond_doubt(seed):
+    """A noisy board (0.4 m/s² white noise) cruising steadily shakes only 30 % more than it stands.
+    Over many seconds that is beyond the sampling doubt: the strict stretch that overrules a moving
+    filter never grows past a few blocks, while the standstill itself is one stretch throughout."""
+    t, accel, gyro = idling(2.0, 0.4, 0.01, seed=seed)
+    start = StillStretch(StillConfig(), start=True)
+    for i in range(t.size):
+        start.add(t[i], accel[i], gyro[i])
+    floor = start.noise_floor()
+    spans = {}
+    for name, rms in (('standing', 0.4), ('cruising', 0.52)):
+        t, accel, gyro = idling(30.0, rms, 0.01, seed=seed + 10)
+        strict = StillStretch(StillConfig(), floor, strict=True)
+        longest = 0.0
+        for i in range(t.size):
+            strict.add(t[i], accel[i], gyro[i])
+            longest = max(longest, strict.stretch.span)
+        spans[name] = longest
+    assert spans['standing'] > 25.0
+    assert spans['cruising'] < 8.0
 
 
 def test_a_noisy_floor_does_not_make_a_pull_away_still():
