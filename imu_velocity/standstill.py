@@ -106,7 +106,7 @@ def spread_factor(floor: NoiseFloor, samples: int | None) -> float:
     """How many times the floor's spread of |a| a stretch of ``samples`` may show and still be standing:
     :data:`SPREAD_SIGMAS` standard errors of the ratio of the two variances (white noise: 2/n each), at
     most :data:`SPREAD_FACTOR`."""
-    if not samples or samples < 2 or floor.samples < 2:
+    if samples is None or samples < 2 or floor.samples < 2:
         return SPREAD_FACTOR
     error = math.sqrt(2.0 / (samples - 1) + 2.0 / (floor.samples - 1))
     return min(SPREAD_FACTOR, math.sqrt(1.0 + SPREAD_SIGMAS * error))

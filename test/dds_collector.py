@@ -32,15 +32,7 @@ def collect_imu(node, out: Path, topic: str, count: int, timeout: float) -> None
     np.savez(out, stamp_ns=np.array(stamps, dtype=np.int64))
 
 
-def main() -> int:
-    out, count, timeout = Path(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
-    rclpy.init()
-    node = rclpy.create_node('dds_collector')
-    if len(sys.argv) > 4:
-        collect_imu(node, out, sys.argv[4], count, timeout)
-        node.destroy_node()
-        rclpy.try_shutdown()
-        return 0
+def collect_odometry(node, out: Path, count: int, timeout: float) -> None:
     rows: list[tuple[float, float, float]] = []
 
     def on_odom(msg: Odometry) -> None:
@@ -77,6 +69,16 @@ def main() -> int:
         rclpy.spin_once(node, timeout_sec=0.1)
     np.savez(out, rows=np.array(rows).reshape(-1, 3), tf=np.array(tf_rows).reshape(-1, 3),
              static=np.array(sorted(set(static)), dtype=str), tf_available=TFMessage is not None)
+
+
+def main() -> int:
+    out, count, timeout = Path(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+    rclpy.init()
+    node = rclpy.create_node('dds_collector')
+    if len(sys.argv) > 4:
+        collect_imu(node, out, sys.argv[4], count, timeout)
+    else:
+        collect_odometry(node, out, count, timeout)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
