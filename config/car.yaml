@@ -20,7 +20,7 @@ velocity_estimator:
       enabled: true
       lateral_sigma: 0.1
       vertical_sigma: 0.1
-      period_s: 0.25
+      period_s: 0.5
       lever_arm_m: 1.0
       mount_tilt_sigma_deg: 2.0
     smoothing:

@@ -20,7 +20,7 @@ from .kalman import ThesisKalmanConfig
 from .rotation import rotate_planar
 from .types import GroundTruth, ImuSeries, PlanarPath
 
-__all__ = ['BagResult', 'MethodScore', 'add_path', 'align_to_truth', 'compare_recording', 'score_path']
+__all__ = ['BagResult', 'MethodScore', 'add_path', 'align_to_truth', 'compare_recording', 'score_path', 'speed_rms_error']
 
 METHOD_ORDER = ('trapezoidal', 'triangles', 'triangles_pchip', 'kalman_thesis', 'kalman_forward', 'kalman')
 
@@ -113,6 +113,14 @@ def score_path(path: PlanarPath, truth: GroundTruth | None, align_distance: floa
             rmse = float(np.sqrt(np.mean((ex - truth_xy[inside, 0]) ** 2 + (ey - truth_xy[inside, 1]) ** 2)))
     return MethodScore(float(distance), [float(xy[-1, 0]), float(xy[-1, 1])], final_speed, _finite(err_pct),
                        _finite(end_error), _finite(rmse)), xy
+
+
+def speed_rms_error(path: PlanarPath, truth: GroundTruth) -> float:
+    """RMS of the path's speed against the truth's, at the truth's stamps, m/s: unlike a distance, errors of
+    either sign do not cancel."""
+    if truth.speed is None:
+        raise ValueError('the ground truth has no speed to compare with')
+    return float(np.sqrt(np.mean((np.interp(truth.t, path.t, path.speed) - truth.speed) ** 2)))
 
 
 def _with_gaps_said(series: ImuSeries, max_dt: float) -> ImuSeries:

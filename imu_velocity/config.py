@@ -128,8 +128,8 @@ class NhcConfig:
         0.0, 'std of a prior that the vehicle stays as level as at the start (0 = off), deg', low=0.0, high=90.0)
     min_speed: float = param(0.5, 'apply only above this speed, m/s', low=0.0, high=100.0)
     period_s: float = param(
-        0.25, 'apply at most this often: the constraint errors are correlated, not white per sample, s',
-        low=0.0, high=10.0)
+        0.5, 'apply at most this often: the constraint errors are correlated, not white per sample, s (chosen '
+        'leave-one-drive-out, make loo)', low=0.0, high=10.0)
     estimate_mount_yaw: bool = param(True, 'estimate the sensor yaw in the vehicle as a filter state')
     mount_tilt_sigma_deg: float = param(
         2.0, 'prior std of the sensor pitch and roll in the vehicle (the start is taken as level), deg',
@@ -175,6 +175,11 @@ class HealthConfig:
     clear_standstill_s: float = param(
         5.0, 'as standstill_s, where a standstill shakes the sensor less than half what the quietest tenth of '
         'the driving so far did, s', low=0.5, high=3600.0)
+    cautious_reinit: bool = param(
+        True, 'a faulty live filter re-initialises only at a standstill that settles it, '
+        'as smoothing.cautious_reinit does in the smoother\'s passes: a re-initialisation says the vehicle '
+        'stands, and a noisy sensor shows slow driving as standing for seconds. Off: at the first standstill the '
+        'samples show. Chosen leave-one-drive-out (make loo)')
     nis_window: int = param(200, 'updates the innovation consistency is averaged over', low=10, high=100000)
     max_mean_nis: float = param(
         25.0, 'mean normalised innovation squared per degree of freedom above which the filter is inconsistent',

@@ -5,8 +5,9 @@ widens the velocity covariance (the odometry says it does not know), keeps the s
 vehicle's limit, and re-initialises the filter at the next standstill the samples show. It also makes
 the one judgement the filter's own updates cannot: a filter sure it still moves gets no zero-velocity
 update at a stop, so a standstill the samples alone show beyond doubt for ``health.standstill_s`` is a
-fault of its own. In the smoother's passes (``smoothing.cautious_reinit``) only a standstill that
-settles it re-initialises a faulty filter (:meth:`FaultRecovery.settles_it`). ROS-free.
+fault of its own. Only a standstill that settles it re-initialises a faulty filter
+(:meth:`FaultRecovery.settles_it`; ``health.cautious_reinit`` live, ``smoothing.cautious_reinit`` in the
+smoother's passes). ROS-free.
 """
 
 from __future__ import annotations
@@ -40,9 +41,9 @@ class FaultRecovery:
     def __init__(self, config: EstimatorConfig, smoother_pass: bool = False) -> None:
         self.config = config
         self.smoother_pass = smoother_pass
-        """watching one of the smoother's passes: with ``smoothing.cautious_reinit`` (read at every sample, so
-        a node's new setting applies at once) it re-initialises only at a standstill that settles it
-        (:meth:`settles_it`); without ``smoothing.reverse_limit`` it leaves a pass that backs up free"""
+        """watching one of the smoother's passes: ``smoothing.cautious_reinit`` applies instead of
+        ``health.cautious_reinit`` (each read at every sample, so a node's new setting applies at once); without
+        ``smoothing.reverse_limit`` it leaves a pass that backs up free"""
         self.standing = StillStretch(config.still)
         """the current still stretch of the samples alone, whatever the filter believes"""
         self.beyond_doubt = StillStretch(config.still, strict=True)
@@ -99,7 +100,8 @@ class FaultRecovery:
             est.hold_backing_speed(c.health.max_reverse_speed)
         if not covariance_ok(est.P):
             est.P = np.diag(np.where(np.isfinite(np.diag(est.P)), np.abs(np.diag(est.P)), 1e6))
-        if self.smoother_pass and c.smoothing.cautious_reinit and not self.settles_it(est, beyond_doubt):
+        cautious = c.smoothing.cautious_reinit if self.smoother_pass else c.health.cautious_reinit
+        if cautious and not self.settles_it(est, beyond_doubt):
             return
         if beyond_doubt >= c.calibration.duration_s:
             est.reinitialise(t, self.beyond_doubt)
@@ -109,7 +111,7 @@ class FaultRecovery:
             self.beyond_doubt.reset()
 
     def settles_it(self, est: StrapdownEstimator, beyond_doubt: float) -> bool:
-        """Whether the standstill so far is one a smoother pass re-initialises at (``smoothing.cautious_reinit``):
+        """Whether the standstill so far is one a cautious filter re-initialises at (``*.cautious_reinit``):
         beyond doubt for the calibration time and clearly quieter than the driving (:meth:`_clearly_quieter`),
         or standing for ``health.standstill_s``. A noisy sensor shows a steady cruise as standing for seconds."""
         c = self.config

@@ -55,8 +55,10 @@ def mid_curve(imu: ImuSeries) -> int:
 
 
 def test_a_runaway_is_bounded_said_and_undone_at_the_next_standstill():
+    """Without health.cautious_reinit the live filter re-initialises at the first standstill the samples show."""
     imu, _ = simulate(4, ideal=True)
     est = StrapdownEstimator()
+    est.config.health.cautious_reinit = False
     k = mid_curve(imu)
     for i in range(k):
         est.update(imu.t[i], imu.accel[i], imu.gyro[i])
@@ -75,18 +77,12 @@ def test_a_runaway_is_bounded_said_and_undone_at_the_next_standstill():
     assert np.linalg.norm(e.velocity_world) < 0.05
 
 
-def test_a_cautious_filter_waits_for_a_standstill_that_settles_it():
-    """In the smoother's passes (smoothing.cautious_reinit) the runaway above is not re-initialised at a
-    5 s standstill no quieter than its (ideal, vibration-free) driving: a noisy sensor shows a cruise as
-    standing that long. It is at health.standstill_s."""
-    imu, _ = simulate(4, ideal=True)
-    est = StrapdownEstimator(smoother_pass=True)
-    k = mid_curve(imu)
-    for i in range(k):
-        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
-    est.v = est.v * 40.0
-    est.P[3:6, 3:6] = np.eye(3) * 1e-4
-    est.update(imu.t[k], imu.accel[k], imu.gyro[k])
+@pytest.mark.parametrize('smoother_pass', [False, True])
+def test_a_cautious_filter_waits_for_a_standstill_that_settles_it(smoother_pass):
+    """Live (health.cautious_reinit) and in the smoother's passes (smoothing.cautious_reinit), the runaway
+    above is not re-initialised at a 5 s standstill no quieter than its (ideal, vibration-free) driving: a
+    noisy sensor shows slow driving as standing that long. It is at health.standstill_s."""
+    est, k, imu = runaway(smoother_pass)
     t2, accel2, gyro2 = standing(est.config.health.standstill_s + 3.0, t0=imu.t[k] + 0.01)
     short = int(np.searchsorted(t2, t2[0] + 5.0))
     for i in range(short):
@@ -98,22 +94,31 @@ def test_a_cautious_filter_waits_for_a_standstill_that_settles_it():
     assert np.linalg.norm(e.velocity_world) < 0.05
 
 
-def test_cautious_reinit_is_read_as_the_filter_runs():
-    """A node's new smoothing.cautious_reinit reaches a smoother pass already running: turned off, the
-    runaway is re-initialised at the 5 s standstill as the live filter is."""
-    imu, _ = simulate(4, ideal=True)
-    est = StrapdownEstimator(smoother_pass=True)
-    k = mid_curve(imu)
-    for i in range(k):
-        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
-    est.config.smoothing.cautious_reinit = False
-    est.v = est.v * 40.0
-    est.P[3:6, 3:6] = np.eye(3) * 1e-4
-    est.update(imu.t[k], imu.accel[k], imu.gyro[k])
+@pytest.mark.parametrize('smoother_pass', [False, True])
+def test_cautious_reinit_is_read_as_the_filter_runs(smoother_pass):
+    """A node's new cautious_reinit (health's live, smoothing's in a smoother pass) reaches a filter already
+    running: turned off after the fault, the runaway is re-initialised at the 5 s standstill."""
+    est, k, imu = runaway(smoother_pass)
+    section = est.config.smoothing if smoother_pass else est.config.health
+    section.cautious_reinit = False
     t2, accel2, gyro2 = standing(5.0, t0=imu.t[k] + 0.01)
     for i in range(t2.size):
         est.update(t2[i], accel2[i], gyro2[i])
     assert est.counters.faults == 1 and est.counters.reinitialisations == 1
+
+
+def runaway(smoother_pass: bool) -> tuple[StrapdownEstimator, int, ImuSeries]:
+    """A filter in the middle of case 4's curve made to run away, and the sample it faulted at."""
+    imu, _ = simulate(4, ideal=True)
+    est = StrapdownEstimator(smoother_pass=smoother_pass)
+    k = mid_curve(imu)
+    for i in range(k):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+    est.v = est.v * 40.0
+    est.P[3:6, 3:6] = np.eye(3) * 1e-4
+    est.update(imu.t[k], imu.accel[k], imu.gyro[k])
+    assert est.counters.faults == 1
+    return est, k, imu
 
 
 @pytest.mark.parametrize('time_reversed', [False, True])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imu_velocity.analysis import score_path
+from imu_velocity.analysis import score_path, speed_rms_error
 from imu_velocity.config import EstimatorConfig
 from imu_velocity.deadreckoning import planar_strapdown, planar_strapdown_smoothed
 from imu_velocity.simulator import URBAN_CASE, simulate
@@ -58,7 +58,8 @@ def test_stop_by_stop_smoothing_beats_the_forward_pass_on_stop_and_go():
     s, _ = score_path(smoothed, truth, 10.0)
     assert counters['segments'] == 2
     assert abs(s.distance_error_pct) <= 1.0
-    assert abs(s.distance_error_pct) < abs(f.distance_error_pct) / 3
+    # the speed, not the distance: a forward pass's errors of either sign can cancel in its distance
+    assert speed_rms_error(smoothed, truth) < speed_rms_error(forward, truth) / 3
     assert s.end_error_m < 0.03 * truth.distance  # the real drives: 0.4-3.9 % (gyro scale errors turn the path)
 
 

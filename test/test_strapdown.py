@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from imu_velocity.analysis import score_path
+from imu_velocity.analysis import score_path, speed_rms_error
 from imu_velocity.config import EstimatorConfig, StillConfig
 from imu_velocity.deadreckoning import planar_strapdown
 from imu_velocity.rotation import rot_z
@@ -230,13 +230,14 @@ def test_smoother_removes_the_drift_the_causal_filter_cannot_see():
     from imu_velocity.deadreckoning import planar_strapdown_smoothed
 
     imu, truth = simulate(1)
-    causal, _, _ = run(imu, truth)
+    causal, _, causal_path = run(imu, truth)
     path, counters = planar_strapdown_smoothed(imu, EstimatorConfig())
     smoothed, _ = score_path(path, truth, 10.0)
     assert counters['backward_zupt_updates'] > 0
     assert abs(smoothed.distance_error_pct) <= 8.0  # issue 13's bar for every simulated case
-    assert abs(smoothed.distance_error_pct) < abs(causal.distance_error_pct) / 5
-    assert smoothed.end_error_m < causal.end_error_m
+    # the speed, not the distance: the causal filter's errors of either sign can cancel in its distance
+    assert speed_rms_error(path, truth) < speed_rms_error(causal_path, truth) / 3
+    assert smoothed.path_rmse_m < causal.path_rmse_m
 
 
 def test_smoother_on_the_simulated_cases():
