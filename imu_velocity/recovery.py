@@ -22,7 +22,6 @@ from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
 from .error_state import BG, V, rotation_angle
 from .health import covariance_ok
-from .standstill import strict_spread_threshold
 
 if TYPE_CHECKING:
     from .strapdown import StrapdownEstimator
@@ -132,7 +131,7 @@ class FaultRecovery:
         if len(self.driving_spread) < MIN_DRIVING_BLOCKS:
             return False
         quiet_driving = float(np.percentile(self.driving_spread, 10))
-        spread = strict_spread_threshold(self.config.still.accel_std, est.noise_floor, self.beyond_doubt.stretch.n)
+        spread = math.sqrt(float(self.beyond_doubt.stretch.var[6]))
         return spread < 0.5 * quiet_driving
 
     def standing_for(self, est: StrapdownEstimator) -> float:

@@ -226,3 +226,21 @@ def test_after_plenty_of_shaky_driving_a_standstill_overrules_the_filter_sooner(
     e, _ = feed(est, t, accel, gyro)
     assert est.counters.reinitialisations == 1 and est.health.last_fault.startswith('standing 5 s')
     assert np.linalg.norm(e.velocity_world) < 0.05
+
+
+def test_a_moving_start_also_overrules_a_filter_sooner_after_shaky_driving():
+    """The same without a still start: the standstill's own spread is weighed against the driving's, not
+    the threshold it had to stay under, which without a still start comes from the configuration or from
+    a floor learned while rolling (here the road's own shaking). A quiet sensor in a car that started
+    rolling waited the long ``health.standstill_s`` at every stop it reached sure it moved."""
+    est = StrapdownEstimator(EstimatorConfig(initial_speed=5.0))
+    t, accel, gyro = pulling_away(30.0, 0.0, accel_mps2=0.0, seed=8)  # a rough road, in a long left curve
+    accel[:, 1] += 5.0 * 0.05
+    gyro[:, 2] += 0.05
+    e, _ = feed(est, t, accel, gyro)
+    assert not est.started_still and np.linalg.norm(e.velocity_world) > 2.0  # sure it moves
+    c = est.config.health
+    t, accel, gyro = standing(c.clear_standstill_s + 2.0, t0=t[-1] + 0.01, seed=9)
+    e, _ = feed(est, t, accel, gyro)
+    assert est.counters.reinitialisations == 1 and est.health.last_fault.startswith('standing 5 s')
+    assert np.linalg.norm(e.velocity_world) < 0.05
