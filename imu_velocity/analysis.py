@@ -20,7 +20,8 @@ from .kalman import ThesisKalmanConfig
 from .rotation import rotate_planar
 from .types import GroundTruth, ImuSeries, PlanarPath
 
-__all__ = ['BagResult', 'MethodScore', 'add_path', 'align_to_truth', 'compare_recording', 'score_path', 'speed_rms_error']
+__all__ = ['BagResult', 'MethodScore', 'add_path', 'align_to_truth', 'compare_recording', 'score_path',
+           'speed_rms_error']
 
 METHOD_ORDER = ('trapezoidal', 'triangles', 'triangles_pchip', 'kalman_thesis', 'kalman_forward', 'kalman')
 

@@ -111,6 +111,11 @@ class RunningMoments:
         m = self.mean
         return np.maximum(self._sq / max(self.n, 1) - m * m, 0.0)
 
+    @property
+    def norm_std(self) -> float:
+        """Std of |accel| (the spread the standstill tests weigh), m/s²."""
+        return math.sqrt(float(self.var[6]))
+
 
 class StillStretch:
     """Finds a still stretch sample by sample, in blocks of the detector window.
@@ -199,12 +204,12 @@ class StillStretch:
     def _quiet(self, moments: RunningMoments) -> bool:
         c = self.config
         if self.strict:
-            return math.sqrt(float(moments.var[6])) < strict_spread_threshold(c.accel_std, self.floor, moments.n)
+            return moments.norm_std < strict_spread_threshold(c.accel_std, self.floor, moments.n)
         if self.floor is not None:
             limit = spread_threshold(c.accel_std, self.floor, moments.n)
         else:
             limit = max(c.accel_std, c.max_vibration) if self.start else c.accel_std
-        return math.sqrt(float(moments.var[6])) <= limit
+        return moments.norm_std <= limit
 
     def _agrees(self, block: RunningMoments) -> bool:
         """Block and stretch means agree to within the configured thresholds or what the noise allows."""

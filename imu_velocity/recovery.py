@@ -82,7 +82,7 @@ class FaultRecovery:
             if beyond_doubt >= min(c.health.clear_standstill_s, c.health.standstill_s):
                 # the samples overrule the filter sooner where driving has shaken the sensor far harder
                 # than standing does
-                needed = c.health.clear_standstill_s if self._clearly_quieter(est) else c.health.standstill_s
+                needed = c.health.clear_standstill_s if self._clearly_quieter() else c.health.standstill_s
                 stopped = beyond_doubt if beyond_doubt >= needed else 0.0
         backing = est.backing_speed if c.smoothing.reverse_limit or not self.smoother_pass else 0.0
         est.health.check(speed, shift, bias_shift, covariance_ok(est.P), stopped, backing)
@@ -116,23 +116,22 @@ class FaultRecovery:
         c = self.config
         if max(beyond_doubt, self.standing_for(est)) >= c.health.standstill_s:
             return True
-        return beyond_doubt >= c.calibration.duration_s and self._clearly_quieter(est)
+        return beyond_doubt >= c.calibration.duration_s and self._clearly_quieter()
 
     def _driving(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         """One sample of what the filter takes for driving: the spread of |a| per second of it."""
         block = self._block
         block.add(t, accel, gyro)
         if block.span >= DRIVING_BLOCK_S:
-            self.driving_spread.append(math.sqrt(float(block.var[6])))
+            self.driving_spread.append(block.norm_std)
             block.reset()
 
-    def _clearly_quieter(self, est: StrapdownEstimator) -> bool:
+    def _clearly_quieter(self) -> bool:
         """Whether a standstill beyond doubt shakes less than half what the quietest tenth of driving did."""
         if len(self.driving_spread) < MIN_DRIVING_BLOCKS:
             return False
         quiet_driving = float(np.percentile(self.driving_spread, 10))
-        spread = math.sqrt(float(self.beyond_doubt.stretch.var[6]))
-        return spread < 0.5 * quiet_driving
+        return self.beyond_doubt.stretch.norm_std < 0.5 * quiet_driving
 
     def standing_for(self, est: StrapdownEstimator) -> float:
         """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s."""

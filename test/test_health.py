@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from imu_velocity.config import EstimatorConfig, HealthConfig
+from imu_velocity.estimate import Estimate
 from imu_velocity.health import FilterHealth, covariance_ok
 from imu_velocity.simulator import simulate
 from imu_velocity.strapdown import StrapdownEstimator
@@ -56,16 +57,8 @@ def mid_curve(imu: ImuSeries) -> int:
 
 def test_a_runaway_is_bounded_said_and_undone_at_the_next_standstill():
     """Without health.cautious_reinit the live filter re-initialises at the first standstill the samples show."""
-    imu, _ = simulate(4, ideal=True)
-    est = StrapdownEstimator()
+    est, k, imu, e = runaway(smoother_pass=False)
     est.config.health.cautious_reinit = False
-    k = mid_curve(imu)
-    for i in range(k):
-        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
-    assert est.started_still and est.health.fault is None
-    est.v = est.v * 40.0  # what a diverged filter does, sure of itself
-    est.P[3:6, 3:6] = np.eye(3) * 1e-4
-    e = est.update(imu.t[k], imu.accel[k], imu.gyro[k])
     assert e.fault is not None and 'speed' in e.fault
     assert np.linalg.norm(e.velocity_world) <= est.config.health.max_speed + 1e-9
     assert e.twist_covariance[0, 0] >= 1.0  # the odometry no longer claims to know its speed
@@ -82,7 +75,7 @@ def test_a_cautious_filter_waits_for_a_standstill_that_settles_it(smoother_pass)
     """Live (health.cautious_reinit) and in the smoother's passes (smoothing.cautious_reinit), the runaway
     above is not re-initialised at a 5 s standstill no quieter than its (ideal, vibration-free) driving: a
     noisy sensor shows slow driving as standing that long. It is at health.standstill_s."""
-    est, k, imu = runaway(smoother_pass)
+    est, k, imu, _ = runaway(smoother_pass)
     t2, accel2, gyro2 = standing(est.config.health.standstill_s + 3.0, t0=imu.t[k] + 0.01)
     short = int(np.searchsorted(t2, t2[0] + 5.0))
     for i in range(short):
@@ -98,7 +91,7 @@ def test_a_cautious_filter_waits_for_a_standstill_that_settles_it(smoother_pass)
 def test_cautious_reinit_is_read_as_the_filter_runs(smoother_pass):
     """A node's new cautious_reinit (health's live, smoothing's in a smoother pass) reaches a filter already
     running: turned off after the fault, the runaway is re-initialised at the 5 s standstill."""
-    est, k, imu = runaway(smoother_pass)
+    est, k, imu, _ = runaway(smoother_pass)
     section = est.config.smoothing if smoother_pass else est.config.health
     section.cautious_reinit = False
     t2, accel2, gyro2 = standing(5.0, t0=imu.t[k] + 0.01)
@@ -107,18 +100,20 @@ def test_cautious_reinit_is_read_as_the_filter_runs(smoother_pass):
     assert est.counters.faults == 1 and est.counters.reinitialisations == 1
 
 
-def runaway(smoother_pass: bool) -> tuple[StrapdownEstimator, int, ImuSeries]:
-    """A filter in the middle of case 4's curve made to run away, and the sample it faulted at."""
+def runaway(smoother_pass: bool) -> tuple[StrapdownEstimator, int, ImuSeries, Estimate]:
+    """A healthy filter in the middle of case 4's curve made to run away: the filter, the sample it faulted
+    at, the series, and that sample's estimate."""
     imu, _ = simulate(4, ideal=True)
     est = StrapdownEstimator(smoother_pass=smoother_pass)
     k = mid_curve(imu)
     for i in range(k):
         est.update(imu.t[i], imu.accel[i], imu.gyro[i])
-    est.v = est.v * 40.0
+    assert est.started_still and est.health.fault is None
+    est.v = est.v * 40.0  # what a diverged filter does, sure of itself
     est.P[3:6, 3:6] = np.eye(3) * 1e-4
-    est.update(imu.t[k], imu.accel[k], imu.gyro[k])
+    e = est.update(imu.t[k], imu.accel[k], imu.gyro[k])
     assert est.counters.faults == 1
-    return est, k, imu
+    return est, k, imu, e
 
 
 @pytest.mark.parametrize('time_reversed', [False, True])
