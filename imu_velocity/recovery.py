@@ -87,6 +87,10 @@ class FaultRecovery:
         backing = est.backing_speed if c.smoothing.reverse_limit or not self.smoother_pass else 0.0
         est.health.check(speed, shift, bias_shift, covariance_ok(est.P), stopped, backing)
         if est.health.fault is None:
+            # a filter that started moving has had no still start: the first standstill beyond doubt and
+            # clearly quieter than the driving is one (a noisy sensor shows a steady cruise as standing)
+            if not est.started_still and beyond_doubt >= c.calibration.duration_s and self._clearly_quieter():
+                self._reinitialise(est, t, beyond_doubt)
             return
         if was is None:
             est.counters.faults += 1
@@ -102,6 +106,11 @@ class FaultRecovery:
         cautious = c.smoothing.cautious_reinit if self.smoother_pass else c.health.cautious_reinit
         if cautious and not self.settles_it(est, beyond_doubt):
             return
+        self._reinitialise(est, t, beyond_doubt)
+
+    def _reinitialise(self, est: StrapdownEstimator, t: float, beyond_doubt: float) -> None:
+        """Start the filter again from the standstill the samples show, once it spans a still start."""
+        c = self.config
         if beyond_doubt >= c.calibration.duration_s:
             est.reinitialise(t, self.beyond_doubt)
             self.standing.reset()

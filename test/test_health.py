@@ -223,19 +223,25 @@ def test_after_plenty_of_shaky_driving_a_standstill_overrules_the_filter_sooner(
     assert np.linalg.norm(e.velocity_world) < 0.05
 
 
-def test_a_moving_start_also_overrules_a_filter_sooner_after_shaky_driving():
-    """The same without a still start: the standstill's own spread is weighed against the driving's, not
-    the threshold it had to stay under, which without a still start comes from the configuration or from
-    a floor learned while rolling (here the road's own shaking). A quiet sensor in a car that started
-    rolling waited the long ``health.standstill_s`` at every stop it reached sure it moved."""
+def test_a_moving_start_calibrates_at_its_first_standstill_beyond_doubt():
+    """A filter that started rolling has had no still start: its gyro bias is a guess. Its first standstill
+    beyond doubt for the calibration time, and clearly quieter than the driving by its own spread (not by
+    the threshold it had to stay under, which without a still start comes from the configuration or from a
+    floor learned while rolling, here the road's own shaking), is its still start: it re-initialises there
+    without a fault, whatever it believed of its speed, long before a fault's ``health.clear_standstill_s``."""
+    bias = np.radians([0.3, 1.0, -0.5])
     est = StrapdownEstimator(EstimatorConfig(initial_speed=5.0))
     t, accel, gyro = pulling_away(30.0, 0.0, accel_mps2=0.0, seed=8)  # a rough road, in a long left curve
     accel[:, 1] += 5.0 * 0.05
     gyro[:, 2] += 0.05
-    e, _ = feed(est, t, accel, gyro)
-    assert not est.started_still and np.linalg.norm(e.velocity_world) > 2.0  # sure it moves
-    c = est.config.health
-    t, accel, gyro = standing(c.clear_standstill_s + 2.0, t0=t[-1] + 0.01, seed=9)
-    e, _ = feed(est, t, accel, gyro)
-    assert est.counters.reinitialisations == 1 and est.health.last_fault.startswith('standing 5 s')
+    e, _ = feed(est, t, accel, gyro + bias)
+    assert not est.started_still and est.counters.reinitialisations == 0
+    assert np.linalg.norm(e.velocity_world) > 2.0  # sure it moves
+    c = est.config
+    assert c.calibration.duration_s + 1.0 < c.health.clear_standstill_s
+    t, accel, gyro = standing(c.calibration.duration_s + 1.0, t0=t[-1] + 0.01, seed=9)
+    e, faults = feed(est, t, accel, gyro + bias)
+    assert faults == {None} and est.counters.faults == 0
+    assert est.counters.reinitialisations == 1 and est.started_still
+    np.testing.assert_allclose(est.bg, bias, atol=np.radians(0.02))
     assert np.linalg.norm(e.velocity_world) < 0.05
