@@ -8,16 +8,19 @@ with plain rosbags, one deserialised message at a time (``rosbags_samples_per_s`
 package's columnar reader (``read_samples_per_s``); one strapdown EKF step
 (``StrapdownEstimator.update``, ``filter_step_us``); the thesis per-axis filter compiled against
 filterpy (``thesis_kf_vs_filterpy``, ``thesis_kf_max_abs_diff``); two drives compared with ``--jobs 2``
-against ``--jobs 1`` (``jobs_speedup``). Last line: JSON with issue 10's fields. The strapdown EKF has
-no compiled core yet, so ``filter_step_reference_us`` and ``filter_max_abs_diff`` (compiled against
-the uncompiled reference) are null; the one-hour 1 kHz drive is not run (at today's filter speed it
-would take an hour).
+against ``--jobs 1`` (``jobs_speedup``). The strapdown step runs compiled (``filter_step_us``) and as its
+uncompiled reference (``filter_step_reference_us``) over the whole drive, their state and covariance
+compared every 100 samples (``filter_max_abs_diff``); ``filter_compile_s`` / ``filter_cached_start_s``:
+a fresh process's first kernel call with an empty and with a filled numba cache. Last line: JSON with
+issue 10's fields. The one-hour 1 kHz drive is not run (3.6 M samples, three passes: about 20 minutes at
+today's step).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -35,6 +38,7 @@ from imu_velocity.bagio import read_recording_imu  # noqa: E402
 from imu_velocity.cli import fill_block  # noqa: E402
 from imu_velocity.kalman import ThesisKalmanConfig, filter_axes, filter_axes_reference  # noqa: E402
 from imu_velocity.strapdown import StrapdownEstimator  # noqa: E402
+from imu_velocity.strapdown_kernels import warm_up  # noqa: E402
 
 CLI = Path(sys.executable).with_name('imu-velocity')
 JOBS_DRIVES = ('wid_trial02', 'wid_trial03')
@@ -49,7 +53,7 @@ def readme_table(figures: dict, drive: str) -> str:
     lines = [f'`make bench` on {drive} ({figures["samples"]} samples), one run:', '',
              '| figure | value | target |', '|---|---|---|']
     for key, value in figures.items():
-        shown = 'n/a (no compiled EKF yet)' if value is None else (f'{value:.3g}' if isinstance(value, float) else value)
+        shown = 'n/a' if value is None else (f'{value:.3g}' if isinstance(value, float) else value)
         lines.append(f'| `{key}` | {shown} | {TARGETS.get(key, "")} |')
     return '\n'.join(lines)
 
@@ -72,13 +76,30 @@ def compare_run(bags: list[Path], jobs: int) -> float:
         return time.perf_counter() - start
 
 
-def filter_step_s(series) -> float:
-    est = StrapdownEstimator()
+def filter_run(series, compiled: bool) -> tuple[float, np.ndarray]:
+    """Seconds per sample of :meth:`StrapdownEstimator.update` over the whole drive, and its state and
+    covariance every 100 samples."""
+    est = StrapdownEstimator(compiled=compiled)
     t, accel, gyro = series.t, series.accel, series.gyro
-    start = time.perf_counter()
+    states = []
+    elapsed = 0.0
     for i in range(len(t)):
+        start = time.perf_counter()
         est.update(t[i], accel[i], gyro[i])
-    return (time.perf_counter() - start) / len(t)
+        elapsed += time.perf_counter() - start
+        if i % 100 == 0 or i == len(t) - 1:
+            states.append(np.concatenate([est.p, est.v, est.R.ravel(), est.ba, est.bg, est.P.ravel()]))
+    return elapsed / len(t), np.array(states)
+
+
+def kernel_start_s(cache_dir: str) -> float:
+    """Wall time of a fresh process's first call of the strapdown kernels (import excluded), with numba's
+    cache in ``cache_dir``: an empty one compiles, a filled one loads."""
+    code = ('import time; from imu_velocity import strapdown_kernels as k; s = time.perf_counter(); k.warm_up(); '
+            'print(time.perf_counter() - s)')
+    env = {**os.environ, 'NUMBA_CACHE_DIR': cache_dir, 'PYTHONPATH': str(ROOT)}
+    out = subprocess.run([sys.executable, '-c', code], check=True, capture_output=True, text=True, env=env)
+    return float(out.stdout.split()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -96,7 +117,12 @@ def main(argv: list[str] | None = None) -> int:
     read_s, series = best_of(args.repeat, lambda: read_recording_imu(bag))
     n = len(series)
     assert len(objects.stamp) == n
-    step_s = filter_step_s(series)
+    warm_up()
+    step_s, states = filter_run(series, True)
+    reference_step_s, reference_states = filter_run(series, False)
+    filter_diff = float(np.max(np.abs(states - reference_states)))
+    with tempfile.TemporaryDirectory() as cache:
+        first_start_s, cached_start_s = kernel_start_s(cache), kernel_start_s(cache)
     t, accel = series.t, series.accel[:, :2]
     cfg = ThesisKalmanConfig()
     start = time.perf_counter()
@@ -109,14 +135,17 @@ def main(argv: list[str] | None = None) -> int:
     jobs_speedup = compare_run(pair, 1) / compare_run(pair, 2)
     print(f'{args.drive}: {n} samples; compare {compare_s:.1f} s ({n / compare_s:.0f} samples/s, peak RSS '
           f'{peak_rss_mb:.0f} MB), {compare_s / rosbags_s:.1f}x reading it with rosbags ({rosbags_s:.2f} s); '
-          f'columnar read {read_s:.3f} s; strapdown step {step_s * 1e6:.0f} us')
+          f'columnar read {read_s:.3f} s; strapdown step {step_s * 1e6:.0f} us (uncompiled '
+          f'{reference_step_s * 1e6:.0f} us, max |difference| {filter_diff:.2e}; kernels first start '
+          f'{first_start_s:.2f} s, cached {cached_start_s:.2f} s)')
     print(f'thesis filter, 2 axes: compiled {fast_s * 1e3:.1f} ms, filterpy {ref_s:.2f} s ({ref_s / fast_s:.0f}x), '
           f'max |difference| {diff:.2e}; first call {compile_s:.2f} s')
     print(f'{" + ".join(JOBS_DRIVES)}: --jobs 2 is {jobs_speedup:.2f}x --jobs 1')
     figures = {'samples': n, 'compare_samples_per_s': round(n / compare_s, 1),
                'rosbags_samples_per_s': round(n / rosbags_s, 1), 'read_samples_per_s': round(n / read_s, 1),
-               'filter_step_us': round(step_s * 1e6, 2), 'filter_step_reference_us': None,
-               'filter_max_abs_diff': None, 'thesis_kf_vs_filterpy': round(ref_s / fast_s, 1),
+               'filter_step_us': round(step_s * 1e6, 2), 'filter_step_reference_us': round(reference_step_s * 1e6, 2),
+               'filter_max_abs_diff': filter_diff, 'filter_compile_s': round(first_start_s, 3),
+               'filter_cached_start_s': round(cached_start_s, 3), 'thesis_kf_vs_filterpy': round(ref_s / fast_s, 1),
                'thesis_kf_max_abs_diff': diff, 'thesis_kf_compile_s': round(compile_s, 3),
                'peak_rss_mb': round(peak_rss_mb, 1), 'jobs_speedup': round(jobs_speedup, 2),
                'compare_vs_rosbags_read': round(compare_s / rosbags_s, 2)}

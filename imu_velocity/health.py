@@ -22,11 +22,10 @@ from __future__ import annotations
 import math
 from collections import deque
 
-import numpy as np
-
 from .config import HealthConfig
+from .strapdown_kernels import covariance_ok
 
-__all__ = ['FilterHealth']
+__all__ = ['FilterHealth', 'covariance_ok']
 
 
 class FilterHealth:
@@ -90,11 +89,3 @@ class FilterHealth:
         if reason is not None:
             self.fault = self.last_fault = reason
         return reason
-
-
-def covariance_ok(p: np.ndarray) -> bool:
-    """Finite, with a non-negative diagonal (the cheap part of positive semi-definite)."""
-    return bool(np.all(np.isfinite(p)) and np.all(np.diag(p) >= 0.0))
-
-
-__all__ += ['covariance_ok']

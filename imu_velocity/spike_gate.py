@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import GatingConfig
+from .strapdown_kernels import clip_spike
 
 __all__ = ['SpikeGate']
 
@@ -18,8 +19,9 @@ class SpikeGate:
     """
 
     def __init__(self, config: GatingConfig, floor: float = 1.5, mean_tau_s: float = 0.1, var_tau_s: float = 5.0,
-                 warmup_s: float = 1.0) -> None:
+                 warmup_s: float = 1.0, compiled: bool = True) -> None:
         self.config = config
+        self._clip = clip_spike if compiled else clip_spike.py_func
         self.floor = floor
         self.mean_tau = mean_tau_s
         self.var_tau = var_tau_s
@@ -28,6 +30,7 @@ class SpikeGate:
 
     def reset(self) -> None:
         self.mean: np.ndarray | None = None
+        """the running mean and variance (per axis) the kernel updates in place"""
         self.var = np.zeros(3)
         self.elapsed = 0.0
 
@@ -36,18 +39,10 @@ class SpikeGate:
         if self.mean is None:
             self.mean = accel.copy()
             return accel, None
-        dev = accel - self.mean
-        removed = None
-        out = accel
         k = self.config.spike_sigma
-        if k > 0 and self.elapsed >= self.warmup:
-            bound = k * np.sqrt(self.var) + self.floor
-            if np.any(np.abs(dev) > bound):
-                clipped = np.clip(dev, -bound, bound)
-                removed = dev - clipped
-                dev = clipped
-                out = self.mean + dev
+        out, removed = np.empty(3), np.zeros(3)
+        armed = k > 0 and self.elapsed >= self.warmup
+        cut = self._clip(accel, self.mean, self.var, k, self.floor, armed, min(dt / self.mean_tau, 1.0),
+                         min(dt / self.var_tau, 1.0), out, removed)
         self.elapsed += dt
-        self.mean = self.mean + min(dt / self.mean_tau, 1.0) * dev
-        self.var = self.var + min(dt / self.var_tau, 1.0) * (dev * dev - self.var)
-        return out, removed
+        return (out, removed) if cut else (accel, None)

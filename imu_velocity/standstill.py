@@ -82,9 +82,13 @@ class NoiseFloor:
     def window_s(self, config: StillConfig) -> float:
         """The window the detectors need for their mean tests to keep the configured resolution on this
         noise (a window mean's error shrinks as 1/sqrt(length)), within ``config.max_window_s``."""
-        needed = max(self._needed(self.accel_block_norm, config.linear_accel),
-                     self._needed(self.gyro_block_norm, config.gyro_rate))
-        return min(max(config.window_s, needed), max(config.max_window_s, config.window_s))
+        key = (config.window_s, config.max_window_s, config.linear_accel, config.gyro_rate)
+        windows = self.__dict__.setdefault('_windows', {})  # asked several times a sample
+        if key not in windows:
+            needed = max(self._needed(self.accel_block_norm, config.linear_accel),
+                         self._needed(self.gyro_block_norm, config.gyro_rate))
+            windows[key] = min(max(config.window_s, needed), max(config.max_window_s, config.window_s))
+        return windows[key]
 
     def _needed(self, block_norm: float, threshold: float) -> float:
         if threshold <= 0:

@@ -42,10 +42,11 @@ from .measurements import forward_speed, non_holonomic, zero_rate, zero_velocity
 from .noise_adaptation import MovingStartLearner
 from .recovery import FaultRecovery
 from .rollback import LateZuptRollback
-from .rotation import exp_so3, rot_z, skew, tilt_from_gravity, yaw_of
+from .rotation import exp_so3, rot_z, tilt_from_gravity, yaw_of
 from .spike_gate import SpikeGate
 from .standstill import NoiseFloor, StillDetector
 from .still_start import StillStart
+from .strapdown_kernels import all_finite, joseph_update, odometry, propagate, saturation_doubt
 from .types import GRAVITY
 
 __all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator']
@@ -53,16 +54,22 @@ __all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator']
 GRAVITY_WORLD = np.array([0.0, 0.0, -GRAVITY])
 UNKNOWN_POSE_VARIANCE = 1e-6
 """m², rad²: the pose variance before the filter starts (the odometry frame starts at the vehicle)"""
-_I3 = np.eye(3)
-_I_ERR = np.eye(N_ERR)
 
 
 class StrapdownEstimator:
     """Sample-by-sample estimator; public ``x`` (nominal pieces), ``P``; per-call ``dt`` from stamps."""
 
     def __init__(self, config: EstimatorConfig | None = None, time_reversed: bool = False,
-                 smoother_pass: bool = False) -> None:
+                 smoother_pass: bool = False, compiled: bool = True) -> None:
         self.config = config or EstimatorConfig()
+        self.compiled = compiled
+        """run the per-sample math compiled (:mod:`imu_velocity.strapdown_kernels`); uncompiled it is the
+        reference the tests hold it to"""
+        self._propagate = propagate if compiled else propagate.py_func
+        self._joseph_update = joseph_update if compiled else joseph_update.py_func
+        self._odometry = odometry if compiled else odometry.py_func
+        self._all_finite = all_finite if compiled else all_finite.py_func
+        self._saturation_doubt = saturation_doubt if compiled else saturation_doubt.py_func
         self.smoother_pass = smoother_pass
         """one of the smoother's passes: ``smoothing.cautious_reinit`` and ``smoothing.reverse_limit`` apply
         (:class:`FaultRecovery`)"""
@@ -70,7 +77,7 @@ class StrapdownEstimator:
         """+1, or -1 in a pass over the time-reversed samples (the vehicle then drives backwards)"""
         c = self.config
         self.still_detector = StillDetector(c.still)
-        self.spike_gate = SpikeGate(c.gating)
+        self.spike_gate = SpikeGate(c.gating, compiled=compiled)
         self._gate_cache: dict[tuple[int, float], float] = {}
         self.reset()
 
@@ -171,7 +178,7 @@ class StrapdownEstimator:
         c = self.config
         accel = np.asarray(accel, dtype=float)
         gyro = np.asarray(gyro, dtype=float)
-        if not (math.isfinite(t) and np.all(np.isfinite(accel)) and np.all(np.isfinite(gyro))):
+        if not (math.isfinite(t) and self._all_finite(accel, gyro)):
             self.counters.bad_values += 1
             return None
         if self.t is not None and t <= self.t:
@@ -192,12 +199,8 @@ class StrapdownEstimator:
         # per-axis std of what the sample may be missing, accel then gyro: a clipped reading hides
         # up to half the range again; a spike the gate cut hides what was cut
         doubt = np.zeros(6)
-        accel_saturated = n.accel_range > 0 and np.abs(accel) >= 0.995 * n.accel_range
-        gyro_saturated = n.gyro_range > 0 and np.abs(gyro) >= 0.995 * n.gyro_range
-        if np.any(accel_saturated) or np.any(gyro_saturated):
+        if self._saturation_doubt(accel, gyro, n.accel_range, n.gyro_range, doubt):
             self.counters.saturated += 1
-            doubt[0:3] = np.where(accel_saturated, 0.5 * n.accel_range, 0.0)
-            doubt[3:6] = np.where(gyro_saturated, 0.5 * n.gyro_range, 0.0)
         accel, removed = self.spike_gate.apply(accel, dt)
         if removed is not None:
             self.counters.spikes_clipped += 1
@@ -369,26 +372,8 @@ class StrapdownEstimator:
         self.P[np.diag_indices(N_ERR)] += self._noise_q(dt)
 
     def _predict(self, accel: np.ndarray, gyro: np.ndarray, dt: float, doubt: np.ndarray) -> None:
-        f = accel - self.ba
-        omega = gyro - self.bg
-        r = self.R
-        a_world = r @ f + GRAVITY_WORLD
-        self.p = self.p + self.v * dt + 0.5 * dt * dt * a_world
-        self.v = self.v + a_world * dt
-        d_rot = exp_so3(omega * dt)
-        self.R = r @ d_rot
-        self._last_accel_body = self.vehicle_from_sensor @ (f + r.T @ GRAVITY_WORLD)
-        F = _I_ERR.copy()
-        F[P, V] = _I3 * dt
-        F[V, TH] = -(r @ skew(f)) * dt
-        F[V, BA] = -r * dt
-        F[TH, TH] = d_rot.T
-        F[TH, BG] = _I3 * -dt
-        self.P = F @ self.P @ F.T
-        self.P[np.diag_indices(N_ERR)] += self._noise_q(dt)
-        if doubt.any():
-            self.P[V, V] += (r * (doubt[0:3] * dt) ** 2) @ r.T
-            self.P[TH, TH] += np.diag((doubt[3:6] * dt) ** 2)
+        self._propagate(self.p, self.v, self.R, self.ba, self.bg, self.vehicle_from_sensor, self.P, accel, gyro,
+                        dt, GRAVITY, self._noise_q(dt), doubt, self._last_accel_body)
 
     def _gate(self, dof: int) -> float:
         key = (dof, self.config.gating.chi2_probability)
@@ -423,8 +408,7 @@ class StrapdownEstimator:
         self._rejections[name] = 0
         k = p_ht @ s_inv
         dx = k @ innovation
-        i_kh = _I_ERR - k @ h
-        self.P = i_kh @ self.P @ i_kh.T + k @ r @ k.T
+        self._joseph_update(self.P, h, r, k)
         self.p = self.p + dx[P]
         self.v = self.v + dx[V]
         self.R = self.R @ exp_so3(dx[TH])
@@ -461,27 +445,13 @@ class StrapdownEstimator:
 
     # ------------------------------------------------------------ output
 
-    def _slide(self, c_m: np.ndarray, gyro: np.ndarray) -> np.ndarray:
-        """The sensor's sideways velocity that base_link (the rear axle) does not have: yaw rate x lever
-        arm in a turn; none while standing or calibrating (the rate is then gyro noise)."""
-        if not self.initialised or self._last_still:
-            return np.zeros(3)
-        return np.array([0.0, (c_m @ (gyro - self.bg))[2] * self.lever, 0.0])
-
     def _estimate(self, gyro: np.ndarray, calibrating: bool = False) -> Estimate:
-        c_m = self.vehicle_from_sensor
-        world_from_vehicle = self.R @ c_m.T
-        body_from_world = c_m @ self.R.T
-        pv = body_from_world @ self.P[V, V] @ body_from_world.T
-        yaw_var = self.P[8, 8] + self.P[17, 17]
-        pose_cov = np.zeros((3, 3))
-        pose_cov[:2, :2] = self.P[0:2, 0:2]
-        pose_cov[2, 2] = yaw_var
-        pose_cov[:2, 2] = pose_cov[2, :2] = self.P[0:2, 8]
-        twist_cov = np.zeros((4, 4))
-        twist_cov[:3, :3] = pv
-        n = self.config.noise
-        twist_cov[3, 3] = self.P[14, 14] + n.gyro_noise_density**2 * 100.0
+        # the sensor slides sideways at yaw rate x lever arm in a turn, which base_link (the rear axle) does
+        # not; none while standing or calibrating (the rate is then gyro noise)
+        slide_arm = self.lever if self.initialised and not self._last_still else 0.0
+        pose_cov, twist_cov, velocity_body, heading, yaw_rate = self._odometry(
+            self.R, self.v, self.vehicle_from_sensor, self.P, gyro - self.bg, slide_arm,
+            self.config.noise.gyro_noise_density**2 * 100.0)
         if not self.initialised:
             # calibrating (from the start, or after a reset): where the odometry frame starts is where the
             # vehicle is, but how fast it moves is not known until a still start says so
@@ -490,10 +460,10 @@ class StrapdownEstimator:
         return Estimate(
             t=float(self.t),
             position=self.p.copy(),
-            heading=yaw_of(world_from_vehicle),
+            heading=heading,
             velocity_world=self.v.copy(),
-            velocity_body=body_from_world @ self.v - self._slide(c_m, gyro),
-            yaw_rate=float((self.R @ (gyro - self.bg))[2]),
+            velocity_body=velocity_body,
+            yaw_rate=yaw_rate,
             accel_body=self._last_accel_body.copy(),
             pose_covariance=pose_cov,
             twist_covariance=twist_cov,

@@ -358,3 +358,21 @@ def test_calibrating_says_it_does_not_know_its_speed():
     moving = [est.update(imu.t[i], imu.accel[i] + bumps[i - k], imu.gyro[i]) for i in range(k, k + 50)]
     assert all(e.calibrating and e.twist_covariance[0, 0] >= 1.0 for e in moving)
     assert not any(e.still for e in moving[10:])
+
+
+def test_the_compiled_filter_is_its_uncompiled_reference_over_a_whole_drive():
+    """The per-sample math runs compiled (numba); the same functions uncompiled are its reference: state
+    and covariance agree to 1e-9 over a whole drive (stops, pull-aways, curves, potholes)."""
+    imu, _ = simulate(3, rate_hz=50.0)
+    compiled, reference = StrapdownEstimator(), StrapdownEstimator(compiled=False)
+    worst = 0.0
+    for i in range(len(imu)):
+        a = compiled.update(imu.t[i], imu.accel[i], imu.gyro[i])
+        b = reference.update(imu.t[i], imu.accel[i], imu.gyro[i])
+        assert (a is None) == (b is None)
+        if i % 50 == 0 or i == len(imu) - 1:
+            worst = max(worst, float(np.max(np.abs(compiled.P - reference.P))),
+                        float(np.max(np.abs(compiled.v - reference.v))), float(np.max(np.abs(compiled.p - reference.p))),
+                        float(np.max(np.abs(compiled.R - reference.R))))
+    assert compiled.counters == reference.counters and compiled.counters.zupt_updates > 0
+    assert worst <= 1e-9

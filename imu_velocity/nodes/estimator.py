@@ -34,6 +34,7 @@ from ..conversions import (
 from ..smoother_worker import SmootherWorker
 from ..smoothing import SmoothedSegment
 from ..strapdown import StrapdownEstimator
+from ..strapdown_kernels import warm_up
 from .common import declare_input_parameters, diagnostic_array, imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
 from .tf import TfPublisher, tf_available
@@ -59,6 +60,7 @@ class VelocityEstimatorNode(Node):
         self.config = EstimatorConfig()
         self.params = ConfigParameters(self, self.config, on_change=self._on_config_change)
         self.estimator = StrapdownEstimator(self.config)
+        warm_up()  # the compiled filter is ready before the first sample comes
         qos = imu_qos(self.get_parameter('reliable').value, self.get_parameter('queue_depth').value)
         out = output_qos(self.get_parameter('queue_depth').value)
         self.odom_pub = self.create_publisher(Odometry, 'odom', out)

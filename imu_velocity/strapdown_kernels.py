@@ -1,0 +1,284 @@
+"""Compiled per-sample math of the strapdown filter (:mod:`imu_velocity.strapdown`), numba.
+
+Plain Python over numpy arrays, compiled with ``@njit(cache=True)``; each kernel uncompiled
+(``kernel.py_func``) is its reference, and the tests hold the filter run either way to 1e-9 over whole
+drives. The error-state layout is :mod:`imu_velocity.error_state`'s. ROS-free.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ['all_finite', 'clip_spike', 'covariance_ok', 'joseph_update', 'odometry', 'propagate', 'saturation_doubt',
+           'warm_up']
+
+
+@njit(cache=True)
+def _exp_so3(x: float, y: float, z: float, out: np.ndarray) -> None:
+    """``out`` = the rotation matrix of the rotation vector (x, y, z) (Rodrigues)."""
+    angle2 = x * x + y * y + z * z
+    if angle2 < 1e-16:
+        a, b = 1.0, 0.5
+    else:
+        angle = math.sqrt(angle2)
+        a = math.sin(angle) / angle
+        b = (1.0 - math.cos(angle)) / angle2
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    out[0, 0], out[0, 1], out[0, 2] = 1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y
+    out[1, 0], out[1, 1], out[1, 2] = b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x
+    out[2, 0], out[2, 1], out[2, 2] = b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)
+
+
+@njit(cache=True)
+def _apply_transition(cov: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray, d: np.ndarray,
+                      rows: bool) -> None:
+    """``cov`` = F cov (``rows``) or cov F^T, in place, for the strapdown transition F: the identity but for
+    F[P, V] = I dt, F[V, TH] = ``a``, F[V, BA] = ``b``, F[TH, TH] = ``d``, F[TH, BG] = -I dt."""
+    n = cov.shape[0]
+    new = np.empty((9, n))
+    for j in range(n):
+        for i in range(3):
+            pv = cov[i, j] if rows else cov[j, i]
+            vv = cov[3 + i, j] if rows else cov[j, 3 + i]
+            new[i, j] = pv + dt * vv
+            acc = vv
+            acc_th = 0.0
+            for k in range(3):
+                th = cov[6 + k, j] if rows else cov[j, 6 + k]
+                ba = cov[9 + k, j] if rows else cov[j, 9 + k]
+                acc += a[i, k] * th + b[i, k] * ba
+                acc_th += d[i, k] * th
+            bg = cov[12 + i, j] if rows else cov[j, 12 + i]
+            new[3 + i, j] = acc
+            new[6 + i, j] = acc_th - dt * bg
+    for i in range(9):
+        for j in range(n):
+            if rows:
+                cov[i, j] = new[i, j]
+            else:
+                cov[j, i] = new[i, j]
+
+
+@njit(cache=True)
+def propagate(p: np.ndarray, v: np.ndarray, r: np.ndarray, ba: np.ndarray, bg: np.ndarray, mount: np.ndarray,
+              cov: np.ndarray, accel: np.ndarray, gyro: np.ndarray, dt: float, gravity: float, q: np.ndarray,
+              doubt: np.ndarray, accel_body: np.ndarray) -> None:
+    """One strapdown step, in place: position ``p`` and velocity ``v`` (odom frame), attitude ``r``
+    (world from sensor) and the error covariance ``cov`` (its diagonal grown by ``q``, and by what a
+    clipped or cut sample may hide: ``doubt``, per-axis stds, accel then gyro); ``accel_body`` becomes the
+    gravity-free acceleration in the vehicle frame (``mount``: vehicle from sensor)."""
+    f = np.empty(3)
+    omega = np.empty(3)
+    for i in range(3):
+        f[i] = accel[i] - ba[i]
+        omega[i] = gyro[i] - bg[i]
+    a_world = np.empty(3)
+    for i in range(3):
+        a_world[i] = r[i, 0] * f[0] + r[i, 1] * f[1] + r[i, 2] * f[2]
+    a_world[2] -= gravity
+    for i in range(3):
+        p[i] += v[i] * dt + 0.5 * dt * dt * a_world[i]
+        v[i] += a_world[i] * dt
+    # the vehicle-frame acceleration without gravity: mount (f + r^T g_world)
+    body = np.empty(3)
+    for i in range(3):
+        body[i] = f[i] - r[2, i] * gravity
+    for i in range(3):
+        accel_body[i] = mount[i, 0] * body[0] + mount[i, 1] * body[1] + mount[i, 2] * body[2]
+    d_rot = np.empty((3, 3))
+    _exp_so3(omega[0] * dt, omega[1] * dt, omega[2] * dt, d_rot)
+    # the transition's blocks, with the attitude before this step
+    a = np.empty((3, 3))
+    b = np.empty((3, 3))
+    d = np.empty((3, 3))
+    for i in range(3):
+        # -(r skew(f)) dt, row i: skew(f) columns are (0, f2, -f1), (-f2, 0, f0), (f1, -f0, 0)
+        a[i, 0] = -(r[i, 1] * f[2] - r[i, 2] * f[1]) * dt
+        a[i, 1] = -(r[i, 2] * f[0] - r[i, 0] * f[2]) * dt
+        a[i, 2] = -(r[i, 0] * f[1] - r[i, 1] * f[0]) * dt
+        for k in range(3):
+            b[i, k] = -r[i, k] * dt
+            d[i, k] = d_rot[k, i]
+    _apply_transition(cov, dt, a, b, d, True)
+    _apply_transition(cov, dt, a, b, d, False)
+    for i in range(cov.shape[0]):
+        cov[i, i] += q[i]
+    if doubt[0] != 0.0 or doubt[1] != 0.0 or doubt[2] != 0.0:
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += r[i, k] * (doubt[k] * dt) ** 2 * r[j, k]
+                cov[3 + i, 3 + j] += acc
+    for i in range(3):
+        cov[6 + i, 6 + i] += (doubt[3 + i] * dt) ** 2
+    rotated = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            rotated[i, j] = r[i, 0] * d_rot[0, j] + r[i, 1] * d_rot[1, j] + r[i, 2] * d_rot[2, j]
+    r[:, :] = rotated
+
+
+@njit(cache=True)
+def joseph_update(cov: np.ndarray, h: np.ndarray, r: np.ndarray, gain: np.ndarray) -> None:
+    """``cov`` = (I - K h) cov (I - K h)^T + K r K^T in place, for the gain ``gain`` (K, n x m)."""
+    n, m = gain.shape
+    # (I - K h) cov = cov - K (h cov)
+    h_cov = np.zeros((m, n))
+    for a in range(m):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += h[a, k] * cov[k, j]
+            h_cov[a, j] = acc
+    left = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            acc = cov[i, j]
+            for a in range(m):
+                acc -= gain[i, a] * h_cov[a, j]
+            left[i, j] = acc
+    # left (I - K h)^T = left - (left h^T) K^T
+    left_ht = np.zeros((n, m))
+    for i in range(n):
+        for a in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += left[i, k] * h[a, k]
+            left_ht[i, a] = acc
+    k_r = np.zeros((n, m))
+    for i in range(n):
+        for a in range(m):
+            acc = 0.0
+            for c in range(m):
+                acc += gain[i, c] * r[c, a]
+            k_r[i, a] = acc
+    for i in range(n):
+        for j in range(n):
+            acc = left[i, j]
+            for a in range(m):
+                acc += (k_r[i, a] - left_ht[i, a]) * gain[j, a]
+            cov[i, j] = acc
+
+
+@njit(cache=True)
+def all_finite(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether every value of the two vectors is finite."""
+    for x in a:
+        if not math.isfinite(x):
+            return False
+    for x in b:
+        if not math.isfinite(x):
+            return False
+    return True
+
+
+@njit(cache=True)
+def covariance_ok(cov: np.ndarray) -> bool:
+    """Finite, with a non-negative diagonal (the cheap part of positive semi-definite)."""
+    n, m = cov.shape
+    for i in range(n):
+        for j in range(m):
+            if not math.isfinite(cov[i, j]):
+                return False
+        if i < m and cov[i, i] < 0.0:
+            return False
+    return True
+
+
+@njit(cache=True)
+def odometry(r: np.ndarray, v: np.ndarray, mount: np.ndarray, cov: np.ndarray, rate: np.ndarray, slide_arm: float,
+             yaw_rate_variance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """What the filter reports of the vehicle (base_link): (pose covariance (x, y, yaw), twist covariance
+    (vx, vy, vz, yaw rate), vehicle-frame velocity, heading, yaw rate). ``rate``: the bias-corrected gyro
+    reading; ``slide_arm``: the lever arm the sensor's sideways slide in a turn is taken off with (0: none);
+    ``yaw_rate_variance``: what the rate's noise adds to the bias's doubt."""
+    body_from_world = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            body_from_world[i, j] = mount[i, 0] * r[j, 0] + mount[i, 1] * r[j, 1] + mount[i, 2] * r[j, 2]
+    # heading of the vehicle x axis: world_from_vehicle = body_from_world^T
+    heading = math.atan2(body_from_world[0, 1], body_from_world[0, 0])
+    twist = np.zeros((4, 4))
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                for m in range(3):
+                    acc += body_from_world[i, k] * cov[3 + k, 3 + m] * body_from_world[j, m]
+            twist[i, j] = acc
+    twist[3, 3] = cov[14, 14] + yaw_rate_variance
+    pose = np.zeros((3, 3))
+    pose[0, 0], pose[0, 1], pose[1, 0], pose[1, 1] = cov[0, 0], cov[0, 1], cov[1, 0], cov[1, 1]
+    pose[2, 2] = cov[8, 8] + cov[17, 17]
+    pose[0, 2], pose[1, 2], pose[2, 0], pose[2, 1] = cov[0, 8], cov[1, 8], cov[0, 8], cov[1, 8]
+    velocity = np.empty(3)
+    for i in range(3):
+        velocity[i] = body_from_world[i, 0] * v[0] + body_from_world[i, 1] * v[1] + body_from_world[i, 2] * v[2]
+    velocity[1] -= (mount[2, 0] * rate[0] + mount[2, 1] * rate[1] + mount[2, 2] * rate[2]) * slide_arm
+    yaw_rate = r[2, 0] * rate[0] + r[2, 1] * rate[1] + r[2, 2] * rate[2]
+    return pose, twist, velocity, heading, yaw_rate
+
+
+@njit(cache=True)
+def saturation_doubt(accel: np.ndarray, gyro: np.ndarray, accel_range: float, gyro_range: float,
+                     doubt: np.ndarray) -> bool:
+    """Whether a reading sits at its range (``*_range`` > 0: the sensor's, 0: unknown); per axis, ``doubt``
+    (accel then gyro) becomes what a clipped reading may hide, half the range again."""
+    saturated = False
+    for i in range(3):
+        if accel_range > 0 and abs(accel[i]) >= 0.995 * accel_range:
+            doubt[i] = 0.5 * accel_range
+            saturated = True
+        if gyro_range > 0 and abs(gyro[i]) >= 0.995 * gyro_range:
+            doubt[3 + i] = 0.5 * gyro_range
+            saturated = True
+    return saturated
+
+
+@njit(cache=True)
+def clip_spike(accel: np.ndarray, mean: np.ndarray, var: np.ndarray, sigmas: float, floor: float, armed: bool,
+               mean_gain: float, var_gain: float, out: np.ndarray, removed: np.ndarray) -> bool:
+    """The spike gate's step (:class:`imu_velocity.spike_gate.SpikeGate`): ``out`` = the sample, each axis
+    clipped to ``mean`` ± (``sigmas`` sqrt(``var``) + ``floor``) when ``armed``, ``removed`` = what was cut;
+    then the running ``mean`` and ``var`` learn the (clipped) deviation with these gains. Returns whether
+    anything was cut."""
+    dev = np.empty(3)
+    for i in range(3):
+        dev[i] = accel[i] - mean[i]
+    cut = False
+    if armed:
+        bound = np.empty(3)
+        for i in range(3):
+            bound[i] = sigmas * math.sqrt(var[i]) + floor
+            if abs(dev[i]) > bound[i]:
+                cut = True
+        if cut:
+            for i in range(3):
+                clipped = min(max(dev[i], -bound[i]), bound[i])
+                removed[i] = dev[i] - clipped
+                dev[i] = clipped
+    for i in range(3):
+        out[i] = mean[i] + dev[i] if cut else accel[i]
+        mean[i] = mean[i] + mean_gain * dev[i]
+        var[i] = var[i] + var_gain * (dev[i] * dev[i] - var[i])
+    return cut
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel now, for the arrays the filter passes: a node calls
+    it before it subscribes, so its first samples do not wait for the compiler."""
+    n = 19
+    cov, v3, m3 = np.eye(n), np.zeros(3), np.eye(3)
+    propagate(np.zeros(3), np.zeros(3), np.eye(3), v3, v3, m3, cov, v3, v3, 0.01, 9.8, np.zeros(n), np.zeros(6),
+              np.zeros(3))
+    for m in (1, 2, 3):
+        joseph_update(cov, np.zeros((m, n)), np.eye(m), np.zeros((n, m)))
+    all_finite(v3, v3)
+    covariance_ok(cov)
+    odometry(m3, v3, m3, cov, v3, 0.0, 0.0)
+    saturation_doubt(v3, v3, 1.0, 1.0, np.zeros(6))
+    clip_spike(v3, np.zeros(3), np.ones(3), 8.0, 1.5, True, 0.1, 0.01, np.zeros(3), np.zeros(3))
