@@ -17,7 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .config import CompareConfig, EstimatorConfig
-from .errors import ImuVelocityError
+from .errors import ImuVelocityError, interruption
 
 __all__ = ['DEBUG_ENV', 'OutLock', 'compare_all', 'writable_folder']
 
@@ -72,6 +72,8 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
             write_odometry_bag(target, result.paths.values())
             files['odometry'] = str(target.relative_to(out))
     except Exception as exc:  # noqa: BLE001 - one recording's failure must not lose the others
+        if interruption(exc) is not None:
+            raise interruption(exc) from None
         if os.environ.get(DEBUG_ENV):
             raise
         if isinstance(exc, ImuVelocityError):

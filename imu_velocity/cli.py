@@ -15,7 +15,7 @@ from pathlib import Path
 from . import __version__
 from .batch import DEBUG_ENV, OutLock, compare_all, writable_folder
 from .config import CompareConfig, EstimatorConfig
-from .errors import ImuVelocityError
+from .errors import ImuVelocityError, interruption
 from .parameter_files import load_config
 
 __all__ = ['fill_block', 'main']
@@ -379,6 +379,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print('interrupted', file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - never a traceback unless asked for
+        if interruption(exc) is not None:
+            print('interrupted', file=sys.stderr)
+            return 130
         if args.debug:
             raise
         print(f'error: unexpected {type(exc).__name__}: {exc} (a bug in imu_velocity: --debug shows where)',

@@ -10,6 +10,7 @@ __all__ = [
     'InputFormatError',
     'IntegrationInputError',
     'TimestampError',
+    'interruption',
 ]
 
 
@@ -39,3 +40,11 @@ class ConfigError(ImuVelocityError, ValueError):
 
 class DeviceError(ImuVelocityError, OSError):
     """The IMU on the bus did not answer as an MPU-6050 should."""
+
+
+def interruption(exc: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C (or SIGTERM raised as one) behind ``exc``, if that is what it is: a signal handler's
+    exception raised while compiled code (numba) returns surfaces as a SystemError caused by it."""
+    if isinstance(exc, SystemError) and isinstance(exc.__cause__, KeyboardInterrupt):
+        return exc.__cause__
+    return None

@@ -35,18 +35,19 @@ from scipy.stats import chi2
 
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
-from .error_state import BA, BG, L, M, N_ERR, P, TH, V, initial_covariance, shared_state
+from .error_state import BA, BG, M, N_ERR, P, TH, V, initial_covariance, shared_state
 from .estimate import Estimate, FilterCounters
 from .health import FilterHealth
 from .measurements import forward_speed, non_holonomic, zero_rate, zero_velocity
 from .noise_adaptation import MovingStartLearner
 from .recovery import FaultRecovery
 from .rollback import LateZuptRollback
-from .rotation import exp_so3, rot_z, tilt_from_gravity, yaw_of
+from .rotation import rot_z, tilt_from_gravity, yaw_of
 from .spike_gate import SpikeGate
 from .standstill import NoiseFloor, StillDetector
 from .still_start import StillStart
-from .strapdown_kernels import all_finite, joseph_update, odometry, propagate, saturation_doubt
+from .strapdown_kernels import (all_finite, apply_update, innovation_distance, odometry, propagate,
+                                saturation_doubt)
 from .types import GRAVITY
 
 __all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator']
@@ -66,7 +67,8 @@ class StrapdownEstimator:
         """run the per-sample math compiled (:mod:`imu_velocity.strapdown_kernels`); uncompiled it is the
         reference the tests hold it to"""
         self._propagate = propagate if compiled else propagate.py_func
-        self._joseph_update = joseph_update if compiled else joseph_update.py_func
+        self._innovation_distance = innovation_distance if compiled else innovation_distance.py_func
+        self._apply_update = apply_update if compiled else apply_update.py_func
         self._odometry = odometry if compiled else odometry.py_func
         self._all_finite = all_finite if compiled else all_finite.py_func
         self._saturation_doubt = saturation_doubt if compiled else saturation_doubt.py_func
@@ -386,19 +388,17 @@ class StrapdownEstimator:
         """One EKF update, gated on its Mahalanobis distance. Beyond the gate a measurement is
         rejected (and accepted again after ``max_consecutive_rejections`` in a row), or with
         ``deweight`` applied with its covariance scaled up to put it on the gate."""
-        p_ht = self.P @ h.T
-        s = h @ p_ht + r
-        s_inv = np.linalg.inv(s)
+        m = innovation.size
+        p_ht, s_inv = np.empty((N_ERR, m)), np.empty((m, m))
+        d2 = self._innovation_distance(self.P, h, r, innovation, p_ht, s_inv)
         g = self.config.gating
         if g.enabled:
-            d2 = float(innovation @ s_inv @ innovation)
-            self.health.innovation(d2, innovation.size)
-            gate = self._gate(innovation.size)
+            self.health.innovation(d2, m)
+            gate = self._gate(m)
             if d2 > gate and deweight:
                 self.counters.gated[name] += 1
                 r = r * (d2 / gate)
-                s = h @ p_ht + r
-                s_inv = np.linalg.inv(s)
+                self._innovation_distance(self.P, h, r, innovation, p_ht, s_inv)
             elif d2 > gate:
                 run = self._rejections.get(name, 0) + 1
                 self._rejections[name] = run
@@ -406,16 +406,8 @@ class StrapdownEstimator:
                     self.counters.gated[name] += 1
                     return False
         self._rejections[name] = 0
-        k = p_ht @ s_inv
-        dx = k @ innovation
-        self._joseph_update(self.P, h, r, k)
-        self.p = self.p + dx[P]
-        self.v = self.v + dx[V]
-        self.R = self.R @ exp_so3(dx[TH])
-        self.ba = self.ba + dx[BA]
-        self.bg = self.bg + dx[BG]
-        self.mount = exp_so3(dx[M]) @ self.mount
-        self.lever += float(dx[L])
+        self.lever += self._apply_update(self.p, self.v, self.R, self.ba, self.bg, self.mount, self.P, h, r,
+                                         innovation, p_ht, s_inv)
         return True
 
     def _zupt(self, gyro: np.ndarray) -> None:

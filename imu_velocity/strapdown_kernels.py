@@ -12,8 +12,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ['all_finite', 'clip_spike', 'covariance_ok', 'joseph_update', 'odometry', 'propagate', 'saturation_doubt',
-           'warm_up']
+__all__ = ['all_finite', 'apply_update', 'clip_spike', 'covariance_ok', 'innovation_distance', 'joseph_update', 'odometry',
+           'propagate', 'saturation_doubt', 'warm_up']
 
 
 @njit(cache=True)
@@ -165,6 +165,110 @@ def joseph_update(cov: np.ndarray, h: np.ndarray, r: np.ndarray, gain: np.ndarra
 
 
 @njit(cache=True)
+def _invert(a: np.ndarray, out: np.ndarray) -> bool:
+    """``out`` = the inverse of the small matrix ``a`` (Gauss-Jordan, partial pivoting); False if singular."""
+    m = a.shape[0]
+    work = a.copy()
+    for i in range(m):
+        for j in range(m):
+            out[i, j] = 1.0 if i == j else 0.0
+    for col in range(m):
+        pivot = col
+        for row in range(col + 1, m):
+            if abs(work[row, col]) > abs(work[pivot, col]):
+                pivot = row
+        if work[pivot, col] == 0.0:
+            return False
+        if pivot != col:
+            for j in range(m):
+                work[col, j], work[pivot, j] = work[pivot, j], work[col, j]
+                out[col, j], out[pivot, j] = out[pivot, j], out[col, j]
+        scale = 1.0 / work[col, col]
+        for j in range(m):
+            work[col, j] *= scale
+            out[col, j] *= scale
+        for row in range(m):
+            if row != col:
+                factor = work[row, col]
+                if factor != 0.0:
+                    for j in range(m):
+                        work[row, j] -= factor * work[col, j]
+                        out[row, j] -= factor * out[col, j]
+    return True
+
+
+@njit(cache=True)
+def innovation_distance(cov: np.ndarray, h: np.ndarray, r: np.ndarray, innovation: np.ndarray, p_ht: np.ndarray,
+                        s_inv: np.ndarray) -> float:
+    """The squared Mahalanobis distance of a measurement's ``innovation`` (``h``: its Jacobian, ``r``: its
+    covariance); on the way ``p_ht`` = cov h^T and ``s_inv`` = (h cov h^T + r)^-1. NaN if that is singular."""
+    n, m = cov.shape[0], h.shape[0]
+    for i in range(n):
+        for a in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += cov[i, k] * h[a, k]
+            p_ht[i, a] = acc
+    s = np.empty((m, m))
+    for a in range(m):
+        for b in range(m):
+            acc = r[a, b]
+            for k in range(n):
+                acc += h[a, k] * p_ht[k, b]
+            s[a, b] = acc
+    if not _invert(s, s_inv):
+        s_inv[:, :] = np.nan
+        return np.nan
+    d2 = 0.0
+    for b in range(m):
+        acc = 0.0
+        for a in range(m):
+            acc += innovation[a] * s_inv[a, b]
+        d2 += acc * innovation[b]
+    return d2
+
+
+@njit(cache=True)
+def apply_update(p: np.ndarray, v: np.ndarray, att: np.ndarray, ba: np.ndarray, bg: np.ndarray, mount: np.ndarray,
+                 cov: np.ndarray, h: np.ndarray, r: np.ndarray, innovation: np.ndarray, p_ht: np.ndarray,
+                 s_inv: np.ndarray) -> float:
+    """The EKF update with the gain p_ht s_inv (:func:`innovation_distance`), in place: the covariance (Joseph
+    form) and the nominal state (position, velocity, attitude ``att`` turned by its error on the right, the
+    biases, the mount turned on the left). Returns the lever arm's correction."""
+    n, m = cov.shape[0], h.shape[0]
+    gain = np.empty((n, m))
+    dx = np.empty(n)
+    for i in range(n):
+        acc_dx = 0.0
+        for b in range(m):
+            acc = 0.0
+            for a in range(m):
+                acc += p_ht[i, a] * s_inv[a, b]
+            gain[i, b] = acc
+            acc_dx += acc * innovation[b]
+        dx[i] = acc_dx
+    joseph_update(cov, h, r, gain)
+    for i in range(3):
+        p[i] += dx[i]
+        v[i] += dx[3 + i]
+        ba[i] += dx[9 + i]
+        bg[i] += dx[12 + i]
+    turn = np.empty((3, 3))
+    turned = np.empty((3, 3))
+    _exp_so3(dx[6], dx[7], dx[8], turn)
+    for i in range(3):
+        for j in range(3):
+            turned[i, j] = att[i, 0] * turn[0, j] + att[i, 1] * turn[1, j] + att[i, 2] * turn[2, j]
+    att[:, :] = turned
+    _exp_so3(dx[15], dx[16], dx[17], turn)
+    for i in range(3):
+        for j in range(3):
+            turned[i, j] = turn[i, 0] * mount[0, j] + turn[i, 1] * mount[1, j] + turn[i, 2] * mount[2, j]
+    mount[:, :] = turned
+    return dx[18]
+
+
+@njit(cache=True)
 def all_finite(a: np.ndarray, b: np.ndarray) -> bool:
     """Whether every value of the two vectors is finite."""
     for x in a:
@@ -275,8 +379,12 @@ def warm_up() -> None:
     cov, v3, m3 = np.eye(n), np.zeros(3), np.eye(3)
     propagate(np.zeros(3), np.zeros(3), np.eye(3), v3, v3, m3, cov, v3, v3, 0.01, 9.8, np.zeros(n), np.zeros(6),
               np.zeros(3))
-    for m in (1, 2, 3):
-        joseph_update(cov, np.zeros((m, n)), np.eye(m), np.zeros((n, m)))
+    for m in (1, 2, 3, 4):
+        h, r = np.zeros((m, n)), np.eye(m)
+        p_ht, s_inv = np.zeros((n, m)), np.zeros((m, m))
+        innovation_distance(cov, h, r, np.zeros(m), p_ht, s_inv)
+        apply_update(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3), np.eye(3), np.eye(n), h, r,
+                     np.zeros(m), p_ht, s_inv)
     all_finite(v3, v3)
     covariance_ok(cov)
     odometry(m3, v3, m3, cov, v3, 0.0, 0.0)

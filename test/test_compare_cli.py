@@ -266,6 +266,29 @@ def test_an_unexpected_error_in_one_recording_keeps_the_others(tmp_path, capsys,
     assert [b['bag'] for b in kept['bags']] == [CASE2.name]
 
 
+def test_an_interruption_inside_compiled_code_is_an_interruption(tmp_path, capsys, monkeypatch):
+    """A signal handler's exception raised while a numba kernel returns surfaces as a SystemError caused by
+    it: that is SIGTERM (or Ctrl-C) all the same, not a failed recording."""
+    import imu_velocity.analysis as analysis
+    from imu_velocity.batch import _Interrupted
+
+    real = analysis.compare_recording
+
+    def interrupted(name, *args, **kwargs):
+        if name == 'case02_straight_asphalt_fast_low-2':
+            raise SystemError('CPUDispatcher(<function odometry>) returned a result with an exception set') \
+                from _Interrupted()
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(analysis, 'compare_recording', interrupted)
+    out = tmp_path / 'out'
+    assert main(['compare', str(CASE2), str(CASE2), '--out', str(out), '--no-figures', '--jobs', '1']) == 143
+    err = capsys.readouterr().err
+    assert 'interrupted: writing what is done' in err and 'unexpected' not in err
+    kept = json.loads((out / 'summary.incomplete.json').read_text())
+    assert [b['bag'] for b in kept['bags']] == [CASE2.name] and kept['not_done'] == [f'{CASE2.name}-2']
+
+
 def test_two_recordings_of_one_name_keep_their_own_outputs(tmp_path):
     other = tmp_path / 'elsewhere' / CASE2.name
     other.parent.mkdir()
