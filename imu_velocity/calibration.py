@@ -10,6 +10,7 @@ import numpy as np
 import yaml
 
 from .config import StillConfig
+from .kernels import accumulate_moments
 from .errors import ConfigError
 from .standstill import MEAN_SIGMAS, NoiseFloor, mean_threshold, spread_threshold, strict_spread_threshold
 from .types import GRAVITY
@@ -80,13 +81,8 @@ class RunningMoments:
         if self.n == 0:
             self.t0 = t
         self.t1 = t
-        row = np.empty(7)
-        row[0:3] = accel
-        row[3:6] = gyro
-        row[6] = math.sqrt(float(accel @ accel))
         self.n += 1
-        self._sum += row
-        self._sq += row * row
+        accumulate_moments(self._sum, self._sq, accel, gyro)
 
     def merge(self, other: RunningMoments) -> None:
         if other.n == 0:

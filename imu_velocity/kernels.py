@@ -7,10 +7,12 @@ filterpy version in :mod:`imu_velocity.kalman`, to 1e-9. ROS-free.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
-__all__ = ['decaying_sum', 'thesis_kalman_axes']
+__all__ = ['accumulate_moments', 'decaying_sum', 'thesis_kalman_axes']
 
 
 @njit(cache=True)
@@ -105,3 +107,17 @@ def decaying_sum(decay: np.ndarray, kicks: np.ndarray, first: float) -> np.ndarr
     for k in range(1, decay.size):
         out[k] = decay[k] * out[k - 1] + kicks[k]
     return out
+
+
+@njit(cache=True)
+def accumulate_moments(sums: np.ndarray, squares: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> None:
+    """One sample into running sums and sums of squares of the rows [accel xyz, gyro xyz, |accel|]
+    (:class:`imu_velocity.calibration.RunningMoments`)."""
+    for i in range(3):
+        sums[i] += accel[i]
+        squares[i] += accel[i] * accel[i]
+        sums[3 + i] += gyro[i]
+        squares[3 + i] += gyro[i] * gyro[i]
+    norm = math.sqrt(accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2])
+    sums[6] += norm
+    squares[6] += norm * norm

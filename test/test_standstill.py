@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imu_velocity.calibration import StillStretch
+from imu_velocity.calibration import RunningMoments, StillStretch
 from imu_velocity.config import StillConfig
+from imu_velocity.kernels import accumulate_moments
 from imu_velocity.standstill import SPREAD_FACTOR, NoiseFloor, StillDetector, spread_factor
 from imu_velocity.strapdown import StrapdownEstimator
 from imu_velocity.types import GRAVITY
@@ -124,3 +125,19 @@ def test_a_start_that_was_not_still_learns_the_floor_at_its_first_stop():
     assert not est.started_still and est.noise_floor is not None
     assert est.counters.still > 0
     assert np.linalg.norm(e.velocity_world) < 0.1
+
+
+def test_running_moments_are_the_samples_mean_and_variance_compiled_or_not():
+    rng = np.random.default_rng(3)
+    accel, gyro = rng.normal(0.0, 1.0, (500, 3)) + [0.0, 0.0, 9.8], rng.normal(0.0, 0.01, (500, 3))
+    moments = RunningMoments()
+    sums, squares = np.zeros(7), np.zeros(7)
+    for i in range(500):
+        moments.add(0.01 * i, accel[i], gyro[i])
+        accumulate_moments.py_func(sums, squares, accel[i], gyro[i])
+    rows = np.column_stack([accel, gyro, np.linalg.norm(accel, axis=1)])
+    np.testing.assert_allclose(moments.mean, rows.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(moments.var, rows.var(axis=0), rtol=1e-9)
+    np.testing.assert_array_equal(moments._sum, sums)
+    np.testing.assert_array_equal(moments._sq, squares)
+    assert moments.span == pytest.approx(4.99)
