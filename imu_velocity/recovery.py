@@ -67,11 +67,12 @@ class FaultRecovery:
         for stretch in (self.standing, self.beyond_doubt):
             stretch.floor = est.noise_floor
             stretch.add(t, accel, gyro)
-        speed = float(np.linalg.norm(est.v))
+        speed = est.speed
         shift = rotation_angle(est.mount @ self.mount_start.T)
         was = est.health.fault
         # without a still start there is no bias to have wandered from
-        bias_shift = float(np.linalg.norm(est.bg - self.bg_start)) if est.started_still else 0.0
+        drift = est.bg - self.bg_start
+        bias_shift = math.sqrt(drift.dot(drift)) if est.started_still else 0.0
         # no turning test here: a filter that is this far off may have its gyro bias wrong too, and no
         # vehicle turns steadily for that long shaking no more than it does standing
         beyond_doubt = self.beyond_doubt.stretch.span

@@ -187,6 +187,7 @@ class StillDetector:
         span = self._t[-1] - self._t[0]
         rate_error = 0.0 if floor is None else floor.mean_error(floor.gyro_block_norm, span)
         accel_error = 0.0 if floor is None else floor.mean_error(floor.accel_block_norm, span)
+        rate, linear = mean[2:5], mean[5:8]
         return (std < spread_threshold(c.accel_std, floor, len(self._t))
-                and float(np.linalg.norm(mean[2:5])) < mean_threshold(c.gyro_rate, rate_error)
-                and float(np.linalg.norm(mean[5:8])) < mean_threshold(c.linear_accel, accel_error))
+                and math.sqrt(rate.dot(rate)) < mean_threshold(c.gyro_rate, rate_error)
+                and math.sqrt(linear.dot(linear)) < mean_threshold(c.linear_accel, accel_error))

@@ -125,6 +125,11 @@ class StrapdownEstimator:
         self.recovery = FaultRecovery(self.config, smoother_pass=self.smoother_pass)
 
     @property
+    def speed(self) -> float:
+        """|v|, m/s (``v.dot(v)``: numpy's norm without its per-call checks, asked several times a sample)."""
+        return math.sqrt(self.v.dot(self.v))
+
+    @property
     def vehicle_from_sensor(self) -> np.ndarray:
         return self.mount
 
@@ -218,7 +223,7 @@ class StrapdownEstimator:
     def _learn_from_a_moving_start(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         """A start that was not still learns its noise and its floor later (:class:`MovingStartLearner`)."""
         learner = self._learner
-        learner.add(t, accel, gyro, float(np.linalg.norm(self.v)))
+        learner.add(t, accel, gyro, self.speed)
         if learner.accel_density is not None:
             self.accel_density = max(self.accel_density, learner.accel_density)
         if learner.floor is not None:
@@ -228,7 +233,7 @@ class StrapdownEstimator:
         """Restart the odometry here while moving: the pose goes back to the origin (facing where the
         vehicle faces) and the speed becomes unknown (its covariance widened as on a fault: the next
         standstill settles it); what the filter knows of attitude, biases, mount and lever arm stays."""
-        speed = float(np.linalg.norm(self.v))
+        speed = self.speed
         self.p = np.zeros(3)
         self.P[P, :] = 0.0
         self.P[:, P] = 0.0
@@ -254,12 +259,12 @@ class StrapdownEstimator:
         c = self.config
         self._predict(accel, gyro, dt, doubt)
         rate = gyro - self.bg
-        speed = float(np.linalg.norm(self.v))
+        speed = self.speed
         if self.rollback.replaying:
             still = False
         else:
             linear = accel - self.ba + self.R.T @ GRAVITY_WORLD
-            still = self.still_detector.push(t, float(np.linalg.norm(accel)), rate, linear)
+            still = self.still_detector.push(t, math.sqrt(accel.dot(accel)), rate, linear)
             # until its window fills (after the still start, after a gap) the detector holds its last word
             still = still if self.still_detector.full else self._last_still
             still = self._held(t, still)
