@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ['accumulate_moments', 'decaying_sum', 'thesis_kalman_axes']
+__all__ = ['accumulate_moments', 'decaying_sum', 'rodrigues', 'thesis_kalman_axes']
 
 
 @njit(cache=True)
@@ -121,3 +121,19 @@ def accumulate_moments(sums: np.ndarray, squares: np.ndarray, accel: np.ndarray,
     norm = math.sqrt(accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2])
     sums[6] += norm
     squares[6] += norm * norm
+
+
+@njit(cache=True)
+def rodrigues(x: float, y: float, z: float, out: np.ndarray) -> None:
+    """``out`` = the rotation matrix of the rotation vector (x, y, z) (Rodrigues' formula)."""
+    angle2 = x * x + y * y + z * z
+    if angle2 < 1e-16:
+        a, b = 1.0, 0.5
+    else:
+        angle = math.sqrt(angle2)
+        a = math.sin(angle) / angle
+        b = (1.0 - math.cos(angle)) / angle2
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    out[0, 0], out[0, 1], out[0, 2] = 1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y
+    out[1, 0], out[1, 1], out[1, 2] = b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x
+    out[2, 0], out[2, 1], out[2, 2] = b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from .kernels import rodrigues
+
 __all__ = ['exp_so3', 'rot_z', 'rotate_planar', 'skew', 'tilt_from_gravity', 'yaw_from_quaternion', 'yaw_of']
 
 
@@ -15,21 +17,10 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 def exp_so3(phi: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``phi`` (Rodrigues), written out for speed."""
-    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
-    angle2 = x * x + y * y + z * z
-    if angle2 < 1e-16:
-        a, b = 1.0, 0.5
-    else:
-        angle = math.sqrt(angle2)
-        a = math.sin(angle) / angle
-        b = (1.0 - math.cos(angle)) / angle2
-    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
-    return np.array([
-        [1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y],
-        [b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x],
-        [b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)],
-    ])
+    """Rotation matrix of the rotation vector ``phi`` (Rodrigues)."""
+    out = np.empty((3, 3))
+    rodrigues(float(phi[0]), float(phi[1]), float(phi[2]), out)
+    return out
 
 
 def rot_z(yaw: float) -> np.ndarray:

@@ -12,24 +12,23 @@ import math
 import numpy as np
 from numba import njit
 
+from .kernels import rodrigues
+
 __all__ = ['all_finite', 'apply_update', 'clip_spike', 'covariance_ok', 'innovation_distance', 'joseph_update', 'odometry',
            'propagate', 'saturation_doubt', 'warm_up']
 
 
 @njit(cache=True)
-def _exp_so3(x: float, y: float, z: float, out: np.ndarray) -> None:
-    """``out`` = the rotation matrix of the rotation vector (x, y, z) (Rodrigues)."""
-    angle2 = x * x + y * y + z * z
-    if angle2 < 1e-16:
-        a, b = 1.0, 0.5
-    else:
-        angle = math.sqrt(angle2)
-        a = math.sin(angle) / angle
-        b = (1.0 - math.cos(angle)) / angle2
-    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
-    out[0, 0], out[0, 1], out[0, 2] = 1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y
-    out[1, 0], out[1, 1], out[1, 2] = b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x
-    out[2, 0], out[2, 1], out[2, 2] = b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)
+def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray, b_transposed: bool) -> None:
+    """``out`` = a b, or a b^T with ``b_transposed``."""
+    rows, inner = a.shape
+    cols = out.shape[1]
+    for i in range(rows):
+        for j in range(cols):
+            acc = 0.0
+            for k in range(inner):
+                acc += a[i, k] * (b[j, k] if b_transposed else b[k, j])
+            out[i, j] = acc
 
 
 @njit(cache=True)
@@ -89,7 +88,7 @@ def propagate(p: np.ndarray, v: np.ndarray, r: np.ndarray, ba: np.ndarray, bg: n
     for i in range(3):
         accel_body[i] = mount[i, 0] * body[0] + mount[i, 1] * body[1] + mount[i, 2] * body[2]
     d_rot = np.empty((3, 3))
-    _exp_so3(omega[0] * dt, omega[1] * dt, omega[2] * dt, d_rot)
+    rodrigues(omega[0] * dt, omega[1] * dt, omega[2] * dt, d_rot)
     # the transition's blocks, with the attitude before this step
     a = np.empty((3, 3))
     b = np.empty((3, 3))
@@ -127,13 +126,8 @@ def joseph_update(cov: np.ndarray, h: np.ndarray, r: np.ndarray, gain: np.ndarra
     """``cov`` = (I - K h) cov (I - K h)^T + K r K^T in place, for the gain ``gain`` (K, n x m)."""
     n, m = gain.shape
     # (I - K h) cov = cov - K (h cov)
-    h_cov = np.zeros((m, n))
-    for a in range(m):
-        for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += h[a, k] * cov[k, j]
-            h_cov[a, j] = acc
+    h_cov = np.empty((m, n))
+    _product(h, cov, h_cov, False)
     left = np.empty((n, n))
     for i in range(n):
         for j in range(n):
@@ -142,20 +136,10 @@ def joseph_update(cov: np.ndarray, h: np.ndarray, r: np.ndarray, gain: np.ndarra
                 acc -= gain[i, a] * h_cov[a, j]
             left[i, j] = acc
     # left (I - K h)^T = left - (left h^T) K^T
-    left_ht = np.zeros((n, m))
-    for i in range(n):
-        for a in range(m):
-            acc = 0.0
-            for k in range(n):
-                acc += left[i, k] * h[a, k]
-            left_ht[i, a] = acc
-    k_r = np.zeros((n, m))
-    for i in range(n):
-        for a in range(m):
-            acc = 0.0
-            for c in range(m):
-                acc += gain[i, c] * r[c, a]
-            k_r[i, a] = acc
+    left_ht = np.empty((n, m))
+    _product(left, h, left_ht, True)
+    k_r = np.empty((n, m))
+    _product(gain, r, k_r, False)
     for i in range(n):
         for j in range(n):
             acc = left[i, j]
@@ -202,20 +186,11 @@ def innovation_distance(cov: np.ndarray, h: np.ndarray, r: np.ndarray, innovatio
                         s_inv: np.ndarray) -> float:
     """The squared Mahalanobis distance of a measurement's ``innovation`` (``h``: its Jacobian, ``r``: its
     covariance); on the way ``p_ht`` = cov h^T and ``s_inv`` = (h cov h^T + r)^-1. NaN if that is singular."""
-    n, m = cov.shape[0], h.shape[0]
-    for i in range(n):
-        for a in range(m):
-            acc = 0.0
-            for k in range(n):
-                acc += cov[i, k] * h[a, k]
-            p_ht[i, a] = acc
+    m = h.shape[0]
+    _product(cov, h, p_ht, True)
     s = np.empty((m, m))
-    for a in range(m):
-        for b in range(m):
-            acc = r[a, b]
-            for k in range(n):
-                acc += h[a, k] * p_ht[k, b]
-            s[a, b] = acc
+    _product(h, p_ht, s, False)
+    s += r
     if not _invert(s, s_inv):
         s_inv[:, :] = np.nan
         return np.nan
@@ -255,12 +230,12 @@ def apply_update(p: np.ndarray, v: np.ndarray, att: np.ndarray, ba: np.ndarray, 
         bg[i] += dx[12 + i]
     turn = np.empty((3, 3))
     turned = np.empty((3, 3))
-    _exp_so3(dx[6], dx[7], dx[8], turn)
+    rodrigues(dx[6], dx[7], dx[8], turn)
     for i in range(3):
         for j in range(3):
             turned[i, j] = att[i, 0] * turn[0, j] + att[i, 1] * turn[1, j] + att[i, 2] * turn[2, j]
     att[:, :] = turned
-    _exp_so3(dx[15], dx[16], dx[17], turn)
+    rodrigues(dx[15], dx[16], dx[17], turn)
     for i in range(3):
         for j in range(3):
             turned[i, j] = turn[i, 0] * mount[0, j] + turn[i, 1] * mount[1, j] + turn[i, 2] * mount[2, j]
