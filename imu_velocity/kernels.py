@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ['accumulate_moments', 'decaying_sum', 'rodrigues', 'thesis_kalman_axes']
+__all__ = ['accumulate_moments', 'decaying_sum', 'rodrigues', 'thesis_kalman_axes', 'window_push']
 
 
 @njit(cache=True)
@@ -137,3 +137,29 @@ def rodrigues(x: float, y: float, z: float, out: np.ndarray) -> None:
     out[0, 0], out[0, 1], out[0, 2] = 1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y
     out[1, 0], out[1, 1], out[1, 2] = b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x
     out[2, 0], out[2, 1], out[2, 2] = b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)
+
+
+@njit(cache=True)
+def window_push(times: np.ndarray, rows: np.ndarray, sums: np.ndarray, head_count: np.ndarray, t: float,
+                accel_norm: float, rate: np.ndarray, linear_accel: np.ndarray, window_s: float,
+                min_samples: int) -> None:
+    """One sample into the still detector's window (:class:`imu_velocity.standstill.StillDetector`): a ring
+    of stamps and rows [|a|, |a|^2, rate xyz, gravity-free accel xyz] (``head_count``: its oldest slot and
+    length; it must have room for one more) and their running ``sums``; then the oldest samples leave
+    while the window spans more than ``window_s`` and holds more than ``min_samples``."""
+    capacity = times.size
+    slot = (head_count[0] + head_count[1]) % capacity
+    times[slot] = t
+    rows[slot, 0] = accel_norm
+    rows[slot, 1] = accel_norm * accel_norm
+    for i in range(3):
+        rows[slot, 2 + i] = rate[i]
+        rows[slot, 5 + i] = linear_accel[i]
+    for i in range(8):
+        sums[i] += rows[slot, i]
+    head_count[1] += 1
+    while t - times[head_count[0]] > window_s and head_count[1] > min_samples:
+        for i in range(8):
+            sums[i] -= rows[head_count[0], i]
+        head_count[0] = (head_count[0] + 1) % capacity
+        head_count[1] -= 1

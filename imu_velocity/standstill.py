@@ -15,13 +15,13 @@ ZUPT literature, with the noise taken from the data).
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from .config import StillConfig
+from .kernels import window_push
 
 __all__ = ['NoiseFloor', 'StillDetector', 'mean_threshold', 'spread_factor', 'spread_threshold',
            'strict_spread_threshold']
@@ -38,6 +38,8 @@ QUIET_FRACTION = 0.5
 """with no noise floor known, a standstill beyond doubt shakes less than this part of ``still.accel_std``"""
 MIN_WINDOW_SAMPLES = 6
 """a window holds at least this many samples (a 10 Hz sensor stretches it to 0.6 s)"""
+WINDOW_CAPACITY = 256
+"""the still detector's ring starts with room for this many samples, and doubles when full"""
 
 
 @dataclass(frozen=True)
@@ -143,13 +145,13 @@ class StillDetector:
     def __init__(self, config: StillConfig, floor: NoiseFloor | None = None) -> None:
         self.config = config
         self.floor = floor
-        self._t: deque[float] = deque()
-        self._rows: deque[np.ndarray] = deque()
+        self._times = np.empty(WINDOW_CAPACITY)
+        self._rows = np.empty((WINDOW_CAPACITY, 8))
         self.reset()
 
     def reset(self) -> None:
-        self._t.clear()
-        self._rows.clear()
+        self._head_count = np.zeros(2, dtype=np.int64)
+        """the window's oldest slot in the ring (``_times``, ``_rows``) and how many samples it holds"""
         self._sum = np.zeros(8)
 
     @property
@@ -158,36 +160,47 @@ class StillDetector:
         return self.config.window_s if self.floor is None else self.floor.window_s(self.config)
 
     def push(self, t: float, accel_norm: float, rate: np.ndarray, linear_accel: np.ndarray) -> bool:
-        row = np.empty(8)
-        row[0] = accel_norm
-        row[1] = accel_norm * accel_norm
-        row[2:5] = rate
-        row[5:8] = linear_accel
-        self._t.append(t)
-        self._rows.append(row)
-        self._sum += row
-        window = self.window_s
-        while t - self._t[0] > window and len(self._t) > MIN_WINDOW_SAMPLES:
-            self._t.popleft()
-            self._sum -= self._rows.popleft()
+        if self._head_count[1] == self._times.size:
+            self._grow()
+        window_push(self._times, self._rows, self._sum, self._head_count, t, accel_norm, rate, linear_accel,
+                    self.window_s, MIN_WINDOW_SAMPLES)
         return self.is_still
+
+    def _grow(self) -> None:
+        """Twice the room (a window of seconds at a high rate), the samples in order from slot 0."""
+        head, count = int(self._head_count[0]), int(self._head_count[1])
+        order = (head + np.arange(count)) % self._times.size
+        times, rows = np.empty(2 * self._times.size), np.empty((2 * self._times.size, 8))
+        times[:count], rows[:count] = self._times[order], self._rows[order]
+        self._times, self._rows = times, rows
+        self._head_count[0] = 0
+
+    @property
+    def _samples(self) -> int:
+        return int(self._head_count[1])
+
+    @property
+    def _span(self) -> float:
+        """From the window's first stamp to its last, s."""
+        head, count = int(self._head_count[0]), int(self._head_count[1])
+        return float(self._times[(head + count - 1) % self._times.size] - self._times[head]) if count else 0.0
 
     @property
     def full(self) -> bool:
-        return len(self._t) >= MIN_WINDOW_SAMPLES and self._t[-1] - self._t[0] >= 0.8 * self.window_s
+        return self._samples >= MIN_WINDOW_SAMPLES and self._span >= 0.8 * self.window_s
 
     @property
     def is_still(self) -> bool:
         if not self.full:
             return False
         c = self.config
-        mean = self._sum / len(self._t)
+        mean = self._sum / self._samples
         std = math.sqrt(max(mean[1] - mean[0] * mean[0], 0.0))
         floor = self.floor
-        span = self._t[-1] - self._t[0]
+        span = self._span
         rate_error = 0.0 if floor is None else floor.mean_error(floor.gyro_block_norm, span)
         accel_error = 0.0 if floor is None else floor.mean_error(floor.accel_block_norm, span)
         rate, linear = mean[2:5], mean[5:8]
-        return (std < spread_threshold(c.accel_std, floor, len(self._t))
+        return (std < spread_threshold(c.accel_std, floor, self._samples)
                 and math.sqrt(rate.dot(rate)) < mean_threshold(c.gyro_rate, rate_error)
                 and math.sqrt(linear.dot(linear)) < mean_threshold(c.linear_accel, accel_error))

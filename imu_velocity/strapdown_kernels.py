@@ -14,8 +14,8 @@ from numba import njit
 
 from .kernels import rodrigues
 
-__all__ = ['all_finite', 'apply_update', 'clip_spike', 'covariance_ok', 'innovation_distance', 'joseph_update', 'odometry',
-           'propagate', 'saturation_doubt', 'warm_up']
+__all__ = ['all_finite', 'apply_update', 'clip_spike', 'covariance_ok', 'innovation_distance', 'joseph_update',
+           'odometry', 'propagate', 'saturation_doubt', 'warm_up']
 
 
 @njit(cache=True)

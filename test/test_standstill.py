@@ -141,3 +141,20 @@ def test_running_moments_are_the_samples_mean_and_variance_compiled_or_not():
     np.testing.assert_array_equal(moments._sum, sums)
     np.testing.assert_array_equal(moments._sq, squares)
     assert moments.span == pytest.approx(4.99)
+
+
+def test_the_window_keeps_its_last_seconds_as_it_grows_past_its_first_room():
+    """A window of seconds at 1 kHz holds thousands of samples: its ring grows, and the window is still
+    exactly the last ``window_s`` of samples (their sums, their span)."""
+    det = StillDetector(StillConfig(window_s=2.0, max_window_s=2.0))
+    rng = np.random.default_rng(4)
+    t = np.arange(5000) * 1e-3
+    norms = 9.8 + rng.normal(0, 0.01, 5000)
+    rates, linear = rng.normal(0, 1e-3, (5000, 3)), rng.normal(0, 1e-3, (5000, 3))
+    for i in range(5000):
+        det.push(t[i], norms[i], rates[i], linear[i])
+    assert det._times.size > 2000 and det.is_still
+    inside = t >= t[-1] - 2.0 - 1e-9
+    assert det._samples == inside.sum() and det._span == pytest.approx(2.0)
+    np.testing.assert_allclose(det._sum[0], norms[inside].sum(), rtol=1e-12)
+    np.testing.assert_allclose(det._sum[2:5], rates[inside].sum(axis=0), atol=1e-12)
