@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from .errors import IntegrationInputError
 
@@ -39,6 +38,8 @@ class AxisKalman:
 
     def __init__(self, config: ThesisKalmanConfig | None = None,
                  rng: np.random.Generator | None = None) -> None:
+        from filterpy.kalman import KalmanFilter  # the reference only: filterpy imports scipy.stats (0.3 s)
+
         self.config = config or ThesisKalmanConfig()
         self.kf = KalmanFilter(dim_x=3, dim_z=1)
         self.kf.H = np.array([[1.0, 0.0, 0.0]])

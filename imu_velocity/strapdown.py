@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import chdtri
 
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
@@ -385,7 +385,7 @@ class StrapdownEstimator:
     def _gate(self, dof: int) -> float:
         key = (dof, self.config.gating.chi2_probability)
         if key not in self._gate_cache:
-            self._gate_cache[key] = float(chi2.ppf(key[1], dof))
+            self._gate_cache[key] = float(chdtri(dof, 1.0 - key[1]))  # the chi-square quantile
         return self._gate_cache[key]
 
     def _correct(self, name: str, innovation: np.ndarray, h: np.ndarray, r: np.ndarray,
