@@ -72,8 +72,9 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
             write_odometry_bag(target, result.paths.values())
             files['odometry'] = str(target.relative_to(out))
     except Exception as exc:  # noqa: BLE001 - one recording's failure must not lose the others
-        if interruption(exc) is not None:
-            raise interruption(exc) from None
+        interrupted = interruption(exc)
+        if interrupted is not None:
+            raise interrupted from None
         if os.environ.get(DEBUG_ENV):
             raise
         if isinstance(exc, ImuVelocityError):

@@ -10,8 +10,8 @@ import numpy as np
 import yaml
 
 from .config import StillConfig
-from .kernels import accumulate_moments
 from .errors import ConfigError
+from .kernels import accumulate_moments
 from .standstill import MEAN_SIGMAS, NoiseFloor, mean_threshold, spread_threshold, strict_spread_threshold
 from .types import GRAVITY
 

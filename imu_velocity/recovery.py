@@ -90,7 +90,7 @@ class FaultRecovery:
         if est.health.fault is None:
             # a filter that started moving has had no still start: the first standstill beyond doubt and
             # clearly quieter than the driving is one (a noisy sensor shows a steady cruise as standing)
-            if not est.started_still and beyond_doubt >= c.calibration.duration_s and self._clearly_quieter():
+            if not est.started_still and self._clear_standstill(beyond_doubt):
                 self._reinitialise(est, t, beyond_doubt)
             return
         if was is None:
@@ -126,7 +126,11 @@ class FaultRecovery:
         c = self.config
         if max(beyond_doubt, self.standing_for(est)) >= c.health.standstill_s:
             return True
-        return beyond_doubt >= c.calibration.duration_s and self._clearly_quieter()
+        return self._clear_standstill(beyond_doubt)
+
+    def _clear_standstill(self, beyond_doubt: float) -> bool:
+        """Beyond doubt for the calibration time and clearly quieter than the driving."""
+        return beyond_doubt >= self.config.calibration.duration_s and self._clearly_quieter()
 
     def _driving(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         """One sample of what the filter takes for driving: the spread of |a| per second of it."""

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels import rodrigues
+from .kernels import accumulate_moments, rodrigues, window_push
 
 __all__ = ['all_finite', 'apply_update', 'clip_spike', 'covariance_ok', 'innovation_distance', 'joseph_update',
            'odometry', 'propagate', 'saturation_doubt', 'warm_up']
@@ -115,9 +115,7 @@ def propagate(p: np.ndarray, v: np.ndarray, r: np.ndarray, ba: np.ndarray, bg: n
     for i in range(3):
         cov[6 + i, 6 + i] += (doubt[3 + i] * dt) ** 2
     rotated = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            rotated[i, j] = r[i, 0] * d_rot[0, j] + r[i, 1] * d_rot[1, j] + r[i, 2] * d_rot[2, j]
+    _product(r, d_rot, rotated, False)
     r[:, :] = rotated
 
 
@@ -231,14 +229,10 @@ def apply_update(p: np.ndarray, v: np.ndarray, att: np.ndarray, ba: np.ndarray, 
     turn = np.empty((3, 3))
     turned = np.empty((3, 3))
     rodrigues(dx[6], dx[7], dx[8], turn)
-    for i in range(3):
-        for j in range(3):
-            turned[i, j] = att[i, 0] * turn[0, j] + att[i, 1] * turn[1, j] + att[i, 2] * turn[2, j]
+    _product(att, turn, turned, False)
     att[:, :] = turned
     rodrigues(dx[15], dx[16], dx[17], turn)
-    for i in range(3):
-        for j in range(3):
-            turned[i, j] = turn[i, 0] * mount[0, j] + turn[i, 1] * mount[1, j] + turn[i, 2] * mount[2, j]
+    _product(turn, mount, turned, False)
     mount[:, :] = turned
     return dx[18]
 
@@ -276,9 +270,7 @@ def odometry(r: np.ndarray, v: np.ndarray, mount: np.ndarray, cov: np.ndarray, r
     reading; ``slide_arm``: the lever arm the sensor's sideways slide in a turn is taken off with (0: none);
     ``yaw_rate_variance``: what the rate's noise adds to the bias's doubt."""
     body_from_world = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            body_from_world[i, j] = mount[i, 0] * r[j, 0] + mount[i, 1] * r[j, 1] + mount[i, 2] * r[j, 2]
+    _product(mount, r, body_from_world, True)
     # heading of the vehicle x axis: world_from_vehicle = body_from_world^T
     heading = math.atan2(body_from_world[0, 1], body_from_world[0, 0])
     twist = np.zeros((4, 4))
@@ -348,10 +340,13 @@ def clip_spike(accel: np.ndarray, mean: np.ndarray, var: np.ndarray, sigmas: flo
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel now, for the arrays the filter passes: a node calls
+    """Compile (or load from numba's cache) every kernel the filter runs per sample, for the arrays it passes
+    (these, and the still stretches' and the still detector's in :mod:`imu_velocity.kernels`): a node calls
     it before it subscribes, so its first samples do not wait for the compiler."""
     n = 19
     cov, v3, m3 = np.eye(n), np.zeros(3), np.eye(3)
+    accumulate_moments(np.zeros(7), np.zeros(7), v3, v3)
+    window_push(np.zeros(8), np.zeros((8, 8)), np.zeros(8), np.zeros(2, dtype=np.int64), 0.0, 9.8, v3, v3, 0.3, 6)
     propagate(np.zeros(3), np.zeros(3), np.eye(3), v3, v3, m3, cov, v3, v3, 0.01, 9.8, np.zeros(n), np.zeros(6),
               np.zeros(3))
     for m in (1, 2, 3, 4):
