@@ -89,6 +89,9 @@ class CalibrationConfig:
     max_wait_s: float = param(
         30.0, 'give up waiting for a still start after this long and start from the samples seen',
         low=0.0, high=3600.0)
+    moving_tilt_s: float = param(
+        0.5, 'a start already moving (an initial speed given, or no calibration) takes its tilt from the mean '
+        'specific force over this long (0: its first sample alone), s', low=0.0, high=60.0)
 
 
 @dataclass

@@ -29,6 +29,10 @@ SHARED_TIME_REVERSAL = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0
 change sign, gravity and the accelerometer bias do not."""
 
 
+MOVING_START_GYRO_BIAS_SIGMA = math.radians(1.0)
+"""rad/s per axis: what a filter that has not stood still knows of its gyro bias"""
+
+
 def initial_covariance(config: EstimatorConfig, still: bool, gyro_var: np.ndarray, samples: int,
                        accel_mean: np.ndarray, sensor_to_world: np.ndarray) -> np.ndarray:
     """The prior of a filter starting from a still stretch (``still``) or from one sample."""
@@ -44,7 +48,7 @@ def initial_covariance(config: EstimatorConfig, still: bool, gyro_var: np.ndarra
     if still:
         p0[BG] = gyro_var / max(samples, 1) + math.radians(0.01) ** 2
     else:
-        p0[BG] = math.radians(1.0) ** 2
+        p0[BG] = MOVING_START_GYRO_BIAS_SIGMA**2
     tilt = c.nhc.mount_tilt_sigma_deg
     p0[M] = np.radians([tilt, tilt, 10.0 if c.nhc.estimate_mount_yaw else 0.0]) ** 2
     p0[L] = c.nhc.lever_arm_sigma_m**2

@@ -149,5 +149,4 @@ class FaultRecovery:
 
     def standing_for(self, est: StrapdownEstimator) -> float:
         """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s."""
-        doubt = 3.0 * math.sqrt(max(float(np.trace(est.P[BG, BG])), 0.0))
-        return self.standing.still_span(est.bg, self.config.still.gyro_rate + doubt)
+        return self.standing.still_span(est.bg, est.turn_tolerance)

@@ -30,7 +30,7 @@ import numpy as np
 
 from .calibration import StillStretch
 from .config import EstimatorConfig
-from .error_state import SHARED_SIZE, SHARED_TIME_REVERSAL
+from .error_state import BG, SHARED_SIZE, SHARED_TIME_REVERSAL
 from .integration import cumulative_trapezoid
 from .rotation import rotate_planar
 from .strapdown import Estimate, StrapdownEstimator
@@ -145,11 +145,7 @@ class StopSmoother:
 
     def _start_segment(self) -> None:
         self._rows = _Rows(_ROW)
-        self._shared_index: list[int] = []
-        self._shared: list[np.ndarray] = []
-        self._shared_covariance: list[np.ndarray] = []
-        self._shared_faulted: list[bool] = []
-        self._last_shared = -math.inf
+        self._track = _SharedTrack()
         self._moved = False
         self._broken_at_start = self._standing.broken
         self._stop: tuple[float, float] | None = None
@@ -161,7 +157,8 @@ class StopSmoother:
         row[0], row[1:4], row[4:7] = t, accel, gyro
         estimate = self.forward.update(t, accel, gyro)
         if estimate is not None:
-            self._record(row, estimate)
+            _record(row, estimate)
+            self._track.add(self._rows.n, self.forward, estimate)
         self._rows.append(row)
         self._standing.floor = self.forward.noise_floor
         self._standing.add(t, accel, gyro)
@@ -189,7 +186,7 @@ class StopSmoother:
 
     def _standing_for(self) -> float:
         """How long the samples have been one still stretch, not turning (s)."""
-        return self._standing.still_span(self.forward.bg, self.config.still.gyro_rate)
+        return self._standing.still_span(self.forward.bg, self.forward.turn_tolerance)
 
     def finish(self) -> SmoothedSegment | None:
         """The end of the data: smooth what is left if it ends standing long enough for the backward
@@ -200,58 +197,74 @@ class StopSmoother:
         return self._close(ends_at_stop=self._stop is not None
                            or self._standing_for() >= self.config.calibration.duration_s)
 
-    def _record(self, row: np.ndarray, e: Estimate) -> None:
-        row[_T] = e.t
-        row[_VB] = e.velocity_body[:2]
-        row[_HEADING] = e.heading
-        row[_ACCEL] = e.accel_body
-        row[_STILL] = e.still
-        row[_CALIBRATING] = e.calibrating
-        if not e.calibrating and e.t - self._last_shared >= SHARED_PERIOD_S * 0.999:
-            self._last_shared = e.t
-            q, c = _weighed_shared_state(self.forward, e)
-            self._shared_index.append(self._rows.n)
-            self._shared.append(q)
-            self._shared_covariance.append(c)
-            self._shared_faulted.append(e.fault is not None)
-
     def _close(self, ends_at_stop: bool, upto: int | None = None) -> SmoothedSegment:
         """Smooth the rows before ``upto`` (all of them by default); the rest start the next segment."""
         everything = self._rows.view()
         upto = len(everything) if upto is None else upto
         rows = everything[:upto]
-        index = np.array(self._shared_index, dtype=int)
-        inside = index < upto
-        m = SHARED_SIZE
-        q_f = np.array(self._shared).reshape(-1, m)
-        c_f = np.array(self._shared_covariance).reshape(-1, m, m)
-        at = index[inside]
-        faulted_f = np.array(self._shared_faulted, dtype=bool)
+        track, after = self._track.split(upto)
+        started_still = self.forward.started_still
+        if ends_at_stop and not self.segments and track.started_still is False:
+            rows, track = self._rerun_knowing_the_stop(rows)
+            started_still = track.started_still
+        at, q_f, c_f, faulted_f = track.arrays()
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
         if ends_at_stop:
             backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], self.forward.late_window_s))
         else:
-            backward = _Backward(np.full_like(q_f[inside], np.nan), np.full_like(c_f[inside], np.nan), False, {},
-                                 np.zeros(int(inside.sum()), dtype=bool))
-        fused = _combine(q_f[inside], c_f[inside], backward, self.forward.started_still, faulted_f[inside])
+            backward = _Backward(np.full_like(q_f, np.nan), np.full_like(c_f, np.nan), False, {},
+                                 np.zeros(at.size, dtype=bool))
+        fused = _combine(q_f, c_f, backward, started_still, faulted_f)
         segment = self._path(rows, at, fused, ends_at_stop, backward.counters)
         self.segments.append(segment)
-        self._carry_over(everything[upto:].copy(), index[~inside] - upto, q_f[~inside], c_f[~inside],
-                         faulted_f[~inside])
+        self._carry_over(everything[upto:].copy(), after)
         return segment
 
-    def _carry_over(self, rows: np.ndarray, index: np.ndarray, shared: np.ndarray, covariance: np.ndarray,
-                    faulted: np.ndarray) -> None:
+    def _carry_over(self, rows: np.ndarray, track: _SharedTrack) -> None:
         """Start the next segment with the rows (and their shared states) that came after the stop."""
-        last_shared = self._last_shared
         self._start_segment()
-        self._last_shared = last_shared
+        self._track = track
         for row in rows:
             self._rows.append(row)
-        self._shared_index = [int(i) for i in index]
-        self._shared = list(shared)
-        self._shared_covariance = list(covariance)
-        self._shared_faulted = [bool(f) for f in faulted]
+
+    def _rerun_knowing_the_stop(self, rows: np.ndarray) -> tuple[np.ndarray, _SharedTrack]:
+        """A drive that started moving, run forward once more to its first stop, knowing from the start the
+        gyro bias about the level axes that the stop shows. The first run had to learn the bias while
+        driving, and the tilt it gathered meanwhile (a degree a second from a 1 deg/s bias) stays: no car
+        constraint sees a pitch error, and it becomes forward acceleration."""
+        bias, covariance = self._stop_gyro_bias(rows)
+        estimator = StrapdownEstimator(self.config, smoother_pass=True)
+        rows = rows.copy()
+        rows[:, 7:] = np.nan
+        track = _SharedTrack()
+        told = False
+        for n, row in enumerate(rows):
+            e = estimator.update(float(row[0]), row[1:4], row[4:7])
+            if not told and estimator.initialised:
+                told = True
+                walk = self.config.noise.gyro_bias_random_walk**2 * float(rows[-1, 0] - row[0])
+                estimator.take_gyro_bias(bias, covariance + np.eye(3) * walk)
+            if e is not None:
+                _record(row, e)
+                track.add(n, estimator, e)
+        return rows, track
+
+    def _stop_gyro_bias(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The gyro bias about the level axes from the mean rate over the stop that ends ``rows`` (a steady
+        cruise that passed for one has no roll or pitch rate either), about the vertical the forward pass's;
+        and its covariance."""
+        first, last = self._stop if self._stop is not None else (self._standing.stretch.t0,
+                                                                  self._standing.stretch.t1)
+        stop = rows[(rows[:, 0] >= first) & (rows[:, 0] <= last)]
+        up = stop[:, 1:4].mean(axis=0)
+        up /= np.linalg.norm(up)
+        vertical = np.outer(up, up)
+        level = np.eye(3) - vertical
+        forward = self.forward
+        bias = level @ stop[:, 4:7].mean(axis=0) + vertical @ forward.bg
+        covariance = (level @ np.diag(stop[:, 4:7].var(axis=0) / len(stop)) @ level
+                      + vertical @ forward.P[BG, BG] @ vertical)
+        return bias, covariance
 
     def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> _Backward:
         n = len(rows)
@@ -299,6 +312,60 @@ class StopSmoother:
             self._end = (float(t[-1]), xy[-1].copy(), world[-1].copy())
         return SmoothedSegment(t, xy, world, heading, rows[kept, _ACCEL], rows[kept, _STILL] == 1.0,
                                ends_at_stop, counters)
+
+
+def _record(row: np.ndarray, e: Estimate) -> None:
+    """A pass's estimate into its sample's row."""
+    row[_T] = e.t
+    row[_VB] = e.velocity_body[:2]
+    row[_HEADING] = e.heading
+    row[_ACCEL] = e.accel_body
+    row[_STILL] = e.still
+    row[_CALIBRATING] = e.calibrating
+
+
+class _SharedTrack:
+    """A forward pass's shared state (and its covariance, and whether the pass was faulty) at most every
+    :data:`SHARED_PERIOD_S`, with the row each belongs to."""
+
+    def __init__(self, last: float = -math.inf) -> None:
+        self.index: list[int] = []
+        self.state: list[np.ndarray] = []
+        self.covariance: list[np.ndarray] = []
+        self.faulted: list[bool] = []
+        self.last = last
+        self.started_still: bool | None = None
+        """whether the pass had started still when it first kept a state"""
+
+    def add(self, row: int, estimator: StrapdownEstimator, e: Estimate) -> None:
+        if e.calibrating or e.t - self.last < SHARED_PERIOD_S * 0.999:
+            return
+        if self.started_still is None:
+            self.started_still = estimator.started_still
+        self.last = e.t
+        q, c = _weighed_shared_state(estimator, e)
+        self.index.append(row)
+        self.state.append(q)
+        self.covariance.append(c)
+        self.faulted.append(e.fault is not None)
+
+    def split(self, upto: int) -> tuple[_SharedTrack, _SharedTrack]:
+        """The states of rows before ``upto``, and those after (their rows renumbered from ``upto``)."""
+        before, after = _SharedTrack(self.last), _SharedTrack(self.last)
+        before.started_still = self.started_still
+        for i, q, c, f in zip(self.index, self.state, self.covariance, self.faulted):
+            part, row = (before, i) if i < upto else (after, i - upto)
+            part.index.append(row)
+            part.state.append(q)
+            part.covariance.append(c)
+            part.faulted.append(f)
+        return before, after
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(row index, shared state, covariance, faulted) as arrays."""
+        m = SHARED_SIZE
+        return (np.array(self.index, dtype=int), np.array(self.state).reshape(-1, m),
+                np.array(self.covariance).reshape(-1, m, m), np.array(self.faulted, dtype=bool))
 
 
 def _weighed_shared_state(estimator: StrapdownEstimator, e: Estimate) -> tuple[np.ndarray, np.ndarray]:

@@ -35,7 +35,8 @@ from scipy.special import chdtri
 
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
-from .error_state import BA, BG, M, N_ERR, P, TH, V, initial_covariance, shared_state
+from .error_state import (BA, BG, M, MOVING_START_GYRO_BIAS_SIGMA, N_ERR, P, TH, V, initial_covariance,
+                          shared_state)
 from .estimate import Estimate, FilterCounters
 from .health import FilterHealth
 from .measurements import forward_speed, non_holonomic, zero_rate, zero_velocity
@@ -111,6 +112,7 @@ class StrapdownEstimator:
         self.counters = FilterCounters()
         self._still_start = StillStart(self.config)
         self._learner = MovingStartLearner(self.config)
+        self._moving_start: list[tuple[float, np.ndarray, np.ndarray]] = []
         self._rejections: dict[str, int] = {}
         self._last_still = False
         self._moving_since: float | None = None
@@ -128,6 +130,14 @@ class StrapdownEstimator:
     def speed(self) -> float:
         """|v|, m/s (``v.dot(v)``: numpy's norm without its per-call checks, asked several times a sample)."""
         return math.sqrt(self.v.dot(self.v))
+
+    @property
+    def turn_tolerance(self) -> float:
+        """The mean bias-corrected rate below which a stretch of samples is not a turn, rad/s:
+        ``still.gyro_rate`` and three stds of the gyro bias's doubt. A filter that has not stood still keeps
+        its prior doubt: what it learns of the bias while driving, it learns with the tilt it gathered."""
+        doubt = float(np.trace(self.P[BG, BG])) if self.started_still else 3.0 * MOVING_START_GYRO_BIAS_SIGMA**2
+        return self.config.still.gyro_rate + 3.0 * math.sqrt(max(doubt, 0.0))
 
     @property
     def vehicle_from_sensor(self) -> np.ndarray:
@@ -194,6 +204,11 @@ class StrapdownEstimator:
         self.counters.samples += 1
         if not self.initialised:
             return self._calibrate(t, accel, gyro)
+        return self._advance(t, accel, gyro, known_still)
+
+    def _advance(self, t: float, accel: np.ndarray, gyro: np.ndarray, known_still: bool = False) -> Estimate:
+        """One accepted sample through the running filter."""
+        c = self.config
         dt = t - self.t
         self.t = t
         if dt > c.max_dt:
@@ -228,6 +243,13 @@ class StrapdownEstimator:
             self.accel_density = max(self.accel_density, learner.accel_density)
         if learner.floor is not None:
             self.noise_floor = self.still_detector.floor = learner.floor
+
+    def take_gyro_bias(self, bias: np.ndarray, covariance: np.ndarray) -> None:
+        """The gyro bias is known (say, from a stop later in the recording), to ``covariance`` (rad/s)^2."""
+        self.bg = np.asarray(bias, dtype=float).copy()
+        self.P[BG, :] = 0.0
+        self.P[:, BG] = 0.0
+        self.P[BG, BG] = covariance
 
     def restart_moving(self) -> None:
         """Restart the odometry here while moving: the pose goes back to the origin (facing where the
@@ -345,8 +367,7 @@ class StrapdownEstimator:
         self.counters.calibrating += 1
         self.t = t
         if c.initial_speed > 0 or not c.calibration.enabled:
-            self._initialise(t, accel, gyro, still=False)
-            return self._estimate(gyro, calibrating=True)
+            return self._start_moving(t, accel, gyro)
         found = self._still_start.add(t, accel, gyro)
         if found is not None:
             if found.floor is not None:
@@ -355,6 +376,26 @@ class StrapdownEstimator:
                 self.accel_density, self.gyro_density = found.densities
             self._initialise_from(t, found.stats, found.still)
         return self._estimate(gyro, calibrating=True)
+
+    def _start_moving(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> Estimate:
+        """A start already moving takes its tilt from the mean specific force of its first
+        ``calibration.moving_tilt_s`` (a single sample of a vibrating car is degrees off), then runs those
+        samples from the first; meanwhile the vehicle drives on at the initial speed."""
+        held = self._moving_start
+        held.append((t, accel, gyro))
+        t0 = held[0][0]
+        if t - t0 < self.config.calibration.moving_tilt_s:
+            self.v = np.array([self.config.initial_speed, 0.0, 0.0])
+            self.p = self.v * (t - t0)
+            return self._estimate(gyro, calibrating=True)
+        self._moving_start = []
+        self.p = np.zeros(3)
+        self._initialise(t0, np.mean([a for _, a, _ in held], axis=0), held[0][2], still=False)
+        if len(held) == 1:
+            return self._estimate(gyro, calibrating=True)
+        for ti, ai, gi in held[1:]:
+            estimate = self._advance(ti, ai, gi)
+        return estimate
 
     def _initialise_from(self, t: float, stats: RunningMoments, still: bool) -> None:
         """Start from the mean and spread of a stretch of samples (:class:`RunningMoments`)."""

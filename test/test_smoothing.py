@@ -63,6 +63,27 @@ def test_stop_by_stop_smoothing_beats_the_forward_pass_on_stop_and_go():
     assert s.end_error_m < 0.03 * truth.distance  # the real drives: 0.4-3.9 % (gyro scale errors turn the path)
 
 
+def test_a_drive_that_starts_moving_is_run_again_knowing_the_bias_its_first_stop_shows():
+    """An uncalibrated gyro (0.8 deg/s about the level axes) and a drive that starts moving: the forward pass
+    learns the bias while driving and keeps the tilt it gathered meanwhile; the smoother runs it once more
+    knowing the bias from the first stop. Without that second run: 2.0, 5.1 and 1.2 % on these three legs."""
+    imu, truth = simulate(URBAN_CASE, rate_hz=50.0)
+    moving = truth.speed > 0.01
+    starts = [float(truth.t[k + 1]) for k in np.flatnonzero(~moving[:-1] & moving[1:])]
+    stops = [float(truth.t[k + 1]) for k in np.flatnonzero(moving[:-1] & ~moving[1:])]
+    errors = []
+    for leg in range(3):
+        begin, end = starts[leg] + 0.3 * (stops[leg] - starts[leg]), stops[leg] + 4.0
+        k, j = (imu.t >= begin) & (imu.t <= end), (truth.t >= begin) & (truth.t <= end)
+        cut = ImuSeries(imu.t[k], imu.accel[k], imu.gyro[k] + np.radians([0.8, -0.8, 0.2]),
+                        accel_range=imu.accel_range, gyro_range=imu.gyro_range)
+        leg_truth = GroundTruth(truth.t[j], truth.xy[j] - truth.xy[j][0], truth.speed[j], truth.yaw[j])
+        path, counters = planar_strapdown_smoothed(cut, EstimatorConfig(initial_speed=float(leg_truth.speed[0])))
+        assert counters['segments'] == 1
+        errors.append(abs(score_path(path, leg_truth, 10.0)[0].distance_error_pct))
+    assert np.mean(errors) < 1.5
+
+
 def test_the_worker_process_smooths_exactly_as_in_process():
     imu, _, _ = two_legs()
     worker = SmootherWorker(EstimatorConfig())

@@ -343,6 +343,35 @@ def test_a_moving_start_takes_its_noise_from_its_first_seconds():
     assert densities[0.3] == pytest.approx(0.3 * np.sqrt(2.0 / 100.0), rel=0.15)
 
 
+def test_a_moving_start_takes_its_tilt_from_a_window_not_from_one_shaken_sample():
+    """One sample of a vibrating car is degrees off level; the start's tilt comes from the mean over
+    ``calibration.moving_tilt_s``, and the samples it waited for are run, none lost, the vehicle driving on
+    at its initial speed meanwhile."""
+    t = np.arange(0.0, 3.0, 0.01)
+    gyro = np.zeros((t.size, 3))
+    tilts = {}
+    for window in (0.0, 0.5):
+        angles = []
+        for seed in range(8):
+            accel = np.array([0.0, 0.0, GRAVITY]) + np.random.default_rng(seed).normal(0.0, 0.6, (t.size, 3))
+            config = EstimatorConfig(initial_speed=10.0)
+            config.calibration.moving_tilt_s = window
+            est = StrapdownEstimator(config)
+            held = [est.update(t[i], accel[i], gyro[i]) for i in range(60)]
+            up = est.R.T @ np.array([0.0, 0.0, 1.0])
+            angles.append(math.degrees(math.acos(min(1.0, up[2]))))
+        tilts[window] = float(np.mean(angles))
+        if window:
+            assert all(e.calibrating for e in held[:50]) and not held[55].calibrating
+            # meanwhile at the initial speed, and then from the first sample on
+            assert held[49].position[0] == pytest.approx(10.0 * 0.49)
+            assert held[55].position[0] == pytest.approx(10.0 * 0.55, abs=0.05)
+            assert est.counters.samples == 60
+    # 0.6 m/s^2 of shake per sample is 3.5 deg; 50 samples' mean, 0.5 deg
+    assert tilts[0.0] > 2.0
+    assert tilts[0.5] < 1.0
+
+
 def test_calibrating_says_it_does_not_know_its_speed():
     """Before the still start is complete (or after a reset while driving) the velocity is unknown: no
     zero covariance a fusion node would trust, and no 'still' from samples that are not."""
