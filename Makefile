@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test fuzz colcon tf2-overlay bags bench bench-live results robustness loo simcheck clean
+.PHONY: venv demo test fuzz colcon tf2-overlay bags bench bench-live results robustness moving-starts loo simcheck clean
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -85,6 +85,10 @@ clean:
 # Issue 9's suite: every shared car drive as recorded and under each class of change (~11 min on 2 cores)
 robustness: venv
 	$(BIN)/python bench/robustness.py --data $(DATA) --readme README.md
+
+# every shared car drive as if switched on while driving, at eight points of the drive (~5 min)
+moving-starts: venv
+	$(BIN)/python bench/moving_starts.py --data $(DATA) --readme README.md
 
 # Issue 9's leave-one-drive-out choice of one estimator setting: the suite once per candidate value
 # (~7 min each on 2 cores; the other settings as configured), then the README's table of left-out

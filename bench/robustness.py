@@ -18,6 +18,7 @@ import json
 import os
 import statistics
 import sys
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
@@ -33,7 +34,7 @@ from imu_velocity.cli import fill_block  # noqa: E402
 from imu_velocity.config import CompareConfig, EstimatorConfig  # noqa: E402
 from imu_velocity.parameter_files import load_config, parse_parameter_yaml  # noqa: E402
 from imu_velocity.errors import ImuVelocityError  # noqa: E402
-from imu_velocity.perturbations import PERTURBATIONS  # noqa: E402
+from imu_velocity.perturbations import PERTURBATIONS, change_named  # noqa: E402
 
 CAR_DRIVES = ('rtklib_drive0708', 'wid_trial02', 'wid_trial03', 'wid_trial04', 'wid_trial07', 'neu_aaronpan_drive')
 FILTERS = ('kalman', 'kalman_forward')
@@ -54,8 +55,8 @@ def run_case(args: tuple[str, str, str, int, str | None, dict]) -> dict:
     series, truth = _load(Path(data), drive)
     if change != 'as_recorded':
         rng = np.random.default_rng([seed, CAR_DRIVES.index(drive) if drive in CAR_DRIVES else 99,
-                                     list(PERTURBATIONS).index(change)])
-        series, truth = PERTURBATIONS[change](series, truth, rng)
+                                     list(PERTURBATIONS).index(change) if change in PERTURBATIONS else 99])
+        series, truth = change_named(change)(series, truth, rng)
     estimator = load_config(EstimatorConfig, config_path, 'velocity_estimator', overrides)
     initial = float(truth.speed[0]) if truth.speed is not None and truth.speed.size else 0.0
     if initial > 0.3:
@@ -70,6 +71,23 @@ def run_case(args: tuple[str, str, str, int, str | None, dict]) -> dict:
         row[f'{method}_max_speed'] = float(np.max(path.speed)) if path.speed.size else 0.0
     row['diverged'] = any(row[f'{m}_max_speed'] > limit for m in FILTERS)
     return row
+
+
+def run_cases(cases: list[tuple], jobs: int) -> list[dict]:
+    """:func:`run_case` on each case, ``jobs`` at a time, rows in the cases' order."""
+    if jobs > 1:
+        with ProcessPoolExecutor(jobs) as pool:
+            return list(pool.map(run_case, cases))
+    return [run_case(c) for c in cases]
+
+
+def parameter_overrides(items: list[str]) -> dict:
+    """``--set NAME=VALUE`` items as estimator parameter overrides (YAML values)."""
+    overrides = {}
+    for item in items:
+        name, _, value = item.partition('=')
+        overrides[name] = parse_parameter_yaml(value)
+    return overrides
 
 
 def table(rows: list[dict]) -> str:
@@ -153,33 +171,33 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     drives = [d for d in args.drives.split(',') if d]
     changes = [c for c in args.changes.split(',') if c]
-    unknown = [c for c in changes if c != 'as_recorded' and c not in PERTURBATIONS]
-    if unknown:
-        parser.error(f'unknown change(s) {", ".join(unknown)}; known: as_recorded, {", ".join(PERTURBATIONS)}')
+    for change in changes:
+        if change != 'as_recorded':
+            try:
+                change_named(change)
+            except KeyError as exc:
+                parser.error(f'{exc.args[0]} (or as_recorded)')
     missing = [d for d in drives if not (Path(args.data) / d).exists()]
     if missing:
         parser.error(f'{args.data}: no recording(s) {", ".join(missing)}')
-    overrides = {}
-    for item in args.set:
-        name, _, value = item.partition('=')
-        overrides[name] = parse_parameter_yaml(value)
+    overrides = parameter_overrides(args.set)
     cases = [(args.data, d, c, args.seed, args.config, overrides) for d in drives for c in changes]
-    if args.from_rows:
-        rows = json.loads(Path(args.from_rows).read_text())
-    elif args.jobs > 1:
-        with ProcessPoolExecutor(args.jobs) as pool:
-            rows = list(pool.map(run_case, cases))
-    else:
-        rows = [run_case(c) for c in cases]
-    text = table(rows)
-    print('kalman % / kalman_forward % distance error (✗: a speed above twice the truth maximum + 5 m/s)')
-    print(text)
+    rows = json.loads(Path(args.from_rows).read_text()) if args.from_rows else run_cases(cases, args.jobs)
+    return report(rows, 'kalman % / kalman_forward % distance error', args, parser,
+                  {(TABLE_START, TABLE_END): table, (BAR_START, BAR_END): bar_lines})
+
+
+def report(rows: list[dict], title: str, args: argparse.Namespace, parser: argparse.ArgumentParser,
+           blocks: dict[tuple[str, str], Callable[[list[dict]], str]]) -> int:
+    """The table, the rows (``--json-rows``), the README blocks (``--readme``) and, last, the JSON summary."""
+    print(f'{title} (✗: a speed above twice the truth maximum + 5 m/s)')
+    print(table(rows))
     if args.json_rows:
         Path(args.json_rows).write_text(json.dumps(rows, indent=1))
     if args.readme:
         try:
-            fill_block(Path(args.readme), TABLE_START, TABLE_END, text)
-            fill_block(Path(args.readme), BAR_START, BAR_END, bar_lines(rows))
+            for (start, end), text in blocks.items():
+                fill_block(Path(args.readme), start, end, text(rows))
         except ImuVelocityError as exc:
             parser.error(str(exc))
     print(json.dumps(summary(rows)))

@@ -20,13 +20,17 @@ from .types import GroundTruth, ImuSeries
 __all__ = [
     'PERTURBATIONS',
     'Perturbation',
+    'START_AT',
     'add_white_noise',
     'add_biases',
     'back_to_back',
     'block_average',
+    'change_named',
     'insert_idle',
     'jitter_and_drop',
     'longest_truth_stop',
+    'start_at',
+    'start_moving',
     'tilt_mount',
 ]
 
@@ -150,6 +154,49 @@ def back_to_back(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator
     return _series(series, t, accel, gyro), truth2
 
 
+def start_at(series: ImuSeries, truth: GroundTruth, start: float) -> tuple[ImuSeries, GroundTruth]:
+    """The recording from stamp ``start`` on (a logger switched on then)."""
+    keep, kept = series.t >= start, truth.t >= start
+    cut = replace(series, t=series.t[keep], accel=series.accel[keep], gyro=series.gyro[keep],
+                  stamp_ns=None if series.stamp_ns is None else series.stamp_ns[keep])
+    return cut, GroundTruth(truth.t[kept], truth.xy[kept], None if truth.speed is None else truth.speed[kept],
+                            None if truth.yaw is None else truth.yaw[kept])
+
+
+def start_moving(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
+                 min_speed: float = 2.0) -> tuple[ImuSeries, GroundTruth]:
+    """The recording from a random instant in its middle half where the truth drives at ``min_speed`` or
+    more (a logger switched on while driving): run it with ``--initial-speed`` = the truth's first speed."""
+    if truth.speed is None or truth.t.size < 2:
+        return series, truth
+    lo, hi = np.quantile(series.t, [0.25, 0.75])
+    speed = np.interp(series.t, truth.t, truth.speed)
+    candidates = np.flatnonzero((series.t >= lo) & (series.t <= hi) & (speed >= min_speed))
+    if candidates.size == 0:
+        return series, truth
+    return start_at(series, truth, float(series.t[int(rng.choice(candidates))]))
+
+
+START_AT = 'start_at_'
+"""``start_at_F``: the recording from fraction F of its span on (:func:`change_named`)"""
+
+
+def change_named(name: str) -> Perturbation:
+    """A change by name: one of :data:`PERTURBATIONS`, or ``start_at_F`` (the recording from fraction F of
+    its span on, moving or standing there)."""
+    if name in PERTURBATIONS:
+        return PERTURBATIONS[name]
+    if name.startswith(START_AT):
+        try:
+            fraction = float(name[len(START_AT):])
+        except ValueError:
+            fraction = -1.0
+        if 0.0 <= fraction < 1.0:
+            return lambda series, truth, rng: start_at(
+                series, truth, float(series.t[0] + fraction * (series.t[-1] - series.t[0])))
+    raise KeyError(f'no change {name!r}: expected one of {", ".join(PERTURBATIONS)} or {START_AT}F, 0 <= F < 1')
+
+
 def _at_rate(rate_hz: float) -> Perturbation:
     return lambda series, truth, rng: block_average(series, truth, rng, rate_hz)
 
@@ -164,5 +211,6 @@ PERTURBATIONS: dict[str, Perturbation] = {
     'white_noise': add_white_noise,
     'jitter_drop': jitter_and_drop,
     'back_to_back': back_to_back,
+    'start_moving': start_moving,
 }
 """Every class of change the suite applies, by name."""

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from imu_velocity.perturbations import (PERTURBATIONS, add_biases, back_to_back, block_average, insert_idle,
-                                        jitter_and_drop, tilt_mount)
+                                        jitter_and_drop, start_moving, tilt_mount)
 from imu_velocity.types import GRAVITY, GroundTruth, ImuSeries
 
 
@@ -59,6 +59,15 @@ def test_back_to_back_doubles_the_route():
     twice, truth2 = back_to_back(imu, truth, np.random.default_rng(0))
     assert len(twice) == 2 * len(imu) and np.all(np.diff(twice.t) > 0)
     assert truth2.distance == pytest.approx(2 * truth.distance, rel=0.01)
+
+
+def test_a_start_while_moving_cuts_in_the_middle_half_at_speed():
+    imu, truth = drive()
+    for seed in range(5):
+        cut, cut_truth = start_moving(imu, truth, np.random.default_rng(seed))
+        assert 10.0 <= cut.t[0] <= 30.0 and cut.t[-1] == imu.t[-1]
+        assert cut_truth.speed[0] == 5.0 and cut_truth.t[0] >= cut.t[0]
+        assert cut_truth.distance == pytest.approx(5.0 * (30.0 - cut.t[0]), abs=2.0)
 
 
 def test_every_change_runs():

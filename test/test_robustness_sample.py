@@ -36,3 +36,12 @@ def test_the_suite_prints_its_json_last(shared_data, capsys):
     assert set(last) == {'cases', 'kalman_median_pct', 'kalman_max_pct', 'forward_median_pct', 'forward_max_pct',
                          'diverged'}
     assert last['cases'] == 1 and last['kalman_max_pct'] <= 3.0
+
+
+def test_a_drive_switched_on_while_moving_keeps_its_smoothed_distance(shared_data):
+    """wid_trial02 from halfway, moving at 4 m/s with its gyro bias of a degree per second unknown: smoothed
+    within 5 % (+142 % before the moving start took its tilt from a window and the smoother ran such a drive
+    again knowing the bias its first stop shows; `make moving-starts` has the rest)."""
+    row = _bench().run_case((str(shared_data), 'wid_trial02', 'start_at_0.5', 1, None, {}))
+    assert row['initial_speed'] > 3.0
+    assert abs(row['kalman']) <= 5.0
