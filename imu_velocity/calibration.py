@@ -147,6 +147,8 @@ class StillStretch:
         self._block = RunningMoments()
         self.broken = 0
         """how many times the stretch started over"""
+        self.moved_off = False
+        """whether it last started over on a block whose means moved away (not on a shake)"""
 
     def reset(self) -> None:
         self.stretch.reset()
@@ -179,12 +181,14 @@ class StillStretch:
         block.add(t, accel, gyro)
         if block.span < self.block_s:
             return
-        if self.stretch.n and self._agrees(block):
+        agrees = bool(self.stretch.n) and self._agrees(block)
+        if agrees:
             self.stretch.merge(block)
             if self._quiet(self.stretch):
                 self._add_block_mean(block)
                 block.reset()
                 return
+        self.moved_off = bool(self.stretch.n) and not agrees
         self.broken += int(self.stretch.n > 0 or not self._quiet(block))
         self.stretch.reset()
         self.block_means.reset()

@@ -32,6 +32,8 @@ class StillStartResult:
     floor: NoiseFloor | None = None
     densities: tuple[float, float] | None = None
     """(accelerometer, gyro) noise densities learnt from the stretch, where adapted"""
+    driven_off: bool = False
+    """the stretch ended with the vehicle driving off, before a whole calibration time"""
 
 
 class StillStart:
@@ -41,6 +43,8 @@ class StillStart:
         self.config = config
         self.finder = StillStretch(config.still, start=True)
         self._started: float | None = None
+        self._first: StillStretch | None = None
+        """the stretch standing since the first sample, as it last grew"""
 
     @property
     def standing(self) -> bool:
@@ -52,17 +56,31 @@ class StillStart:
         if self._started is None:
             self._started = t
         finder = self.finder
+        grown = finder.stretch.n
         finder.add(t, accel, gyro)
+        if finder.broken == 0 and finder.stretch.n > grown:
+            self._first = copy.deepcopy(finder)
+        elif finder.broken and self._first is not None:
+            # driven off before a whole calibration time: standing at the start for half of it is a still
+            # start (a shake that broke it: wait for a whole one, as before)
+            first, self._first = self._first, None
+            if finder.moved_off and first.stretch.span >= 0.5 * c.calibration.duration_s:
+                return self._result(first, still=True, driven_off=True)
         stats = finder.stretch
         still = stats.span >= c.calibration.duration_s
         if not still and t - self._started < c.calibration.max_wait_s:
             return None
         if stats.n == 0:
             stats.add(t, accel, gyro)
+        return self._result(finder, still)
+
+    def _result(self, finder: StillStretch, still: bool, driven_off: bool = False) -> StillStartResult:
+        stats = finder.stretch
         floor = finder.noise_floor() if still else None
         densities = None
-        if still and c.noise.adapt_from_still_start and stats.span > 0:
-            densities = still_start_densities(stats, floor, c.noise)
-        result = StillStartResult(copy.deepcopy(stats), still, floor, densities)
-        finder.reset()
+        if still and self.config.noise.adapt_from_still_start and stats.span > 0:
+            densities = still_start_densities(stats, floor, self.config.noise)
+        result = StillStartResult(copy.deepcopy(stats), still, floor, densities, driven_off)
+        self.finder.reset()
+        self._first = None
         return result

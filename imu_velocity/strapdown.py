@@ -375,6 +375,8 @@ class StrapdownEstimator:
             if found.densities is not None:
                 self.accel_density, self.gyro_density = found.densities
             self._initialise_from(t, found.stats, found.still)
+            # it stood at the start, and drives now
+            self._last_still = self._last_still and not found.driven_off
         return self._estimate(gyro, calibrating=True)
 
     def _start_moving(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> Estimate:

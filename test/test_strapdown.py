@@ -372,6 +372,22 @@ def test_a_moving_start_takes_its_tilt_from_a_window_not_from_one_shaken_sample(
     assert tilts[0.5] < 1.0
 
 
+def test_a_still_start_cut_short_by_driving_off_is_still_a_still_start():
+    """Logging began 1.5 s before the car drove off: the filter does not wait half a minute for a whole
+    calibration time of standing while it drives (reporting zero speed); the short stand is its still start."""
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 6.5, 0.01)
+    forward = np.where(t >= 1.5, 1.0, 0.0)
+    accel = np.stack([forward, np.zeros_like(t), np.full_like(t, GRAVITY)], axis=1) + rng.normal(0, 0.05, (t.size, 3))
+    gyro = rng.normal(0.0, 0.002, (t.size, 3))
+    est = StrapdownEstimator()
+    estimates = [est.update(t[i], accel[i], gyro[i]) for i in range(t.size)]
+    started = next(i for i, e in enumerate(estimates) if not e.calibrating)
+    assert est.started_still and t[started] < 2.0
+    # 5 m/s by the end, but for the detector block that showed the drive-off (a third of a second)
+    assert 4.2 < est.speed < 5.2
+
+
 def test_calibrating_says_it_does_not_know_its_speed():
     """Before the still start is complete (or after a reset while driving) the velocity is unknown: no
     zero covariance a fusion node would trust, and no 'still' from samples that are not."""
