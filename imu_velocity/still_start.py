@@ -1,7 +1,8 @@
 """The still-start calibration: the filter waits for the vehicle to stand before it starts.
 
-Samples go in (:meth:`StillStart.add`) until a still stretch of ``calibration.duration_s`` is found, or
-``calibration.max_wait_s`` has passed without one. The stretch's means are the gyro bias, the tilt and the
+Samples go in (:meth:`StillStart.add`) until a still stretch of ``calibration.duration_s`` is found, the
+stretch standing since the first sample ends after half of that with the vehicle driving off, or
+``calibration.max_wait_s`` has passed without either. The stretch's means are the gyro bias, the tilt and the
 accelerometer offset along gravity; its spread is the noise floor the standstill detectors judge later
 stops by (:class:`~imu_velocity.standstill.NoiseFloor`) and, where ``noise.adapt_from_still_start``, the
 noise the filter assumes (:func:`~imu_velocity.noise_adaptation.still_start_densities`). ROS-free.
