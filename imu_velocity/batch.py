@@ -11,8 +11,9 @@ import os
 import shutil
 import signal
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -61,7 +62,8 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
                 series = replace(series, skipped=series.skipped + truth.notes)
                 for line in truth.notes:
                     print(f'warning: {bag}: {line}', file=sys.stderr)
-        result = compare_recording(name, series, truth, compare, estimator, _progress(name) if progress else None)
+        result = compare_recording(name, series, truth, compare, estimator,
+                                   _watched(_progress(name) if progress else None))
         for line in result.series.skipped[len(series.skipped):]:
             print(f'warning: {bag}: {line}', file=sys.stderr)
         files = write_bag_outputs(result, out) if figures else {}
@@ -146,8 +148,25 @@ class _Interrupted(KeyboardInterrupt):
     """SIGTERM, raised as Ctrl-C is: stop, and write what is done."""
 
 
+_SIGNALLED = threading.Event()
+"""set by SIGTERM: a handler's exception raised inside a finalizer is swallowed ('Exception ignored in'),
+so the work also checks this between chunks of samples (:func:`_watched`)"""
+
+
 def _interrupt(_signum, _frame) -> None:
+    _SIGNALLED.set()
     raise _Interrupted
+
+
+def _watched(report: Callable[[str, float], None] | None) -> Callable[[str, float], None]:
+    """A progress callback that stops the work once SIGTERM came, and reports through ``report``."""
+    def call(method: str, fraction: float) -> None:
+        if _SIGNALLED.is_set():
+            raise _Interrupted
+        if report is not None:
+            report(method, fraction)
+
+    return call
 
 
 def _worker_start() -> None:
@@ -159,6 +178,7 @@ def _worker_start() -> None:
 
 
 def _compare_in_worker(*work) -> tuple[object | None, dict[str, str], str | None]:
+    _SIGNALLED.clear()
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         return _compare_one(*work)
@@ -209,6 +229,7 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
     results, files, failed = [], {}, []
     not_done: list[str] = []
     interrupted: KeyboardInterrupt | None = None
+    _SIGNALLED.clear()
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         # in the order given, whatever the order they finish in: the same output as one job
