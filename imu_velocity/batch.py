@@ -158,6 +158,15 @@ def _interrupt(_signum, _frame) -> None:
     raise _Interrupted
 
 
+def _quiet_unraisable(hook):
+    """``sys.unraisablehook`` that leaves out SIGTERM's exception swallowed in a finalizer (the flag carries it)."""
+    def call(unraisable) -> None:
+        if not isinstance(unraisable.exc_value, _Interrupted):
+            hook(unraisable)
+
+    return call
+
+
 def _watched(report: Callable[[str, float], None] | None) -> Callable[[str, float], None]:
     """A progress callback that stops the work once SIGTERM came, and reports through ``report``."""
     def call(method: str, fraction: float) -> None:
@@ -179,6 +188,7 @@ def _worker_start() -> None:
 
 def _compare_in_worker(*work) -> tuple[object | None, dict[str, str], str | None]:
     _SIGNALLED.clear()
+    sys.unraisablehook = _quiet_unraisable(sys.__unraisablehook__)
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         return _compare_one(*work)
@@ -230,6 +240,7 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
     not_done: list[str] = []
     interrupted: KeyboardInterrupt | None = None
     _SIGNALLED.clear()
+    sys.unraisablehook = _quiet_unraisable(sys.__unraisablehook__)
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         # in the order given, whatever the order they finish in: the same output as one job
