@@ -167,6 +167,20 @@ def _quiet_unraisable(hook):
     return call
 
 
+def _unwind_on_sigterm() -> tuple[object, object]:
+    """From here on SIGTERM unwinds the work as Ctrl-C does (:func:`_interrupt`); what to put back
+    (:func:`_restore`): the previous handler and unraisable hook."""
+    _SIGNALLED.clear()
+    hook = sys.unraisablehook
+    sys.unraisablehook = _quiet_unraisable(sys.__unraisablehook__)
+    return signal.signal(signal.SIGTERM, _interrupt), hook
+
+
+def _restore(previous: tuple[object, object]) -> None:
+    handler, sys.unraisablehook = previous
+    signal.signal(signal.SIGTERM, handler)
+
+
 def _watched(report: Callable[[str, float], None] | None) -> Callable[[str, float], None]:
     """A progress callback that stops the work once SIGTERM came, and reports through ``report``."""
     def call(method: str, fraction: float) -> None:
@@ -187,15 +201,13 @@ def _worker_start() -> None:
 
 
 def _compare_in_worker(*work) -> tuple[object | None, dict[str, str], str | None]:
-    _SIGNALLED.clear()
-    sys.unraisablehook = _quiet_unraisable(sys.__unraisablehook__)
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    previous = _unwind_on_sigterm()
     try:
         return _compare_one(*work)
     except KeyboardInterrupt:
         os._exit(128 + signal.SIGTERM)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        _restore(previous)
 
 
 def _stop_workers(pool, wait_s: float = 10.0) -> None:
@@ -239,9 +251,7 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
     results, files, failed = [], {}, []
     not_done: list[str] = []
     interrupted: KeyboardInterrupt | None = None
-    _SIGNALLED.clear()
-    sys.unraisablehook = _quiet_unraisable(sys.__unraisablehook__)
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    previous = _unwind_on_sigterm()
     try:
         # in the order given, whatever the order they finish in: the same output as one job
         for name, (result, bag_files, error) in zip(names, outcomes):
@@ -258,7 +268,7 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
         not_done = names[len(results) + len(failed):]
         print('interrupted: writing what is done', file=sys.stderr)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        _restore(previous)
         if jobs > 1 and interrupted is not None:
             _stop_workers(pool)
         elif jobs > 1:

@@ -20,7 +20,7 @@ import numpy as np
 
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
-from .error_state import BG, V, rotation_angle
+from .error_state import V, rotation_angle
 from .health import covariance_ok
 
 if TYPE_CHECKING:
