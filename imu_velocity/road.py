@@ -3,7 +3,8 @@
 :class:`CarModel` holds one seeded car: the sensor taped on a few degrees off in roll, pitch and yaw,
 a suspension that pitches the body under acceleration and braking and rolls it in curves, an engine
 whose firing frequency follows the speed through the gears (idle included: a stop with the engine
-running shakes the sensor), and the road: grade that rises and falls along the route, roughness that
+running shakes the sensor), and the road: grade that rises and falls along the route, a cross-slope the
+car rolls with, roughness that
 grows with speed (much more on dirt), body rocking, potholes on dirt and speed bumps on asphalt.
 :func:`sensor_motion` turns a route (speed, heading along the distance) into the specific force and
 rate the sensor feels, on a fine time grid. Magnitudes are those of the shared real drives (their
@@ -13,7 +14,7 @@ still and driving vibration, per axis: README, "The simulator"). ROS-free.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.signal import butter, sosfilt
@@ -52,6 +53,10 @@ class CarModel:
     """road vibration per axis at 10 m/s on asphalt, rad/s RMS"""
     rocking: np.ndarray
     """body rocking (roll, pitch, yaw) at 10 m/s on asphalt, rad RMS"""
+    cross_slope_std: float = 0.0
+    """spread of the road's cross-slope (camber, banking) along the route, rad: the car rolls with it"""
+    cross_slope_length_m: float = 100.0
+    """distance over which the cross-slope changes, m"""
 
     @classmethod
     def draw(cls, rng: np.random.Generator) -> CarModel:
@@ -78,16 +83,33 @@ class CarModel:
         driving = LAUNCH_RPM + (SHIFT_RPM - LAUNCH_RPM) * frac
         return np.where(v < 0.5, self.idle_rpm, np.maximum(driving, self.idle_rpm))
 
+    def with_cross_slope(self, rng: np.random.Generator) -> CarModel:
+        """This car on roads with a cross-slope that spreads 0.5–2 % (camber, banking; the real drives' later
+        stops stand 0.8–1.7° of roll from their start), changing over 50–200 m."""
+        return replace(self, cross_slope_std=math.atan(rng.uniform(0.005, 0.02)),
+                       cross_slope_length_m=float(rng.uniform(50.0, 200.0)))
+
     def grade(self, s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Road grade along the distance ``s`` (rad): a random hill profile (a process that forgets its
         grade over ``grade_length_m``), so the road on which the car set off is seldom the road it drives
         on, and a standing car keeps its grade. Vertical curves smooth it over a few metres."""
-        ds = np.diff(s, prepend=s[0])
-        decay = np.exp(-ds / self.grade_length_m)
-        kicks = rng.standard_normal(s.size) * self.grade_std * np.sqrt(1.0 - decay**2)
-        grade = decaying_sum(decay, kicks, rng.normal(0.0, self.grade_std))
-        span = max(int(np.searchsorted(s, s[0] + 5.0)), 1)
-        return np.convolve(np.pad(grade, (span, span), mode='edge'), np.ones(span) / span, mode='same')[span:-span]
+        return _road_profile(s, self.grade_std, self.grade_length_m, rng)
+
+    def cross_slope(self, s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The road's cross-slope along the distance ``s`` (rad, positive: the car rolls right side down),
+        the same kind of profile as :meth:`grade`."""
+        return _road_profile(s, self.cross_slope_std, self.cross_slope_length_m, rng)
+
+
+def _road_profile(s: np.ndarray, std: float, length_m: float, rng: np.random.Generator) -> np.ndarray:
+    """A random profile along the distance ``s``: a process of spread ``std`` that forgets its value over
+    ``length_m``, smoothed over a few metres."""
+    ds = np.diff(s, prepend=s[0])
+    decay = np.exp(-ds / length_m)
+    kicks = rng.standard_normal(s.size) * std * np.sqrt(1.0 - decay**2)
+    profile = decaying_sum(decay, kicks, rng.normal(0.0, std))
+    span = max(int(np.searchsorted(s, s[0] + 5.0)), 1)
+    return np.convolve(np.pad(profile, (span, span), mode='edge'), np.ones(span) / span, mode='same')[span:-span]
 
 
 @dataclass(frozen=True)
@@ -137,10 +159,12 @@ def _bumps(rng: np.random.Generator, t: np.ndarray, s: np.ndarray, route_m: floa
 
 
 def sensor_motion(car: CarModel, t: np.ndarray, v: np.ndarray, heading_rate: np.ndarray, route_m: float,
-                  dirt: bool, rng: np.random.Generator, ideal: bool = False) -> SensorMotion:
+                  dirt: bool, rng: np.random.Generator, ideal: bool = False,
+                  road_rng: np.random.Generator | None = None) -> SensorMotion:
     """The specific force and rate the sensor feels on a fine grid ``t`` (uniform), for a car driving
     at speed ``v`` along the road with heading rate ``heading_rate``. ``ideal``: a level sensor on a flat,
-    smooth road in a car without suspension or engine — the exact planar kinematics."""
+    smooth road in a car without suspension or engine — the exact planar kinematics. ``road_rng`` draws the
+    cross-slope profile (its own stream: the rest of the drive does not depend on it); without it, ``rng``."""
     fs = 1.0 / float(t[1] - t[0])
     n = t.size
     s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
@@ -160,7 +184,8 @@ def sensor_motion(car: CarModel, t: np.ndarray, v: np.ndarray, heading_rate: np.
         bump_pitch, kicks = _bumps(rng, t, s, route_m, dirt)
         # nose down (positive about y, left) when braking and climbing down; outwards roll in a curve
         pitch = -grade - car.pitch_per_accel * _lowpass(a_long, fs, 1.5) + rocking[:, 1] + bump_pitch
-        roll = car.roll_per_accel * _lowpass(a_lat, fs, 1.5) + rocking[:, 0]
+        cross_slope = car.cross_slope(s, road_rng if road_rng is not None else rng)
+        roll = car.roll_per_accel * _lowpass(a_lat, fs, 1.5) + rocking[:, 0] + cross_slope
         yaw = heading + rocking[:, 2]
     body = Rotation.from_euler('ZYX', np.stack([yaw, pitch, roll], axis=1))
     horizontal = v * np.cos(grade)

@@ -169,17 +169,26 @@ def _curvature(s: np.ndarray, turns: list[tuple[float, int]]) -> np.ndarray:
     return kappa
 
 
-def _draws(sc: Scenario, seed: int) -> tuple[np.random.Generator, tuple, CarModel, Mpu6050Unit]:
-    """The seeded stream of one case, and what comes first from it: the route, the car, the unit."""
+_ROAD_STREAM = 2
+"""the cross-slope's own seeded stream (added later than the rest: the other draws stay as they were)"""
+
+
+def _draws(sc: Scenario, seed: int) -> tuple[np.random.Generator, np.random.Generator, tuple, CarModel,
+                                             Mpu6050Unit]:
+    """The seeded streams of one case (the drive's, the road cross-slope's), and what comes first from
+    them: the route, the car, the unit."""
     rng = np.random.default_rng([seed, sc.case])
+    road = np.random.default_rng([seed, sc.case, _ROAD_STREAM])
     route = _route(sc, rng)
-    return rng, route, CarModel.draw(rng), Mpu6050Unit.draw(rng)
+    car = CarModel.draw(rng)
+    unit = Mpu6050Unit.draw(rng)
+    return rng, road, route, car.with_cross_slope(road), unit
 
 
 def drawn(sc: Scenario | int, seed: int = 1) -> tuple[CarModel, Mpu6050Unit]:
     """The car and the unit :func:`simulate` draws for this case and seed (to change one term and keep
     the rest)."""
-    _, _, car, unit = _draws(scenario(sc) if isinstance(sc, int) else sc, seed)
+    _, _, _, car, unit = _draws(scenario(sc) if isinstance(sc, int) else sc, seed)
     return car, unit
 
 
@@ -193,9 +202,9 @@ def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1, ideal: b
     """
     if isinstance(sc, int):
         sc = scenario(sc)
-    rng, (t_f, v_f, yaw_rate_f), drawn_car, drawn_unit = _draws(sc, seed)
+    rng, road, (t_f, v_f, yaw_rate_f), drawn_car, drawn_unit = _draws(sc, seed)
     car, unit = car or drawn_car, unit or drawn_unit
-    motion = sensor_motion(car, t_f, v_f, yaw_rate_f, sc.route_m, sc.surface == 'dirt', rng, ideal)
+    motion = sensor_motion(car, t_f, v_f, yaw_rate_f, sc.route_m, sc.surface == 'dirt', rng, ideal, road)
     instants, stamps = logger_times(float(t_f[-1]), rate_hz, rng)
     force, rate = motion.specific_force, motion.rate
     if not ideal:

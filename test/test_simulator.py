@@ -97,6 +97,26 @@ def test_the_urban_route_stops_with_the_engine_idling():
     assert np.all(imu.accel[mid_stop].std(axis=0) > 3 * 400e-6 * GRAVITY * np.sqrt(dlpf_for_rate(100.0)))
 
 
+def test_the_car_stands_rolled_at_later_stops_as_on_real_roads():
+    """A cross-slope along the route: the urban route's stops stand rolled from its start by what real
+    drives show (0.8-1.7 deg), and without it (a road with grade alone) they would not."""
+    def roll_shifts(car=None) -> np.ndarray:
+        imu, truth = simulate(URBAN_CASE, rate_hz=50.0, car=car)
+        stopped = np.interp(imu.t, truth.t, truth.speed) < 1e-6
+        edges = np.flatnonzero(np.diff(stopped.astype(int)))
+        bounds = [(0, edges[0])] + list(zip(edges[1::2] + 1, edges[2::2]))
+        lateral = [imu.accel[a:b, 1].mean() for a, b in bounds if b - a > 100]
+        return np.abs(np.array(lateral[1:]) - lateral[0])
+
+    car = drawn(URBAN_CASE)[0]
+    assert np.degrees(np.arctan(0.005)) <= np.degrees(car.cross_slope_std) <= np.degrees(np.arctan(0.02))
+    rolled = roll_shifts()
+    flat = roll_shifts(dataclasses.replace(car, cross_slope_std=0.0))
+    assert rolled.size >= 4
+    assert 0.05 < rolled.max() < 0.6  # m/s^2: 0.3-3.5 deg of roll
+    assert flat.max() < 0.05
+
+
 def test_unit_errors_within_the_datasheet():
     """Offsets, sensitivity and cross-axis of many drawn units: nearly all within the datasheet limits,
     and not all the same."""
