@@ -76,6 +76,10 @@ bench: venv
 simcheck: venv
 	$(BIN)/python bench/simcheck.py --data $(DATA) --readme README.md
 
+# Issue 13's bar at each of several seeds: the 16 cases simulated afresh (~4 min)
+simseeds: venv
+	$(BIN)/python bench/simseeds.py --readme README.md
+
 bench-live: venv
 	$(BIN)/python bench/live.py
 
