@@ -8,6 +8,9 @@ velocity_estimator:
       accel_noise_density: 0.005
       gyro_noise_density: 0.0003
       gyro_bias_random_walk: 6.0e-5
+    clock:
+      enabled: true
+      window_s: 0.25
     still:
       window_s: 0.3
       accel_std: 0.17

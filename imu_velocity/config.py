@@ -95,6 +95,16 @@ class CalibrationConfig:
 
 
 @dataclass
+class ClockConfig:
+    enabled: bool = param(
+        True, 'integrate over the sensor\'s own sample clock, learnt from the stamps (a FIFO read late, in '
+        'millisecond stamps, in bursts after a stall); off: over the stamps\' own steps')
+    window_s: float = param(
+        0.25, 'the stamps all this late for this long mean samples were lost, not a stall of the logger (an SD '
+        'card write: up to a few hundred ms): the clock moves on, s', low=0.02, high=60.0)
+
+
+@dataclass
 class StillConfig:
     window_s: float = param(0.3, 'length of the still-detector window', low=0.02, high=10.0)
     max_window_s: float = param(
@@ -229,6 +239,7 @@ class EstimatorConfig:
     max_dt: float = param(0.2, 'a sample interval above this is a gap: counted, the filter coasts over it',
                           low=1e-4, high=10.0)
     noise: NoiseConfig = _sub(NoiseConfig)
+    clock: ClockConfig = _sub(ClockConfig)
     calibration: CalibrationConfig = _sub(CalibrationConfig)
     still: StillConfig = _sub(StillConfig)
     zupt: ZuptConfig = _sub(ZuptConfig)
@@ -412,6 +423,6 @@ def validate(obj: Any) -> None:
         check_value(specs[name], value)
 
 
-__all__ += ['AidingConfig', 'BagSourceConfig', 'CalibrationConfig', 'GatingConfig', 'HealthConfig', 'I2cConfig',
+__all__ += ['AidingConfig', 'BagSourceConfig', 'CalibrationConfig', 'ClockConfig', 'GatingConfig', 'HealthConfig', 'I2cConfig',
             'NhcConfig', 'NoiseConfig', 'SimSourceConfig', 'StillConfig', 'ZuptConfig',
             'check_value']

@@ -16,6 +16,7 @@ from .config import CompareConfig, EstimatorConfig
 from .integration import TriangleArea, cumulative_trapezoid, cumulative_triangles, cumulative_triangles_pchip
 from .kalman import ThesisKalmanConfig, filter_axes
 from .rotation import rotate_planar
+from .sample_clock import sample_times
 from .smoothing import smooth_samples
 from .strapdown import StrapdownEstimator
 from .types import ImuSeries, PlanarPath
@@ -77,7 +78,7 @@ def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
     Each estimate goes straight into the path's columns (a list of them would cost a kilobyte a sample);
     rejected samples are left out."""
     estimator = StrapdownEstimator(config)
-    t, accel, gyro = series.t, series.accel, series.gyro
+    t, accel, gyro = sample_times(series.t, config.clock, config.max_dt), series.accel, series.gyro
     n = t.size
     stamps, xy, velocity, heading = np.empty(n), np.empty((n, 2)), np.empty((n, 2)), np.empty(n)
     accel_body, still = np.empty((n, 3)), np.empty(n, dtype=bool)
@@ -105,7 +106,8 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
                               progress: Callable[[int], None] | None = None
                               ) -> tuple[PlanarPath, dict[str, float]]:
     """The filter smoothed stop by stop (:mod:`imu_velocity.smoothing`, offline, IMU only): method ``kalman``."""
-    smoother = smooth_samples(series.t, series.accel, series.gyro, config, progress)
+    smoother = smooth_samples(sample_times(series.t, config.clock, config.max_dt), series.accel, series.gyro,
+                              config, progress)
     segments = smoother.segments
     if not segments:
         raise ValueError(f'{series.source or "recording"}: no samples to smooth')

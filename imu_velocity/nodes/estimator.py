@@ -31,6 +31,7 @@ from ..conversions import (
     planar_poses,
     seconds_to_stamp,
 )
+from ..sample_clock import SampleClock
 from ..smoother_worker import SmootherWorker
 from ..smoothing import SmoothedSegment
 from ..strapdown import StrapdownEstimator
@@ -60,6 +61,7 @@ class VelocityEstimatorNode(Node):
         self.config = EstimatorConfig()
         self.params = ConfigParameters(self, self.config, on_change=self._on_config_change)
         self.estimator = StrapdownEstimator(self.config)
+        self.clock = SampleClock(self.config.clock, self.config.max_dt)
         warm_up()  # the compiled filter is ready before the first sample comes
         qos = imu_qos(self.get_parameter('reliable').value, self.get_parameter('queue_depth').value)
         out = output_qos(self.get_parameter('queue_depth').value)
@@ -107,12 +109,13 @@ class VelocityEstimatorNode(Node):
         self._lost_reported = 0
 
     def _on_imu(self, msg: Imu) -> None:
-        t, accel, gyro = imu_from_msg(msg)
-        self.monitor.add(t, time.time())
-        last = self.estimator.t
-        if last is not None and t < last - self.get_parameter('time_jump_reset_s').value:
-            self.get_logger().warning(f'time jumped back {last - t:.3f} s: resetting the filter')
+        stamp, accel, gyro = imu_from_msg(msg)
+        self.monitor.add(stamp, time.time())
+        last = self.clock.stamp if self.clock.stamp is not None else self.estimator.t
+        if last is not None and stamp < last - self.get_parameter('time_jump_reset_s').value:
+            self.get_logger().warning(f'time jumped back {last - stamp:.3f} s: resetting the filter')
             self._reset()
+        t = self.clock.add(stamp)
         if self.smoother is not None:
             self.smoother.add(t, accel, gyro)
         estimate = self.estimator.update(t, accel, gyro)
@@ -172,6 +175,7 @@ class VelocityEstimatorNode(Node):
     def _reset(self) -> None:
         self._earlier_counters = self.life_counters()
         self.estimator.reset()
+        self.clock.reset()
         self.resets += 1
         self.last_still = None
         if self.smoother is not None:
