@@ -34,7 +34,8 @@ STEP_HISTORY = 1024
 PERIOD_EVERY = 64
 """... again after this many samples"""
 STAMP_RESOLUTION_S = 0.001
-"""a stamp may read up to this early (a logger's millisecond clock rounds down)"""
+"""a stamp may read up to this early (a logger's millisecond clock rounds down); the clock is pulled back
+only to a stamp earlier than it by twice this, and moved on to this short of the earliest late stamp"""
 CHECK_AFTER_STEPS = 256
 """the clock is judged once its period has been learnt from this many steps ..."""
 CHECK_SAMPLES = 512
@@ -105,7 +106,7 @@ class SampleClock:
         period = self.period
         t = self.t + period
         tolerance = min(STAMP_RESOLUTION_S, 0.25 * period)
-        pulled_back = stamp + tolerance < t
+        pulled_back = stamp + 2.0 * tolerance < t
         if pulled_back:
             t = max(stamp + tolerance, self.t + 0.25 * period)
             self.pulled_back += 1
@@ -139,7 +140,7 @@ class SampleClock:
             window.popleft()
         least = window[0][1]
         if stamp - self._since >= self.config.window_s and least > tolerance + 0.25 * period:
-            t += least
+            t += least - tolerance
             self.moved_on += 1
             window.clear()
             self._since = stamp

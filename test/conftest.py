@@ -1,13 +1,26 @@
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / 'shared' / 'data'
 BAGS = REPO / 'bags'
+
+
+@pytest.fixture(scope='session')
+def bench():
+    """Loads a benchmark script of ``bench/`` by name, for the small samples of it ``make test`` runs."""
+    def load(name: str) -> ModuleType:
+        spec = importlib.util.spec_from_file_location(f'{name}_bench', REPO / 'bench' / f'{name}.py')
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+    return load
 
 
 @pytest.fixture(scope='session')

@@ -2,35 +2,24 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-BENCH = Path(__file__).resolve().parent.parent / 'bench' / 'robustness.py'
-
-
-def _bench():
-    spec = importlib.util.spec_from_file_location('robustness_bench', BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
 
 @pytest.mark.parametrize('change', ['white_noise', 'idle_60s', 'datasheet_bias'])
-def test_a_noisy_idle_or_biased_board_keeps_wid_trial04(shared_data, change):
+def test_a_noisy_idle_or_biased_board_keeps_wid_trial04(shared_data, change, bench):
     """wid_trial04 rewritten as from a noisier board, with a minute more of idling, or with datasheet
     biases: the smoothed distance within 10 %, and no run-away speed (before issue 9: +248 %, and
     -47 % with the biases)."""
-    row = _bench().run_case((str(shared_data), 'wid_trial04', change, 1, None, {}))
+    row = bench('robustness').run_case((str(shared_data), 'wid_trial04', change, 1, None, {}))
     assert abs(row['kalman']) <= 10.0
     assert not row['diverged']
 
 
-def test_the_suite_prints_its_json_last(shared_data, capsys):
-    bench = _bench()
-    assert bench.main(['--data', str(shared_data), '--drives', 'wid_trial02', '--changes', 'as_recorded',
+def test_the_suite_prints_its_json_last(shared_data, capsys, bench):
+    suite = bench('robustness')
+    assert suite.main(['--data', str(shared_data), '--drives', 'wid_trial02', '--changes', 'as_recorded',
                        '--jobs', '1']) == 0
     last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert set(last) == {'cases', 'kalman_median_pct', 'kalman_max_pct', 'forward_median_pct', 'forward_max_pct',
@@ -38,10 +27,10 @@ def test_the_suite_prints_its_json_last(shared_data, capsys):
     assert last['cases'] == 1 and last['kalman_max_pct'] <= 3.0
 
 
-def test_a_drive_switched_on_while_moving_keeps_its_smoothed_distance(shared_data):
+def test_a_drive_switched_on_while_moving_keeps_its_smoothed_distance(shared_data, bench):
     """wid_trial02 from halfway, moving at 4 m/s with its gyro bias of a degree per second unknown: smoothed
     within 5 % (+142 % before the moving start took its tilt from a window and the smoother ran such a drive
     again knowing the bias its first stop shows; `make moving-starts` has the rest)."""
-    row = _bench().run_case((str(shared_data), 'wid_trial02', 'start_at_0.5', 1, None, {}))
+    row = bench('robustness').run_case((str(shared_data), 'wid_trial02', 'start_at_0.5', 1, None, {}))
     assert row['initial_speed'] > 3.0
     assert abs(row['kalman']) <= 5.0

@@ -3,9 +3,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from imu_velocity.analysis import score_path
 from imu_velocity.config import ClockConfig, EstimatorConfig
+from imu_velocity.deadreckoning import planar_strapdown_smoothed
 from imu_velocity.sample_clock import SampleClock, sample_times, typical_step
 from imu_velocity.sensor_model import logger_times
+from imu_velocity.simulator import simulate
 from imu_velocity.strapdown import StrapdownEstimator
 
 
@@ -70,3 +73,14 @@ def test_stamps_that_follow_no_clock_pass_as_they_are():
     assert not clock.follows_a_clock
     assert np.mean(times[1000:] == stamps[1000:]) > 0.99
     assert np.all(np.diff(times) > 0)
+
+
+def test_a_slow_drive_on_the_thesis_logger_s_stamps_keeps_its_distance():
+    """Simulated case 13 (slow, straight, dirt) of seed 17: the road shakes the gyro by degrees a second,
+    and the logger's steps are milliseconds off; integrated over the stamps the smoothed distance was
+    11.7 % short, over the sensor's clock it is within 6 %."""
+    imu, truth = simulate(13, rate_hz=100.0, seed=17)
+    config = EstimatorConfig()
+    config.noise.accel_range, config.noise.gyro_range = imu.accel_range, imu.gyro_range
+    path, _ = planar_strapdown_smoothed(imu, config)
+    assert abs(score_path(path, truth, 10.0)[0].distance_error_pct) <= 6.0
