@@ -159,12 +159,12 @@ def _bumps(rng: np.random.Generator, t: np.ndarray, s: np.ndarray, route_m: floa
 
 
 def sensor_motion(car: CarModel, t: np.ndarray, v: np.ndarray, heading_rate: np.ndarray, route_m: float,
-                  dirt: bool, rng: np.random.Generator, ideal: bool = False,
-                  road_rng: np.random.Generator | None = None) -> SensorMotion:
+                  dirt: bool, rng: np.random.Generator, road_rng: np.random.Generator,
+                  ideal: bool = False) -> SensorMotion:
     """The specific force and rate the sensor feels on a fine grid ``t`` (uniform), for a car driving
     at speed ``v`` along the road with heading rate ``heading_rate``. ``ideal``: a level sensor on a flat,
     smooth road in a car without suspension or engine — the exact planar kinematics. ``road_rng`` draws the
-    cross-slope profile (its own stream: the rest of the drive does not depend on it); without it, ``rng``."""
+    cross-slope profile (its own stream: the rest of the drive does not depend on it)."""
     fs = 1.0 / float(t[1] - t[0])
     n = t.size
     s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
@@ -184,7 +184,7 @@ def sensor_motion(car: CarModel, t: np.ndarray, v: np.ndarray, heading_rate: np.
         bump_pitch, kicks = _bumps(rng, t, s, route_m, dirt)
         # nose down (positive about y, left) when braking and climbing down; outwards roll in a curve
         pitch = -grade - car.pitch_per_accel * _lowpass(a_long, fs, 1.5) + rocking[:, 1] + bump_pitch
-        cross_slope = car.cross_slope(s, road_rng if road_rng is not None else rng)
+        cross_slope = car.cross_slope(s, road_rng)
         roll = car.roll_per_accel * _lowpass(a_lat, fs, 1.5) + rocking[:, 0] + cross_slope
         yaw = heading + rocking[:, 2]
     body = Rotation.from_euler('ZYX', np.stack([yaw, pitch, roll], axis=1))

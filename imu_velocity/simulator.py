@@ -204,7 +204,7 @@ def simulate(sc: Scenario | int, rate_hz: float = 100.0, seed: int = 1, ideal: b
         sc = scenario(sc)
     rng, road, (t_f, v_f, yaw_rate_f), drawn_car, drawn_unit = _draws(sc, seed)
     car, unit = car or drawn_car, unit or drawn_unit
-    motion = sensor_motion(car, t_f, v_f, yaw_rate_f, sc.route_m, sc.surface == 'dirt', rng, ideal, road)
+    motion = sensor_motion(car, t_f, v_f, yaw_rate_f, sc.route_m, sc.surface == 'dirt', rng, road, ideal)
     instants, stamps = logger_times(float(t_f[-1]), rate_hz, rng)
     force, rate = motion.specific_force, motion.rate
     if not ideal:
