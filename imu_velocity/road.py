@@ -25,6 +25,9 @@ from .types import GRAVITY
 
 __all__ = ['CarModel', 'SensorMotion', 'sensor_motion']
 
+PROFILE_SMOOTHING_M = 5.0
+"""the road's grade and cross-slope change over at least this distance (vertical curves, the car's wheelbase)"""
+
 GEAR_TOP_SPEED = (4.5, 8.5, 13.0, 18.0, 30.0)
 """m/s at which each gear reaches its shift speed"""
 SHIFT_RPM, LAUNCH_RPM = 3000.0, 1200.0
@@ -108,8 +111,20 @@ def _road_profile(s: np.ndarray, std: float, length_m: float, rng: np.random.Gen
     decay = np.exp(-ds / length_m)
     kicks = rng.standard_normal(s.size) * std * np.sqrt(1.0 - decay**2)
     profile = decaying_sum(decay, kicks, rng.normal(0.0, std))
-    span = max(int(np.searchsorted(s, s[0] + 5.0)), 1)
-    return np.convolve(np.pad(profile, (span, span), mode='edge'), np.ones(span) / span, mode='same')[span:-span]
+    return _distance_average(s, profile, PROFILE_SMOOTHING_M)
+
+
+def _distance_average(s: np.ndarray, x: np.ndarray, span_m: float) -> np.ndarray:
+    """``x`` averaged over ``span_m`` of distance around each point (less at the ends of the route): where the
+    car stands, ``s`` stands, and so does the average."""
+    area = np.concatenate([[0.0], np.cumsum(0.5 * (x[1:] + x[:-1]) * np.diff(s))])
+    lo = np.maximum(s - 0.5 * span_m, s[0])
+    hi = np.minimum(s + 0.5 * span_m, s[-1])
+    width = hi - lo
+    wide = width > 1e-9
+    out = x.copy()
+    out[wide] = (np.interp(hi[wide], s, area) - np.interp(lo[wide], s, area)) / width[wide]
+    return out
 
 
 @dataclass(frozen=True)

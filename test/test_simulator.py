@@ -117,6 +117,27 @@ def test_the_car_stands_rolled_at_later_stops_as_on_real_roads():
     assert flat.max() < 0.05
 
 
+def test_a_standing_car_does_not_turn():
+    """Once the suspension has settled (a second into a stop) the body of a standing car stays put: no
+    grade or cross-slope goes on changing while the distance does not (they once did, for seconds,
+    and the stop the smoother's backward pass calibrates on then showed a gyro bias that was not there)."""
+    for case, seed in ((1, 8), (URBAN_CASE, 1)):
+        car, unit = drawn(case, seed)
+        quiet_car = dataclasses.replace(car, engine_gyro=np.zeros(3))
+        perfect = dataclasses.replace(unit, gyro_offset=np.zeros(3), gyro_tempco=np.zeros(3), gyro_bias_walk=0.0,
+                                      gyro_sensitivity=np.zeros(3), gyro_cross_axis=np.zeros((3, 3)),
+                                      gyro_nonlinearity=np.zeros(3))
+        imu, truth = simulate(case, 100.0, seed, car=quiet_car, unit=perfect)
+        stopped = np.interp(imu.t, truth.t, truth.speed) < 1e-6
+        edges = np.flatnonzero(np.diff(stopped.astype(int)))
+        stops = list(zip(edges[1::2] + 1, np.append(edges[2::2], imu.t.size)))
+        assert len(stops) >= 1
+        for a, b in stops:
+            settled = (imu.t >= imu.t[a] + 1.0) & (np.arange(imu.t.size) < b)
+            assert settled.sum() > 100
+            assert np.degrees(np.abs(imu.gyro[settled].mean(axis=0))).max() < 0.01, (case, imu.t[a])
+
+
 def test_unit_errors_within_the_datasheet():
     """Offsets, sensitivity and cross-axis of many drawn units: nearly all within the datasheet limits,
     and not all the same."""
