@@ -14,8 +14,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .config import CompareConfig, EstimatorConfig
-from .deadreckoning import (BASELINE_METHODS, baseline_inputs, planar_by_integral, planar_kalman_thesis,
-                            planar_strapdown, planar_strapdown_smoothed)
+from .deadreckoning import (BASELINE_METHODS, baseline_inputs, clocked_times, planar_by_integral,
+                            planar_kalman_thesis, planar_strapdown, planar_strapdown_smoothed)
 from .kalman import ThesisKalmanConfig
 from .rotation import rotate_planar
 from .types import GroundTruth, ImuSeries, PlanarPath
@@ -149,6 +149,7 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
     v0 = estimator.initial_speed
     paths: dict[str, PlanarPath] = {}
     counters: dict[str, float] = {}
+    times: np.ndarray | None = None  # the stamps through the sample clock, once for both estimator methods
     for method in methods:
         if method == 'kalman_forward' and not config.forward:
             continue
@@ -164,7 +165,9 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
                 cfg = _with_ranges(cfg, series)
             n = max(len(series), 1)
             run = planar_strapdown_smoothed if method == 'kalman' else planar_strapdown
-            paths[method], method_counters = run(series, cfg, lambda i: report(method, i / n))
+            if times is None:
+                times = clocked_times(series, cfg)
+            paths[method], method_counters = run(series, cfg, lambda i: report(method, i / n), times)
             counters.update(method_counters if method == 'kalman'
                             else {f'forward_{k}': v for k, v in method_counters.items()})
         else:

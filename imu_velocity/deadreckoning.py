@@ -24,6 +24,7 @@ from .types import ImuSeries, PlanarPath
 __all__ = [
     'BASELINE_METHODS',
     'baseline_inputs',
+    'clocked_times',
     'planar_by_integral',
     'planar_kalman_thesis',
     'planar_strapdown',
@@ -72,13 +73,20 @@ def planar_kalman_thesis(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
 
 
 
+def clocked_times(series: ImuSeries, config: EstimatorConfig) -> np.ndarray:
+    """The recording's stamps through the sample clock, as the estimator node takes them one by one."""
+    return sample_times(series.t, config.clock, config.max_dt)
+
+
 def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
-                     progress: Callable[[int], None] | None = None) -> tuple[PlanarPath, dict[str, float]]:
+                     progress: Callable[[int], None] | None = None,
+                     times: np.ndarray | None = None) -> tuple[PlanarPath, dict[str, float]]:
     """The estimator node's filter, run over a recording as it runs live: method ``kalman_forward``.
     Each estimate goes straight into the path's columns (a list of them would cost a kilobyte a sample);
-    rejected samples are left out."""
+    rejected samples are left out. ``times``: :func:`clocked_times` of the series, when already known."""
     estimator = StrapdownEstimator(config)
-    t, accel, gyro = sample_times(series.t, config.clock, config.max_dt), series.accel, series.gyro
+    t = clocked_times(series, config) if times is None else times
+    accel, gyro = series.accel, series.gyro
     n = t.size
     stamps, xy, velocity, heading = np.empty(n), np.empty((n, 2)), np.empty((n, 2)), np.empty(n)
     accel_body, still = np.empty((n, 3)), np.empty(n, dtype=bool)
@@ -103,11 +111,12 @@ def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
 
 
 def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
-                              progress: Callable[[int], None] | None = None
-                              ) -> tuple[PlanarPath, dict[str, float]]:
-    """The filter smoothed stop by stop (:mod:`imu_velocity.smoothing`, offline, IMU only): method ``kalman``."""
-    smoother = smooth_samples(sample_times(series.t, config.clock, config.max_dt), series.accel, series.gyro,
-                              config, progress)
+                              progress: Callable[[int], None] | None = None,
+                              times: np.ndarray | None = None) -> tuple[PlanarPath, dict[str, float]]:
+    """The filter smoothed stop by stop (:mod:`imu_velocity.smoothing`, offline, IMU only): method ``kalman``.
+    ``times``: :func:`clocked_times` of the series, when already known."""
+    t = clocked_times(series, config) if times is None else times
+    smoother = smooth_samples(t, series.accel, series.gyro, config, progress)
     segments = smoother.segments
     if not segments:
         raise ValueError(f'{series.source or "recording"}: no samples to smooth')
