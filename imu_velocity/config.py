@@ -423,6 +423,6 @@ def validate(obj: Any) -> None:
         check_value(specs[name], value)
 
 
-__all__ += ['AidingConfig', 'BagSourceConfig', 'CalibrationConfig', 'ClockConfig', 'GatingConfig', 'HealthConfig', 'I2cConfig',
-            'NhcConfig', 'NoiseConfig', 'SimSourceConfig', 'StillConfig', 'ZuptConfig',
+__all__ += ['AidingConfig', 'BagSourceConfig', 'CalibrationConfig', 'ClockConfig', 'GatingConfig', 'HealthConfig',
+            'I2cConfig', 'NhcConfig', 'NoiseConfig', 'SimSourceConfig', 'StillConfig', 'ZuptConfig',
             'check_value']
