@@ -38,7 +38,7 @@ from imu_velocity.bagio import read_recording_imu  # noqa: E402
 from imu_velocity.cli import fill_block  # noqa: E402
 from imu_velocity.kalman import ThesisKalmanConfig, filter_axes, filter_axes_reference  # noqa: E402
 from imu_velocity.strapdown import StrapdownEstimator  # noqa: E402
-from imu_velocity.strapdown_kernels import warm_up  # noqa: E402
+from imu_velocity.strapdown import warm_up  # noqa: E402
 
 CLI = Path(sys.executable).with_name('imu-velocity')
 JOBS_DRIVES = ('wid_trial02', 'wid_trial03')
@@ -95,7 +95,7 @@ def filter_run(series, compiled: bool) -> tuple[float, np.ndarray]:
 def kernel_start_s(cache_dir: str) -> float:
     """Wall time of a fresh process's first call of the strapdown kernels (import excluded), with numba's
     cache in ``cache_dir``: an empty one compiles, a filled one loads."""
-    code = ('import time; from imu_velocity import strapdown_kernels as k; s = time.perf_counter(); k.warm_up(); '
+    code = ('import time; from imu_velocity import strapdown as k; s = time.perf_counter(); k.warm_up(); '
             'print(time.perf_counter() - s)')
     env = {**os.environ, 'NUMBA_CACHE_DIR': cache_dir, 'PYTHONPATH': str(ROOT)}
     out = subprocess.run([sys.executable, '-c', code], check=True, capture_output=True, text=True, env=env)

@@ -11,12 +11,17 @@ import yaml
 
 from .config import StillConfig
 from .errors import ConfigError
-from .kernels import accumulate_moments
-from .standstill import MEAN_SIGMAS, NoiseFloor, mean_threshold, spread_threshold, strict_spread_threshold
+from .filter_layout import pack_still
+from .standstill import NoiseFloor
+from .standstill_kernels import (BLOCK, BLOCK_MEANS, BROKEN, FLOOR_SIZE, MOMENTS_SIZE, MOVED_OFF, STRETCH,
+                                 STRETCH_SIZE, moments_add, moments_merge, moments_norm_std, moments_reset,
+                                 moments_span, stretch_add, stretch_reset, stretch_still_span)
 from .types import GRAVITY
 
 __all__ = ['RunningMoments', 'StillCalibration', 'StillStretch', 'find_still_start', 'is_still_stretch',
            'still_calibration']
+
+_NO_FLOOR = np.zeros(FLOOR_SIZE)
 
 
 @dataclass(frozen=True)
@@ -65,52 +70,61 @@ def still_calibration(accel: np.ndarray, gyro: np.ndarray) -> StillCalibration:
 
 
 class RunningMoments:
-    """Running mean and variance of the rows [accel xyz, gyro xyz, |accel|] of a stretch of samples."""
+    """Running mean and variance of the rows [accel xyz, gyro xyz, |accel|] of a stretch of samples.
 
-    def __init__(self) -> None:
-        self.reset()
+    Its state is :data:`~imu_velocity.standstill_kernels.MOMENTS_SIZE` values of ``state`` from
+    ``offset`` (its own array by default; a still stretch's, or a filter's, when it is a part of one), changed
+    by the compiled functions of :mod:`imu_velocity.standstill_kernels`."""
+
+    def __init__(self, state: np.ndarray | None = None, offset: int = 0) -> None:
+        self.state = np.zeros(MOMENTS_SIZE) if state is None else state
+        self.offset = offset
 
     def reset(self) -> None:
-        self.n = 0
-        self.t0 = 0.0
-        self.t1 = 0.0
-        self._sum = np.zeros(7)
-        self._sq = np.zeros(7)
+        moments_reset(self.state, self.offset)
 
     def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
-        if self.n == 0:
-            self.t0 = t
-        self.t1 = t
-        self.n += 1
-        accumulate_moments(self._sum, self._sq, accel, gyro)
+        moments_add(self.state, self.offset, float(t), np.asarray(accel, dtype=float), np.asarray(gyro, dtype=float))
 
     def merge(self, other: RunningMoments) -> None:
-        if other.n == 0:
-            return
-        if self.n == 0:
-            self.t0 = other.t0
-        self.t1 = other.t1
-        self.n += other.n
-        self._sum += other._sum
-        self._sq += other._sq
+        moments_merge(self.state, self.offset, other.state, other.offset)
+
+    @property
+    def _values(self) -> np.ndarray:
+        return self.state[self.offset:self.offset + MOMENTS_SIZE]
+
+    @property
+    def n(self) -> int:
+        return int(self.state[self.offset])
+
+    @property
+    def t0(self) -> float:
+        return float(self.state[self.offset + 1])
+
+    @property
+    def t1(self) -> float:
+        return float(self.state[self.offset + 2])
 
     @property
     def span(self) -> float:
-        return self.t1 - self.t0 if self.n else 0.0
+        return float(moments_span(self.state, self.offset))
 
     @property
     def mean(self) -> np.ndarray:
-        return self._sum / max(self.n, 1)
+        return self._values[3:10] / max(self.n, 1)
 
     @property
     def var(self) -> np.ndarray:
         m = self.mean
-        return np.maximum(self._sq / max(self.n, 1) - m * m, 0.0)
+        return np.maximum(self._values[10:17] / max(self.n, 1) - m * m, 0.0)
 
     @property
     def norm_std(self) -> float:
         """Std of |accel| (the spread the standstill tests weigh), m/s²."""
-        return math.sqrt(float(self.var[6]))
+        return float(moments_norm_std(self.state, self.offset))
+
+    def __deepcopy__(self, memo: dict) -> RunningMoments:
+        return RunningMoments(self._values.copy())
 
 
 class StillStretch:
@@ -130,10 +144,13 @@ class StillStretch:
     ``max_vibration`` and block means may differ by what their own spread allows; once a still start
     has given a :attr:`floor`, blocks are as long as the still detector's window and the tests are
     against that floor. With neither (a start that was not still), the thresholds are the configured ones.
+
+    The work is :func:`~imu_velocity.standstill_kernels.stretch_add` (compiled) on ``state``
+    (:data:`~imu_velocity.standstill_kernels.STRETCH_SIZE` values: its own, or a filter's).
     """
 
     def __init__(self, config: StillConfig, floor: NoiseFloor | None = None, start: bool = False,
-                 strict: bool = False) -> None:
+                 strict: bool = False, state: np.ndarray | None = None) -> None:
         self.config = config
         self.floor = floor
         """the noise floor a still start showed"""
@@ -141,29 +158,29 @@ class StillStretch:
         self.strict = strict
         """a standstill beyond doubt: shaking less than the floor itself (:func:`strict_spread_threshold`),
         with no configured minimum; noiseless (simulated) samples are no evidence"""
-        self.stretch = RunningMoments()
-        self.block_means = RunningMoments()
+        self.state = np.zeros(STRETCH_SIZE) if state is None else state
+        self.stretch = RunningMoments(self.state, STRETCH)
+        self.block_means = RunningMoments(self.state, BLOCK_MEANS)
         """the means of the stretch's blocks (their spread is the noise of a window mean)"""
-        self._block = RunningMoments()
-        self.broken = 0
+        self._block = RunningMoments(self.state, BLOCK)
+
+    @property
+    def broken(self) -> int:
         """how many times the stretch started over"""
-        self.moved_off = False
+        return int(self.state[BROKEN])
+
+    @property
+    def moved_off(self) -> bool:
         """whether it last started over on a block whose means moved away (not on a shake)"""
+        return bool(self.state[MOVED_OFF])
 
     def reset(self) -> None:
-        self.stretch.reset()
-        self.block_means.reset()
-        self._block.reset()
-        self.broken = 0
+        stretch_reset(self.state)
 
     def still_span(self, gyro_bias: np.ndarray, rate_tolerance: float) -> float:
         """How long the stretch has stood, s; 0 if its mean rate is further than ``rate_tolerance`` (rad/s)
         from ``gyro_bias``: a steady turn, not a standstill."""
-        stretch = self.stretch
-        if stretch.n == 0:
-            return 0.0
-        turning = float(np.linalg.norm(stretch.mean[3:6] - gyro_bias)) > rate_tolerance
-        return 0.0 if turning else stretch.span
+        return float(stretch_still_span(self.state, np.asarray(gyro_bias, dtype=float), float(rate_tolerance)))
 
     @property
     def block_s(self) -> float:
@@ -177,59 +194,13 @@ class StillStretch:
                                        self.block_s, self.stretch.n)
 
     def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
-        block = self._block
-        block.add(t, accel, gyro)
-        if block.span < self.block_s:
-            return
-        agrees = bool(self.stretch.n) and self._agrees(block)
-        if agrees:
-            self.stretch.merge(block)
-            if self._quiet(self.stretch):
-                self._add_block_mean(block)
-                block.reset()
-                return
-        self.moved_off = bool(self.stretch.n) and not agrees
-        self.broken += int(self.stretch.n > 0 or not self._quiet(block))
-        self.stretch.reset()
-        self.block_means.reset()
-        if self._quiet(block):
-            self.stretch.merge(block)
-            self._add_block_mean(block)
-        block.reset()
+        floor = self.floor
+        stretch_add(self.state, pack_still(self.config), floor is not None,
+                    _NO_FLOOR if floor is None else floor.packed, self.start, self.strict, float(t),
+                    np.asarray(accel, dtype=float), np.asarray(gyro, dtype=float))
 
-    def _add_block_mean(self, block: RunningMoments) -> None:
-        mean = block.mean
-        self.block_means.add(block.t1, mean[0:3], mean[3:6])
-
-    def _quiet(self, moments: RunningMoments) -> bool:
-        c = self.config
-        if self.strict:
-            return moments.norm_std < strict_spread_threshold(c.accel_std, self.floor, moments.n)
-        if self.floor is not None:
-            limit = spread_threshold(c.accel_std, self.floor, moments.n)
-        else:
-            limit = max(c.accel_std, c.max_vibration) if self.start else c.accel_std
-        return moments.norm_std <= limit
-
-    def _agrees(self, block: RunningMoments) -> bool:
-        """Block and stretch means agree to within the configured thresholds or what the noise allows."""
-        c = self.config
-        stretch = self.stretch
-        d = block.mean - stretch.mean
-        if self.floor is not None:
-            scale = math.sqrt(1.0 + block.n / max(stretch.n, 1))
-            gyro_error = self.floor.mean_error(self.floor.gyro_block_norm, block.span) * scale
-            accel_error = self.floor.mean_error(self.floor.accel_block_norm, block.span) * scale
-        elif self.start:
-            # the standard error of the difference of two means, from their own spreads; the gyro may
-            # loosen only so far (a turn must not pass for an idling engine)
-            spread = np.sqrt(block.var / max(block.n, 1) + stretch.var / max(stretch.n, 1))
-            gyro_error = min(float(np.linalg.norm(spread[3:6])), c.gyro_rate / MEAN_SIGMAS * 2.0)
-            accel_error = float(np.linalg.norm(spread[0:3]))
-        else:
-            gyro_error = accel_error = 0.0
-        return (float(np.linalg.norm(d[3:6])) <= mean_threshold(c.gyro_rate, gyro_error)
-                and float(np.linalg.norm(d[0:3])) <= mean_threshold(c.linear_accel, accel_error))
+    def __deepcopy__(self, memo: dict) -> StillStretch:
+        return StillStretch(self.config, self.floor, self.start, self.strict, self.state.copy())
 
 
 def find_still_start(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, duration_s: float,

@@ -18,6 +18,7 @@ from .kalman import ThesisKalmanConfig, filter_axes
 from .rotation import rotate_planar
 from .sample_clock import sample_times
 from .smoothing import smooth_samples
+from .filter_core import R_ACCEL, R_HEADING, R_P, R_STILL, R_T, R_VW
 from .strapdown import StrapdownEstimator
 from .types import ImuSeries, PlanarPath
 
@@ -81,29 +82,19 @@ def clocked_times(series: ImuSeries, config: EstimatorConfig) -> np.ndarray:
 def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
                      progress: Callable[[int], None] | None = None,
                      times: np.ndarray | None = None) -> tuple[PlanarPath, dict[str, float]]:
-    """The estimator node's filter, run over a recording as it runs live: method ``kalman_forward``.
-    Each estimate goes straight into the path's columns (a list of them would cost a kilobyte a sample);
-    rejected samples are left out. ``times``: :func:`clocked_times` of the series, when already known."""
+    """The estimator node's filter, run over a recording as it runs live (:meth:`StrapdownEstimator.run`, the
+    same path compiled): method ``kalman_forward``. Rejected samples are left out. ``times``:
+    :func:`clocked_times` of the series, when already known."""
     estimator = StrapdownEstimator(config)
     t = clocked_times(series, config) if times is None else times
-    accel, gyro = series.accel, series.gyro
-    n = t.size
-    stamps, xy, velocity, heading = np.empty(n), np.empty((n, 2)), np.empty((n, 2)), np.empty(n)
-    accel_body, still = np.empty((n, 3)), np.empty(n, dtype=bool)
-    kept = 0
-    for i in range(n):
-        e = estimator.update(float(t[i]), accel[i], gyro[i])
-        if progress is not None and i % 2000 == 0:
-            progress(i)
-        if e is None:
-            continue
-        stamps[kept], xy[kept], velocity[kept], heading[kept] = e.t, e.position[:2], e.velocity_world[:2], e.heading
-        accel_body[kept], still[kept] = e.accel_body, e.still
-        kept += 1
-    if not kept:
+    rows = estimator.run(t, series.accel, series.gyro)
+    if progress is not None:
+        progress(t.size)
+    rows = rows[np.isfinite(rows[:, R_T])]
+    if not len(rows):
         raise ValueError(f'{series.source or "recording"}: the filter accepted none of its samples')
-    path = PlanarPath('kalman_forward', stamps[:kept], xy[:kept], velocity[:kept], heading[:kept],
-                      accel_filtered=accel_body[:kept], extras={'still': still[:kept]})
+    path = PlanarPath('kalman_forward', rows[:, R_T], rows[:, R_P:R_P + 2], rows[:, R_VW:R_VW + 2], rows[:, R_HEADING],
+                      accel_filtered=rows[:, R_ACCEL:R_ACCEL + 3], extras={'still': rows[:, R_STILL] == 1.0})
     counters = estimator.counters.as_dict()
     counters['mount_yaw_deg'] = float(np.degrees(estimator.mount_yaw))
     counters['lever_arm_m'] = float(estimator.lever)

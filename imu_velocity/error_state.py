@@ -12,11 +12,15 @@ import math
 
 import numpy as np
 
+from numba import njit
+
 from .config import EstimatorConfig
+from .filter_layout import MOVING_START_GYRO_BIAS_SIGMA
+from .measurements import skew_matrix, vehicle_velocity
 from .rotation import skew
 
 __all__ = ['BA', 'BG', 'L', 'M', 'N_ERR', 'P', 'SHARED_SIZE', 'SHARED_TIME_REVERSAL', 'TH', 'V',
-           'initial_covariance', 'rotation_angle', 'shared_state']
+           'initial_covariance', 'rotation_angle', 'shared_covariance', 'shared_state']
 
 P, V, TH, BA, BG, M = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15), slice(15, 18)
 L = 18
@@ -27,10 +31,6 @@ SHARED_SIZE = 11
 SHARED_TIME_REVERSAL = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
 """Signs of the shared state in a pass over the time-reversed recording: velocity and rates
 change sign, gravity and the accelerometer bias do not."""
-
-
-MOVING_START_GYRO_BIAS_SIGMA = math.radians(1.0)
-"""rad/s per axis: what a filter that has not stood still knows of its gyro bias"""
 
 
 def initial_covariance(config: EstimatorConfig, still: bool, gyro_var: np.ndarray, samples: int,
@@ -79,23 +79,48 @@ def _add_tilt_or_bias(cov: np.ndarray, accel_mean: np.ndarray, sigma: float, sen
     cov[TH, M] += (mount @ across @ j.T).T
 
 
+@njit(cache=True)
 def shared_state(r: np.ndarray, v: np.ndarray, mount: np.ndarray, ba: np.ndarray,
                  bg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """What a forward and a time-reversed pass over one recording can be combined on, and its derivative
     by the error state: vehicle-frame velocity (3), the gravity direction's x and y in the sensor frame,
     the accelerometer bias (3) and the gyro bias (3). Position and heading are left out: the two passes
-    start from different places."""
-    u = r.T @ v
-    g = r.T @ np.array([0.0, 0.0, 1.0])
-    q = np.concatenate([mount @ u, g[0:2], ba, bg])
+    start from different places. Compiled (numba), as the filter's batch loop computes it."""
+    w, body = vehicle_velocity(r, v, mount)
+    q = np.empty(SHARED_SIZE)
     j = np.zeros((SHARED_SIZE, N_ERR))
-    j[0:3, V] = mount @ r.T
-    j[0:3, TH] = mount @ skew(u)
-    j[0:3, M] = -skew(mount @ u)
-    j[3:5, TH] = skew(g)[0:2]
-    j[5:8, BA] = _I3
-    j[8:11, BG] = _I3
+    g = r[2, :]  # r^T (0, 0, 1)
+    q[0:3] = w
+    q[3], q[4] = g[0], g[1]
+    q[5:8] = ba
+    q[8:11] = bg
+    j[0:3, 3:6] = body[:, 3:6]
+    j[0:3, 6:9] = body[:, 6:9]
+    j[0:3, 15:18] = body[:, 15:18]
+    sg = skew_matrix(g)
+    j[3:5, 6:9] = sg[0:2, :]
+    for i in range(3):
+        j[5 + i, 9 + i] = 1.0
+        j[8 + i, 12 + i] = 1.0
     return q, j
+
+
+@njit(cache=True)
+def shared_covariance(j: np.ndarray, cov: np.ndarray, out: np.ndarray) -> None:
+    """``out`` = j cov j^T."""
+    m, n = j.shape
+    jc = np.zeros((m, n))
+    for a in range(m):
+        for k in range(n):
+            if j[a, k] != 0.0:
+                for b in range(n):
+                    jc[a, b] += j[a, k] * cov[k, b]
+    for a in range(m):
+        for b in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += jc[a, k] * j[b, k]
+            out[a, b] = acc
 
 
 def rotation_angle(r: np.ndarray) -> float:

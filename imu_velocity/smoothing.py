@@ -31,24 +31,30 @@ import numpy as np
 from .calibration import StillStretch
 from .config import EstimatorConfig
 from .error_state import BG, SHARED_SIZE, SHARED_TIME_REVERSAL
+from .estimate import Estimate
 from .integration import cumulative_trapezoid
 from .rotation import rotate_planar
-from .strapdown import Estimate, StrapdownEstimator
+from .filter_core import (DONE, NEEDS_PYTHON, R_ACCEL, R_CALIBRATING, R_FAULT, R_HEADING, R_STILL, R_T, R_VB,
+                          ROW_SIZE)
+from .filter_layout import pack_config
+from .stop_finder import (CLOSE_AT_STOP, CLOSE_LONG, SEG_STOP0, SEG_STOP1, SHARE_SIZE, SHARED_PERIOD_S, new_segmenter,
+                          run_smoothing_in, segment_step_in, start_segment)
+from .standstill_kernels import STRETCH_SIZE
+from .strapdown import StrapdownEstimator, estimate_row
 from .types import path_length
 
 __all__ = ['SmoothedSegment', 'StopSmoother', 'smooth_samples', 'smoothing_config']
 
-SHARED_PERIOD_S = 0.02
-"""The forward pass keeps its shared state at most this often; the correction is interpolated between."""
-
 FAULTED_DOUBT = 100.0
 """a faulty pass's shared covariance is taken this many times wider in the combination"""
 
-_MOVING_SPEED = 0.2
-"""m/s: a segment ends at a stop only if the vehicle moved faster than this since the last one"""
-# a row: t, accel (3), gyro (3), then the forward estimate
-_T, _VB, _HEADING, _ACCEL, _STILL, _CALIBRATING = 7, slice(8, 10), 10, slice(11, 14), 14, 15
-_ROW = 16
+# a row: t, accel (3), gyro (3), then the forward estimate (:mod:`imu_velocity.filter_core`'s R_* layout)
+_E = 7
+_T, _VB, _HEADING, _ACCEL = _E + R_T, slice(_E + R_VB, _E + R_VB + 2), _E + R_HEADING, slice(_E + R_ACCEL, _E + R_ACCEL + 3)
+_STILL, _CALIBRATING = _E + R_STILL, _E + R_CALIBRATING
+_ROW = _E + ROW_SIZE
+CHUNK = 1 << 16
+"""samples the batch path (:meth:`StopSmoother.add_many`) runs through the compiled loop at a time"""
 
 
 @dataclass
@@ -112,6 +118,12 @@ class _Rows:
         self._data[self.n] = row
         self.n += 1
 
+    def extend(self, block: np.ndarray) -> None:
+        while self.n + len(block) > len(self._data):
+            self._data = np.concatenate([self._data, np.empty_like(self._data)])
+        self._data[self.n:self.n + len(block)] = block
+        self.n += len(block)
+
     def view(self) -> np.ndarray:
         return self._data[:self.n]
 
@@ -136,20 +148,22 @@ class StopSmoother:
         self._end: tuple[float, np.ndarray, np.ndarray] | None = None
         # stops are found the way the backward pass's still-start calibration will see them, from the
         # samples alone: the forward filter's own detector misses a stop it reaches with a tilt error
-        self._standing = StillStretch(self.config.still)
-        self._start_segment()
+        # (:mod:`imu_velocity.stop_finder`)
+        self._seg = new_segmenter()
+        self._standing = StillStretch(self.config.still, state=self._seg[:STRETCH_SIZE])
+        self._rows = _Rows(_ROW)
+        self._track = _SharedTrack()
+        start_segment(self._seg, np.nan)
 
     def reconfigure(self, config: EstimatorConfig) -> None:
         """New settings from the next sample on (a node's parameters changed)."""
         _assign_in_place(self.config, smoothing_config(config))
 
-    def _start_segment(self) -> None:
-        self._rows = _Rows(_ROW)
-        self._track = _SharedTrack()
-        self._moved = False
-        self._broken_at_start = self._standing.broken
-        self._stop: tuple[float, float] | None = None
+    @property
+    def _stop(self) -> tuple[float, float] | None:
         """(first, last) sample time of the stop that will end this segment, once it is long enough"""
+        first = float(self._seg[SEG_STOP0])
+        return None if math.isnan(first) else (first, float(self._seg[SEG_STOP1]))
 
     def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> SmoothedSegment | None:
         """One sample; at a stop, the segment it ends."""
@@ -157,32 +171,84 @@ class StopSmoother:
         row[0], row[1:4], row[4:7] = t, accel, gyro
         estimate = self.forward.update(t, accel, gyro)
         if estimate is not None:
-            _record(row, estimate)
-            self._track.add(self._rows.n, self.forward, estimate)
+            estimate_row(estimate, row[_E:])
+        return self._after(row)
+
+    def _after(self, row: np.ndarray) -> SmoothedSegment | None:
+        """A sample the forward pass has taken (``row``): its shared state kept when due, the segment it ends."""
+        c = self.config
+        shared, covariance, flags = np.empty(SHARED_SIZE), np.empty((SHARED_SIZE, SHARED_SIZE)), np.empty(SHARE_SIZE)
+        event, due = segment_step_in(*self.forward._arena, self._seg, pack_config(c), c.smoothing.stop_duration_s,
+                                     c.smoothing.max_segment_s, float(row[0]), row[1:4], row[4:7], row[_E:], shared,
+                                     covariance, flags)
+        if due:
+            self._track.extend(np.array([self._rows.n]), shared[None], covariance[None], flags[None])
         self._rows.append(row)
-        self._standing.floor = self.forward.noise_floor
-        self._standing.add(t, accel, gyro)
-        if estimate is None or estimate.calibrating:
-            return None
-        stretch = self._standing.stretch
-        if self._stop is not None and (stretch.n == 0 or stretch.t0 != self._stop[0]):
-            # driving off: the segment ends with the stop's last still sample, so its backward pass
-            # calibrates on the whole stop
+        return self._closed_by(event)
+
+    def _closed_by(self, event: int) -> SmoothedSegment | None:
+        if event == CLOSE_AT_STOP:
             end = self._stop[1]
             return self._close(ends_at_stop=True, upto=int(np.searchsorted(self._rows.view()[:, 0], end,
                                                                            side='right')))
-        # moving: the samples broke the still stretch and the filter saw speed
-        self._moved = self._moved or (self._standing.broken > self._broken_at_start
-                                      and float(np.linalg.norm(estimate.velocity_body)) > _MOVING_SPEED)
-        # the forward pass must agree it stands: on a noisy or averaged sensor a steady cruise looks like
-        # standing to the samples, not to a filter that knows its speed
-        if self._moved and self._standing_for() >= self.config.smoothing.stop_duration_s and estimate.still:
-            self._stop = (stretch.t0, stretch.t1)
-        elif self._stop is None and t - self._rows.view()[0, 0] > self.config.smoothing.max_segment_s:
-            # no stop for too long: what is held so far goes as the forward pass alone (as a drive that
-            # ends moving does), and the next segment starts here
+        if event == CLOSE_LONG:
             return self._close(ends_at_stop=False)
         return None
+
+    def add_many(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> None:
+        """A whole recording, as :meth:`add` sample by sample would take it, through the compiled loop
+        (:func:`imu_velocity.stop_finder.run_smoothing_in`) wherever the samples let it; the segments go to
+        ``segments``."""
+        f, c = self.forward, self.config
+        t, accel, gyro = (np.ascontiguousarray(x, dtype=float) for x in (t, accel, gyro))
+        capacity = int(c.smoothing.max_segment_s / SHARED_PERIOD_S) + 64
+        shared, covariance = np.empty((capacity, SHARED_SIZE)), np.empty((capacity, SHARED_SIZE, SHARED_SIZE))
+        flags, share_rows, count = np.empty((capacity, SHARE_SIZE)), np.empty(capacity, dtype=np.int64), np.zeros(1, dtype=np.int64)
+        for c0 in range(0, t.size, CHUNK):
+            ct, ca, cg = t[c0:c0 + CHUNK], accel[c0:c0 + CHUNK], gyro[c0:c0 + CHUNK]
+            out = np.full((ct.size, ROW_SIZE), np.nan)
+            pending = 0
+
+            def flush(end: int) -> None:
+                nonlocal pending
+                base = self._rows.n
+                block = np.empty((end - pending, _ROW))
+                block[:, 0], block[:, 1:4], block[:, 4:7], block[:, _E:] = (ct[pending:end], ca[pending:end],
+                                                                             cg[pending:end], out[pending:end])
+                self._rows.extend(block)
+                k = int(count[0])
+                self._track.extend(base + share_rows[:k] - pending, shared[:k], covariance[:k], flags[:k])
+                count[0] = 0
+                pending = end
+
+            i = 0
+            while i < ct.size:
+                f._cfg = cfg = pack_config(c)
+                i, code = run_smoothing_in(*f._arena, self._seg, cfg, c.smoothing.stop_duration_s,
+                                           c.smoothing.max_segment_s, ct, ca, cg, i, out, f._clipped, shared,
+                                           covariance, flags, share_rows, count)
+                if code == DONE:
+                    break
+                flush(i + 1 if code in (CLOSE_AT_STOP, CLOSE_LONG) else i)
+                if code in (CLOSE_AT_STOP, CLOSE_LONG):
+                    self._closed_by(code)
+                else:
+                    row = np.full(_ROW, np.nan)
+                    row[0], row[1:4], row[4:7] = ct[i], ca[i], cg[i]
+                    estimate = (f.update(float(ct[i]), ca[i], cg[i]) if code == NEEDS_PYTHON
+                                else f.finish(code, float(ct[i]), ca[i], cg[i]))
+                    if estimate is not None:
+                        estimate_row(estimate, row[_E:])
+                    self._after(row)
+                    pending = i + 1
+                i += 1
+            flush(ct.size)
+
+    @property
+    def _stop_block_s(self) -> float:
+        """The still stretch's block length (the forward pass's noise floor sets it)."""
+        self._standing.floor = self.forward.noise_floor
+        return self._standing.block_s
 
     def _standing_for(self) -> float:
         """How long the samples have been one still stretch, not turning (s)."""
@@ -222,10 +288,10 @@ class StopSmoother:
 
     def _carry_over(self, rows: np.ndarray, track: _SharedTrack) -> None:
         """Start the next segment with the rows (and their shared states) that came after the stop."""
-        self._start_segment()
+        self._rows = _Rows(_ROW)
+        self._rows.extend(rows)
         self._track = track
-        for row in rows:
-            self._rows.append(row)
+        start_segment(self._seg, float(rows[0, 0]) if len(rows) else np.nan)
 
     def _rerun_knowing_the_stop(self, rows: np.ndarray) -> tuple[np.ndarray, _SharedTrack]:
         """A drive that started moving, run forward once more to its first stop, knowing from the start the
@@ -245,7 +311,7 @@ class StopSmoother:
                 walk = self.config.noise.gyro_bias_random_walk**2 * float(rows[-1, 0] - row[0])
                 estimator.take_gyro_bias(bias, covariance + np.eye(3) * walk)
             if e is not None:
-                _record(row, e)
+                estimate_row(e, row[_E:])
                 track.add(n, estimator, e)
         return rows, track
 
@@ -276,19 +342,12 @@ class StopSmoother:
         # whole detector windows, so it needs up to two more to span the calibration time)
         c = self.config
         config = replace(c, initial_speed=0.0, calibration=replace(
-            c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._standing.block_s))
+            c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._stop_block_s))
         estimator = StrapdownEstimator(config, time_reversed=True, smoother_pass=True)
-        m = SHARED_SIZE
-        shared = np.full((at.size, m), np.nan)
-        covariance = np.full((at.size, m, m), np.nan)
-        faulted = np.zeros(at.size, dtype=bool)
-        slot = np.full(n, -1)
-        slot[n - 1 - at] = np.arange(at.size)
-        for i in range(n):
-            e = estimator.update(float(t_back[i]), accel[i], gyro[i], bool(still_back[i]))
-            if e is not None and slot[i] >= 0 and not e.calibrating:
-                shared[slot[i]], covariance[slot[i]] = _weighed_shared_state(estimator, e)
-                faulted[slot[i]] = e.fault is not None
+        at_back = n - 1 - at
+        out, shared, covariance = estimator.run(t_back, accel, gyro, still_back, share_at=at_back)
+        faulted = (out[at_back, R_FAULT] == 1.0) & np.isfinite(shared[:, 0])
+        covariance = _weighed(covariance, faulted)
         return _Backward(shared, covariance, estimator.started_still, estimator.counters.as_dict(), faulted)
 
     def _path(self, rows: np.ndarray, at: np.ndarray, fused: np.ndarray, ends_at_stop: bool,
@@ -314,66 +373,71 @@ class StopSmoother:
                                ends_at_stop, counters)
 
 
-def _record(row: np.ndarray, e: Estimate) -> None:
-    """A pass's estimate into its sample's row."""
-    row[_T] = e.t
-    row[_VB] = e.velocity_body[:2]
-    row[_HEADING] = e.heading
-    row[_ACCEL] = e.accel_body
-    row[_STILL] = e.still
-    row[_CALIBRATING] = e.calibrating
-
-
 class _SharedTrack:
     """A forward pass's shared state (and its covariance, and whether the pass was faulty) at most every
-    :data:`SHARED_PERIOD_S`, with the row each belongs to."""
+    :data:`~imu_velocity.stop_finder.SHARED_PERIOD_S`, with the row each belongs to; kept in growing arrays."""
 
     def __init__(self, last: float = -math.inf) -> None:
-        self.index: list[int] = []
-        self.state: list[np.ndarray] = []
-        self.covariance: list[np.ndarray] = []
-        self.faulted: list[bool] = []
+        self._index = np.zeros(64, dtype=np.int64)
+        self._state = np.zeros((64, SHARED_SIZE))
+        self._covariance = np.zeros((64, SHARED_SIZE, SHARED_SIZE))
+        self._faulted = np.zeros(64, dtype=bool)
+        self.n = 0
         self.last = last
         self.started_still: bool | None = None
         """whether the pass had started still when it first kept a state"""
 
     def add(self, row: int, estimator: StrapdownEstimator, e: Estimate) -> None:
+        """A pass's estimate, kept if it is a shared state's time (a pass run here, sample by sample)."""
         if e.calibrating or e.t - self.last < SHARED_PERIOD_S * 0.999:
             return
-        if self.started_still is None:
-            self.started_still = estimator.started_still
         self.last = e.t
-        q, c = _weighed_shared_state(estimator, e)
-        self.index.append(row)
-        self.state.append(q)
-        self.covariance.append(c)
-        self.faulted.append(e.fault is not None)
+        q, c = estimator.shared_state()
+        self.extend(np.array([row]), q[None], c[None],
+                    np.array([[e.fault is not None, estimator.started_still]], dtype=float))
+
+    def extend(self, rows: np.ndarray, states: np.ndarray, covariances: np.ndarray, flags: np.ndarray) -> None:
+        """Kept states (:func:`imu_velocity.stop_finder.share_into`'s flags: faulty, started still); a faulty
+        pass's covariance is widened here (:func:`_weighed`)."""
+        k = len(rows)
+        if not k:
+            return
+        if self.started_still is None:
+            self.started_still = bool(flags[0, 1])
+        if self.n + k > len(self._index):
+            size = max(2 * len(self._index), self.n + k, 64)
+            self._index, self._state, self._covariance, self._faulted = (
+                np.concatenate([x[:self.n], np.zeros((size - self.n, *x.shape[1:]), dtype=x.dtype)])
+                for x in (self._index, self._state, self._covariance, self._faulted))
+        faulted = flags[:, 0] == 1.0
+        end = self.n + k
+        self._index[self.n:end], self._state[self.n:end] = rows, states
+        self._covariance[self.n:end], self._faulted[self.n:end] = _weighed(covariances, faulted), faulted
+        self.n = end
 
     def split(self, upto: int) -> tuple[_SharedTrack, _SharedTrack]:
         """The states of rows before ``upto``, and those after (their rows renumbered from ``upto``)."""
         before, after = _SharedTrack(self.last), _SharedTrack(self.last)
         before.started_still = self.started_still
-        for i, q, c, f in zip(self.index, self.state, self.covariance, self.faulted):
-            part, row = (before, i) if i < upto else (after, i - upto)
-            part.index.append(row)
-            part.state.append(q)
-            part.covariance.append(c)
-            part.faulted.append(f)
+        index, state, covariance, faulted = self.arrays()
+        first = index < upto
+        for part, keep, shift in ((before, first, 0), (after, ~first, upto)):
+            part._index, part._state, part._covariance, part._faulted = (index[keep] - shift, state[keep],
+                                                                         covariance[keep], faulted[keep])
+            part.n = int(keep.sum())
         return before, after
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(row index, shared state, covariance, faulted) as arrays."""
-        m = SHARED_SIZE
-        return (np.array(self.index, dtype=int), np.array(self.state).reshape(-1, m),
-                np.array(self.covariance).reshape(-1, m, m), np.array(self.faulted, dtype=bool))
+        n = self.n
+        return self._index[:n], self._state[:n], self._covariance[:n], self._faulted[:n]
 
 
-def _weighed_shared_state(estimator: StrapdownEstimator, e: Estimate) -> tuple[np.ndarray, np.ndarray]:
-    """A pass's shared state and the covariance the combination weighs it by. A pass its health monitor
-    has found faulty counts for little: its covariance no longer describes its error, so it is widened by
+def _weighed(covariances: np.ndarray, faulted: np.ndarray) -> np.ndarray:
+    """The covariances the combination weighs shared states by. A pass its health monitor has found faulty
+    counts for little: its covariance no longer describes its error, so it is widened by
     :data:`FAULTED_DOUBT` (tilt and biases as well as velocity, which the fault itself widens)."""
-    q, c = estimator.shared_state()
-    return q, (c * FAULTED_DOUBT if e.fault is not None else c)
+    return np.where(faulted[:, None, None], covariances * FAULTED_DOUBT, covariances)
 
 
 def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_started_still: bool,
@@ -434,11 +498,11 @@ def _without_late_ends(still: np.ndarray, t: np.ndarray, window_s: float) -> np.
 
 def smooth_samples(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: EstimatorConfig,
                    progress: Callable[[int], None] | None = None) -> StopSmoother:
-    """A whole recording through a :class:`StopSmoother`, finished: its ``segments`` are the path."""
+    """A whole recording through a :class:`StopSmoother` (:meth:`StopSmoother.add_many`), finished: its
+    ``segments`` are the path."""
     smoother = StopSmoother(config)
-    for i in range(t.size):
-        smoother.add(float(t[i]), accel[i], gyro[i])
-        if progress is not None and i % 2000 == 0:
-            progress(i)
+    smoother.add_many(t, accel, gyro)
+    if progress is not None:
+        progress(len(t))
     smoother.finish()
     return smoother

@@ -1,48 +1,44 @@
-"""Spike clipping of accelerometer samples (the thesis's potholes), ahead of the strapdown filter."""
+"""Spike clipping of accelerometer samples (the thesis's potholes), ahead of the strapdown filter.
+
+The test is a per-axis distance of the sample from a fast running mean, in units of a slowly learnt
+spread plus a floor (m/s²), so a pothole's kick is cut while vibration and braking, which build up,
+pass. Compiled (numba) over the filter's arrays (:class:`~imu_velocity.filter_layout.FilterArrays`:
+the running mean and variance, and in the scalars whether the gate has a mean yet and how long it has run).
+ROS-free.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-from .config import GatingConfig
+from .filter_layout import (C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_SIGMA, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP,
+                            X_SPIKE_ELAPSED, X_SPIKE_READY, FilterArrays)
 from .strapdown_kernels import clip_spike
 
-__all__ = ['SpikeGate']
+__all__ = ['spike_gate_apply', 'spike_gate_reset']
 
 
-class SpikeGate:
-    """Clips accelerometer samples far outside a running mean ± k running std.
+@njit(cache=True)
+def spike_gate_reset(a: FilterArrays) -> None:
+    a.scalars[X_SPIKE_READY] = 0.0
+    a.scalars[X_SPIKE_ELAPSED] = 0.0
+    a.spike_var[:] = 0.0
 
-    The test is a per-axis distance of the sample from a fast running mean,
-    in units of a slowly learnt spread plus a floor (m/s^2), so a pothole's
-    kick is cut while vibration and braking, which build up, pass.
-    """
 
-    def __init__(self, config: GatingConfig, floor: float = 1.5, mean_tau_s: float = 0.1, var_tau_s: float = 5.0,
-                 warmup_s: float = 1.0, compiled: bool = True) -> None:
-        self.config = config
-        self._clip = clip_spike if compiled else clip_spike.py_func
-        self.floor = floor
-        self.mean_tau = mean_tau_s
-        self.var_tau = var_tau_s
-        self.warmup = warmup_s
-        self.reset()
-
-    def reset(self) -> None:
-        self.mean: np.ndarray | None = None
-        """the running mean and variance (per axis) the kernel updates in place"""
-        self.var = np.zeros(3)
-        self.elapsed = 0.0
-
-    def apply(self, accel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray | None]:
-        """The sample, clipped; and what was cut off it per axis (None when nothing was)."""
-        if self.mean is None:
-            self.mean = accel.copy()
-            return accel, None
-        k = self.config.spike_sigma
-        out, removed = np.empty(3), np.zeros(3)
-        armed = k > 0 and self.elapsed >= self.warmup
-        cut = self._clip(accel, self.mean, self.var, k, self.floor, armed, min(dt / self.mean_tau, 1.0),
-                         min(dt / self.var_tau, 1.0), out, removed)
-        self.elapsed += dt
-        return (out, removed) if cut else (accel, None)
+@njit(cache=True)
+def spike_gate_apply(a: FilterArrays, cfg: np.ndarray, accel: np.ndarray, dt: float, out: np.ndarray,
+                     removed: np.ndarray) -> bool:
+    """``out`` = the sample, clipped; ``removed`` = what was cut off it per axis. Returns whether anything was."""
+    s = a.scalars
+    if not s[X_SPIKE_READY]:
+        s[X_SPIKE_READY] = 1.0
+        a.spike_mean[:] = accel
+        out[:] = accel
+        return False
+    k = cfg[C_SPIKE_SIGMA]
+    armed = k > 0 and s[X_SPIKE_ELAPSED] >= cfg[C_SPIKE_WARMUP]
+    cut = clip_spike(accel, a.spike_mean, a.spike_var, k, cfg[C_SPIKE_FLOOR], armed,
+                     min(dt / cfg[C_SPIKE_MEAN_TAU], 1.0), min(dt / cfg[C_SPIKE_VAR_TAU], 1.0), out, removed)
+    s[X_SPIKE_ELAPSED] += dt
+    return cut

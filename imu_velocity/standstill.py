@@ -21,23 +21,19 @@ from functools import cached_property
 import numpy as np
 
 from .config import StillConfig
+from .filter_layout import pack_still
 from .kernels import window_push
+from .standstill_kernels import (FLOOR_SIZE, MEAN_SIGMAS, MIN_WINDOW_SAMPLES, QUIET_FRACTION, SPREAD_FACTOR,
+                                 SPREAD_SIGMAS, detector_full, detector_is_still, floor_mean_error, floor_window_s,
+                                 mean_threshold)
+from .standstill_kernels import spread_factor as _spread_factor
+from .standstill_kernels import spread_threshold as _spread_threshold
+from .standstill_kernels import strict_spread_threshold as _strict_spread_threshold
 
 __all__ = ['NoiseFloor', 'StillDetector', 'mean_threshold', 'spread_factor', 'spread_threshold',
            'strict_spread_threshold']
 
-MEAN_SIGMAS = 3.0
-"""a window mean may be this many standard errors of the floor's noise from standing"""
-SPREAD_FACTOR = 1.25
-"""a window's spread of |a| may be at most this many times the floor's"""
-SPREAD_SIGMAS = 3.0
-"""the variance of |a| may exceed the floor's by this many standard errors of their ratio; many samples
-on both sides narrow the margin below :data:`SPREAD_FACTOR` (a cruise on a noisy board shakes only a
-little more than its standstill)"""
-QUIET_FRACTION = 0.5
-"""with no noise floor known, a standstill beyond doubt shakes less than this part of ``still.accel_std``"""
-MIN_WINDOW_SAMPLES = 6
-"""a window holds at least this many samples (a 10 Hz sensor stretches it to 0.6 s)"""
+NO_FLOOR = np.zeros(FLOOR_SIZE)
 WINDOW_CAPACITY = 256
 """the still detector's ring starts with room for this many samples, and doubles when full"""
 
@@ -81,53 +77,48 @@ class NoiseFloor:
         """Norm over the axes of ``gyro_block_std``: the noise of one block's mean rate."""
         return float(np.linalg.norm(self.gyro_block_std))
 
+    @cached_property
+    def packed(self) -> np.ndarray:
+        """The floor as :mod:`imu_velocity.standstill_kernels` reads it (``FLOOR_SIZE`` values)."""
+        return np.concatenate([self.accel_std, self.gyro_std, [self.accel_norm_std], self.accel_block_std,
+                               self.gyro_block_std, [self.block_s, self.samples, self.accel_block_norm,
+                                                     self.gyro_block_norm]]).astype(float)
+
     def window_s(self, config: StillConfig) -> float:
         """The window the detectors need for their mean tests to keep the configured resolution on this
         noise (a window mean's error shrinks as 1/sqrt(length)), within ``config.max_window_s``."""
-        key = (config.window_s, config.max_window_s, config.linear_accel, config.gyro_rate)
-        windows = self.__dict__.setdefault('_windows', {})  # asked several times a sample
-        if key not in windows:
-            needed = max(self._needed(self.accel_block_norm, config.linear_accel),
-                         self._needed(self.gyro_block_norm, config.gyro_rate))
-            windows[key] = min(max(config.window_s, needed), max(config.max_window_s, config.window_s))
-        return windows[key]
-
-    def _needed(self, block_norm: float, threshold: float) -> float:
-        if threshold <= 0:
-            return math.inf
-        return self.block_s * (MEAN_SIGMAS * block_norm / threshold) ** 2
+        return float(floor_window_s(self.packed, pack_still(config)))
 
     def mean_error(self, block_norm: float, window_s: float) -> float:
         """Expected norm of the noise in a ``window_s`` mean, from one block's (``*_block_norm``)."""
-        return block_norm * math.sqrt(self.block_s / max(window_s, 1e-9))
-
-
-def mean_threshold(absolute: float, error: float) -> float:
-    """How far (norm) a window mean may lie from standing: the configured value, or
-    :data:`MEAN_SIGMAS` times the noise ``error`` such a mean carries, whichever is larger."""
-    return max(absolute, MEAN_SIGMAS * error)
+        return float(floor_mean_error(self.packed, block_norm, window_s))
 
 
 def spread_factor(floor: NoiseFloor, samples: int | None) -> float:
     """How many times the floor's spread of |a| a stretch of ``samples`` may show and still be standing:
     :data:`SPREAD_SIGMAS` standard errors of the ratio of the two variances (white noise: 2/n each), at
     most :data:`SPREAD_FACTOR`."""
-    if samples is None or samples < 2 or floor.samples < 2:
-        return SPREAD_FACTOR
-    error = math.sqrt(2.0 / (samples - 1) + 2.0 / (floor.samples - 1))
-    return min(SPREAD_FACTOR, math.sqrt(1.0 + SPREAD_SIGMAS * error))
+    return float(_spread_factor(floor.packed, -1.0 if samples is None else float(samples)))
 
 
 def spread_threshold(absolute: float, floor: NoiseFloor | None, samples: int | None = None) -> float:
     """The largest std of |a| over ``samples`` samples that still counts as standing."""
-    return absolute if floor is None else max(absolute, spread_factor(floor, samples) * floor.accel_norm_std)
+    return float(_spread_threshold(absolute, floor is not None, _packed(floor), _count(samples)))
 
 
 def strict_spread_threshold(absolute: float, floor: NoiseFloor | None, samples: int | None = None) -> float:
     """The std of |a| a standstill shows beyond doubt: no more than the floor's own (or, with no floor
     known, :data:`QUIET_FRACTION` of the configured threshold). Driving shakes a sensor at least twice as
     hard as standing does on every shared drive, at every rate down to 10 Hz."""
-    return QUIET_FRACTION * absolute if floor is None else spread_factor(floor, samples) * floor.accel_norm_std
+    return float(_strict_spread_threshold(absolute, floor is not None, _packed(floor), _count(samples)))
+
+
+def _packed(floor: NoiseFloor | None) -> np.ndarray:
+    return NO_FLOOR if floor is None else floor.packed
+
+
+def _count(samples: int | None) -> float:
+    return -1.0 if samples is None else float(samples)
 
 
 class StillDetector:
@@ -139,68 +130,54 @@ class StillDetector:
     :class:`NoiseFloor` allows. The acceleration test keeps a smooth pull-away from passing as still;
     the rate test keeps a slow, smooth turn (quiet accelerometer, steady gyro) from passing as still
     (the failure of imu_tools #87). The thresholds are read from ``config`` on every test: changing
-    it retunes the detector.
+    it retunes the detector. Its window is a ring of stamps and rows [|a|, |a|^2, rate xyz, gravity-free
+    accel xyz] with their running sums (``times``, ``rows``, ``sums``, ``head_count``: oldest slot, length),
+    which the filter's compiled path shares.
     """
 
     def __init__(self, config: StillConfig, floor: NoiseFloor | None = None) -> None:
         self.config = config
         self.floor = floor
-        self._times = np.empty(WINDOW_CAPACITY)
-        self._rows = np.empty((WINDOW_CAPACITY, 8))
-        self.reset()
+        self.times = np.empty(WINDOW_CAPACITY)
+        self.rows = np.empty((WINDOW_CAPACITY, 8))
+        self.sums = np.zeros(8)
+        self.head_count = np.zeros(2, dtype=np.int64)
 
     def reset(self) -> None:
-        self._head_count = np.zeros(2, dtype=np.int64)
-        """the window's oldest slot in the ring (``_times``, ``_rows``) and how many samples it holds"""
-        self._sum = np.zeros(8)
+        self.head_count[:] = 0
+        self.sums[:] = 0.0
 
     @property
     def window_s(self) -> float:
         """The window in use: the configured one, longer on a noisy sensor (:meth:`NoiseFloor.window_s`)."""
         return self.config.window_s if self.floor is None else self.floor.window_s(self.config)
 
+    @property
+    def has_room(self) -> bool:
+        return self.head_count[1] < self.times.size
+
     def push(self, t: float, accel_norm: float, rate: np.ndarray, linear_accel: np.ndarray) -> bool:
-        if self._head_count[1] == self._times.size:
-            self._grow()
-        window_push(self._times, self._rows, self._sum, self._head_count, t, accel_norm, rate, linear_accel,
+        if not self.has_room:
+            self.grow()
+        window_push(self.times, self.rows, self.sums, self.head_count, t, accel_norm, rate, linear_accel,
                     self.window_s, MIN_WINDOW_SAMPLES)
         return self.is_still
 
-    def _grow(self) -> None:
+    def grow(self) -> None:
         """Twice the room (a window of seconds at a high rate), the samples in order from slot 0."""
-        head, count = int(self._head_count[0]), int(self._head_count[1])
-        order = (head + np.arange(count)) % self._times.size
-        times, rows = np.empty(2 * self._times.size), np.empty((2 * self._times.size, 8))
-        times[:count], rows[:count] = self._times[order], self._rows[order]
-        self._times, self._rows = times, rows
-        self._head_count[0] = 0
-
-    @property
-    def _samples(self) -> int:
-        return int(self._head_count[1])
-
-    @property
-    def _span(self) -> float:
-        """From the window's first stamp to its last, s."""
-        head, count = int(self._head_count[0]), int(self._head_count[1])
-        return float(self._times[(head + count - 1) % self._times.size] - self._times[head]) if count else 0.0
+        head, count = int(self.head_count[0]), int(self.head_count[1])
+        order = (head + np.arange(count)) % self.times.size
+        times, rows = np.empty(2 * self.times.size), np.empty((2 * self.times.size, 8))
+        times[:count], rows[:count] = self.times[order], self.rows[order]
+        self.times, self.rows = times, rows
+        self.head_count[0] = 0
 
     @property
     def full(self) -> bool:
-        return self._samples >= MIN_WINDOW_SAMPLES and self._span >= 0.8 * self.window_s
+        return bool(detector_full(self.times, self.head_count, pack_still(self.config), self.floor is not None,
+                                  _packed(self.floor)))
 
     @property
     def is_still(self) -> bool:
-        if not self.full:
-            return False
-        c = self.config
-        mean = self._sum / self._samples
-        std = math.sqrt(max(mean[1] - mean[0] * mean[0], 0.0))
-        floor = self.floor
-        span = self._span
-        rate_error = 0.0 if floor is None else floor.mean_error(floor.gyro_block_norm, span)
-        accel_error = 0.0 if floor is None else floor.mean_error(floor.accel_block_norm, span)
-        rate, linear = mean[2:5], mean[5:8]
-        return (std < spread_threshold(c.accel_std, floor, self._samples)
-                and math.sqrt(rate.dot(rate)) < mean_threshold(c.gyro_rate, rate_error)
-                and math.sqrt(linear.dot(linear)) < mean_threshold(c.linear_accel, accel_error))
+        return bool(detector_is_still(self.times, self.sums, self.head_count, pack_still(self.config),
+                                      self.floor is not None, _packed(self.floor)))

@@ -21,9 +21,12 @@ and RINS-W, minus the learned parts):
 :meth:`StrapdownEstimator.shared_state` is what the stop-by-stop smoother
 combines from a forward and a time-reversed pass (``smoothing``).
 
-Nothing here imports ROS: the node and the offline tool drive
-:meth:`StrapdownEstimator.update` with the same samples and get the same
-result.
+The per-sample path is compiled (:mod:`imu_velocity.filter_core`, over the
+arrays of :mod:`imu_velocity.filter_layout`); this class is its Python face:
+the calibration, the re-initialisations, the output. Nothing here imports
+ROS: the node and the offline tool drive :meth:`StrapdownEstimator.update`
+(or :meth:`StrapdownEstimator.run`, a whole recording at once) with the same
+samples and get the same result.
 """
 
 from __future__ import annotations
@@ -31,104 +34,152 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import chdtri
 
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
-from .error_state import (BA, BG, M, MOVING_START_GYRO_BIAS_SIGMA, N_ERR, P, TH, V, initial_covariance,
-                          shared_state)
+from .error_state import BG, N_ERR, P, SHARED_SIZE, V, initial_covariance, shared_covariance, shared_state
 from .estimate import Estimate, FilterCounters
+from .filter_core import (DONE, LEARN, NEEDS_PYTHON, R_CALIBRATING, R_FAULT, R_STILL, R_T, ROW_SIZE, advance_in,
+                          correct_in, has_room_in, run_in)
+from .filter_layout import (COUNTER_NAMES, GATED_NAMES, K_BAD_VALUES, K_CALIBRATING, K_GATED, K_NONPOSITIVE_DT,
+                            K_REINITIALISATIONS, K_SAMPLES, K_SPEED_UPDATES, U_SPEED, X_ACCEL_DENSITY,
+                            X_DRIVING_SIGN, X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC, X_LAST_STILL,
+                            X_LEVER, X_SMOOTHER_PASS, X_STARTED_STILL, X_T, FilterArrays, arrays_view,
+                            backing_speed_of, hold_backing_speed, new_arena, pack_config, regrown, turn_tolerance_in)
 from .health import FilterHealth
-from .measurements import forward_speed, non_holonomic, zero_rate, zero_velocity
+from .measurements import forward_speed
 from .noise_adaptation import MovingStartLearner
-from .recovery import FaultRecovery
-from .rollback import LateZuptRollback
+from .recovery import REINIT_BEYOND_DOUBT, REINIT_STANDING, FaultRecovery
+from .rollback import clear as clear_rollback
 from .rotation import rot_z, tilt_from_gravity, yaw_of
-from .spike_gate import SpikeGate
 from .standstill import NoiseFloor, StillDetector
 from .still_start import StillStart
-from .strapdown_kernels import (all_finite, apply_update, innovation_distance, odometry, propagate,
-                                saturation_doubt)
+from .strapdown_kernels import all_finite, odometry
 from .types import GRAVITY
 
-__all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator']
+__all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator', 'estimate_row', 'warm_up']
 
-GRAVITY_WORLD = np.array([0.0, 0.0, -GRAVITY])
 UNKNOWN_POSE_VARIANCE = 1e-6
 """m², rad²: the pose variance before the filter starts (the odometry frame starts at the vehicle)"""
 
 
 class StrapdownEstimator:
-    """Sample-by-sample estimator; public ``x`` (nominal pieces), ``P``; per-call ``dt`` from stamps."""
+    """Sample-by-sample estimator; public ``x`` (nominal pieces), ``P``; per-call ``dt`` from stamps.
+
+    ``p``, ``v``, ``R``, ``ba``, ``bg``, ``mount``, ``P`` are views of the compiled path's arrays: change them
+    in place or assign them whole."""
 
     def __init__(self, config: EstimatorConfig | None = None, time_reversed: bool = False,
-                 smoother_pass: bool = False, compiled: bool = True) -> None:
+                 smoother_pass: bool = False) -> None:
         self.config = config or EstimatorConfig()
-        self.compiled = compiled
-        """run the per-sample math compiled (:mod:`imu_velocity.strapdown_kernels`); uncompiled it is the
-        reference the tests hold it to"""
-        self._propagate = propagate if compiled else propagate.py_func
-        self._innovation_distance = innovation_distance if compiled else innovation_distance.py_func
-        self._apply_update = apply_update if compiled else apply_update.py_func
-        self._odometry = odometry if compiled else odometry.py_func
-        self._all_finite = all_finite if compiled else all_finite.py_func
-        self._saturation_doubt = saturation_doubt if compiled else saturation_doubt.py_func
         self.smoother_pass = smoother_pass
         """one of the smoother's passes: ``smoothing.cautious_reinit`` and ``smoothing.reverse_limit`` apply
-        (:class:`FaultRecovery`)"""
+        (:mod:`imu_velocity.recovery`)"""
         self.driving_sign = -1.0 if time_reversed else 1.0
         """+1, or -1 in a pass over the time-reversed samples (the vehicle then drives backwards)"""
-        c = self.config
-        self.still_detector = StillDetector(c.still)
-        self.spike_gate = SpikeGate(c.gating, compiled=compiled)
-        self._gate_cache: dict[tuple[int, float], float] = {}
         self.reset()
 
     # ------------------------------------------------------------ state
 
     def reset(self) -> None:
         """Forget everything: the next samples calibrate again."""
-        self.initialised = False
-        self.started_still = False
-        """whether the filter started from a still-start calibration"""
-        self.p = np.zeros(3)
-        self.v = np.zeros(3)
-        self.R = np.eye(3)
-        self.ba = np.zeros(3)
-        self.bg = np.zeros(3)
-        self.mount = np.eye(3)
-        """vehicle-from-sensor rotation"""
+        c = self.config
+        self.still_detector = StillDetector(c.still)
+        self._noise_floor: NoiseFloor | None = None
+        self._arena = new_arena(nis_capacity=max(c.health.nis_window + 1, 256))
+        self._views()
+        s = self.arrays.scalars
+        s[X_DRIVING_SIGN] = self.driving_sign
+        s[X_SMOOTHER_PASS] = self.smoother_pass
+        s[X_LAST_NHC] = -math.inf
+        s[X_LEVER] = c.nhc.lever_arm_m
         self.level = np.eye(3)
-        self.lever = self.config.nhc.lever_arm_m
-        """how far the sensor sits ahead of the rear axle, m"""
-        self.gyro_sample_var = np.zeros(3)
-        self.accel_density = 0.0
-        self.gyro_density = 0.0
-        self.noise_floor: NoiseFloor | None = None
-        """what the still start showed (None until then, or with no still start)"""
-        self.still_detector.floor = None
-        self.P = np.zeros((N_ERR, N_ERR))
-        self.t: float | None = None
-        self.counters = FilterCounters()
-        self._still_start = StillStart(self.config)
-        self._learner = MovingStartLearner(self.config)
+        self._still_start = StillStart(c)
+        self._learner = MovingStartLearner(c)
         self._moving_start: list[tuple[float, np.ndarray, np.ndarray]] = []
-        self._rejections: dict[str, int] = {}
-        self._last_still = False
-        self._moving_since: float | None = None
-        self._last_nhc = -math.inf
-        self._nhc_sum = np.zeros(3)
-        self._nhc_count = 0
-        self.rollback = LateZuptRollback()
-        self._last_accel_body = np.zeros(3)
-        self.still_detector.reset()
-        self.spike_gate.reset()
-        self.health = FilterHealth(self.config.health)
-        self.recovery = FaultRecovery(self.config, smoother_pass=self.smoother_pass)
+        self._clipped = np.empty(3)
+
+    def _views(self) -> None:
+        """The state's parts (``arrays``) and the Python views of it, on the current arena."""
+        c = self.config
+        a = self.arrays = arrays_view(*self._arena)
+        d = self.still_detector
+        d.times, d.rows, d.sums, d.head_count = a.detector_times, a.detector_rows, a.detector_sums, a.detector_head_count
+        self.health = FilterHealth(c.health, a.scalars, a.nis, a.nis_head_count)
+        self.recovery = FaultRecovery(c, a)
+        self.recovery.standing.floor = self.recovery.beyond_doubt.floor = self._noise_floor
+
+    def _array_property(name: str, doc: str) -> property:  # noqa: N805 (a helper of the class body)
+        def get(self: StrapdownEstimator) -> np.ndarray:
+            return getattr(self.arrays, name)
+
+        def set_(self: StrapdownEstimator, value: np.ndarray) -> None:
+            getattr(self.arrays, name)[...] = value
+
+        return property(get, set_, doc=doc)
+
+    def _scalar_property(index: int, doc: str, kind: type = float) -> property:  # noqa: N805
+        def get(self: StrapdownEstimator):
+            return kind(self.arrays.scalars[index])
+
+        def set_(self: StrapdownEstimator, value) -> None:
+            self.arrays.scalars[index] = value
+
+        return property(get, set_, doc=doc)
+
+    p = _array_property('p', 'position, odom frame, m')
+    v = _array_property('v', 'velocity, odom frame, m/s')
+    R = _array_property('R', 'attitude: world from sensor')
+    ba = _array_property('ba', 'accelerometer bias, m/s²')
+    bg = _array_property('bg', 'gyro bias, rad/s')
+    mount = _array_property('mount', 'vehicle-from-sensor rotation')
+    P = _array_property('P', 'error-state covariance (:mod:`imu_velocity.error_state`)')
+    gyro_sample_var = _array_property('gyro_sample_var', "the gyro's per-sample variance while standing")
+    lever = _scalar_property(X_LEVER, 'how far the sensor sits ahead of the rear axle, m')
+    initialised = _scalar_property(X_INITIALISED, 'whether the filter runs (its calibration is done)', bool)
+    started_still = _scalar_property(X_STARTED_STILL, 'whether the filter started from a still-start calibration',
+                                     bool)
+    accel_density = _scalar_property(X_ACCEL_DENSITY, 'the accelerometer noise density learnt from the data')
+    gyro_density = _scalar_property(X_GYRO_DENSITY, 'the gyro noise density learnt from the data')
+    _last_still = _scalar_property(X_LAST_STILL, 'whether the last sample was taken for standing', bool)
+    del _array_property, _scalar_property
+
+    @property
+    def t(self) -> float | None:
+        t = float(self.arrays.scalars[X_T])
+        return None if math.isnan(t) else t
+
+    @t.setter
+    def t(self, value: float | None) -> None:
+        self.arrays.scalars[X_T] = math.nan if value is None else value
+
+    @property
+    def noise_floor(self) -> NoiseFloor | None:
+        """what the still start showed (None until then, or with no still start)"""
+        return self._noise_floor
+
+    @noise_floor.setter
+    def noise_floor(self, floor: NoiseFloor | None) -> None:
+        self._noise_floor = floor
+        self.still_detector.floor = floor
+        self.recovery.standing.floor = self.recovery.beyond_doubt.floor = floor
+        self.arrays.scalars[X_HAS_FLOOR] = floor is not None
+        if floor is not None:
+            self.arrays.floor[:] = floor.packed
+
+    @property
+    def counters(self) -> FilterCounters:
+        counts = self.arrays.counts
+        out = FilterCounters(*(int(n) for n in counts[:len(COUNTER_NAMES)]))
+        out.gated = {name: int(counts[K_GATED + i]) for i, name in enumerate(GATED_NAMES)}
+        return out
+
+    def _count(self, index: int) -> None:
+        self.arrays.counts[index] += 1
 
     @property
     def speed(self) -> float:
-        """|v|, m/s (``v.dot(v)``: numpy's norm without its per-call checks, asked several times a sample)."""
+        """|v|, m/s."""
         return math.sqrt(self.v.dot(self.v))
 
     @property
@@ -136,27 +187,20 @@ class StrapdownEstimator:
         """The mean bias-corrected rate below which a stretch of samples is not a turn, rad/s:
         ``still.gyro_rate`` and three stds of the gyro bias's doubt. A filter that has not stood still keeps
         its prior doubt: what it learns of the bias while driving, it learns with the tilt it gathered."""
-        doubt = float(np.trace(self.P[BG, BG])) if self.started_still else 3.0 * MOVING_START_GYRO_BIAS_SIGMA**2
-        return self.config.still.gyro_rate + 3.0 * math.sqrt(max(doubt, 0.0))
+        return float(turn_tolerance_in(*self._arena, self.config.still.gyro_rate))
 
     @property
     def vehicle_from_sensor(self) -> np.ndarray:
         return self.mount
 
-    def _vehicle_velocity(self) -> np.ndarray:
-        """The velocity in the vehicle frame (x forward), m/s."""
-        return self.vehicle_from_sensor @ (self.R.T @ self.v)
-
     @property
     def backing_speed(self) -> float:
         """How fast the filter has the vehicle drive backwards (``driving_sign`` applied), m/s."""
-        return -self.driving_sign * float(self._vehicle_velocity()[0])
+        return float(backing_speed_of(self.arrays))
 
     def hold_backing_speed(self, limit: float) -> None:
         """Take the velocity's backwards part down to ``limit`` (the rest of it stays)."""
-        w = self._vehicle_velocity()
-        w[0] = -self.driving_sign * min(self.backing_speed, limit)
-        self.v = self.R @ (self.vehicle_from_sensor.T @ w)
+        hold_backing_speed(self.arrays, float(limit))
 
     @property
     def mount_yaw(self) -> float:
@@ -173,7 +217,7 @@ class StrapdownEstimator:
         self.mount = self.R.copy()
         norm = float(np.linalg.norm(accel_mean))
         if still and c.calibration.enabled:
-            self.bg = gyro_mean.copy()
+            self.bg = gyro_mean
             self.ba = accel_mean / norm * (norm - GRAVITY)
         self.v = np.array([0.0 if still else c.initial_speed, 0.0, 0.0])
         self.lever = c.nhc.lever_arm_m
@@ -182,7 +226,8 @@ class StrapdownEstimator:
         self.initialised = True
         self.started_still = still and c.calibration.enabled
         self._last_still = self.started_still
-        self.recovery.restart(self)
+        self.recovery.restart()
+        self.health.reset()
 
     # ------------------------------------------------------------ input
 
@@ -192,47 +237,97 @@ class StrapdownEstimator:
         ``known_still``: the vehicle is known to stand at this sample (say, another pass over the
         recording detected it), whatever this filter's own detector makes of it.
         """
-        c = self.config
         accel = np.asarray(accel, dtype=float)
         gyro = np.asarray(gyro, dtype=float)
-        if not (math.isfinite(t) and self._all_finite(accel, gyro)):
-            self.counters.bad_values += 1
+        if not self._accepts(t, accel, gyro):
             return None
-        if self.t is not None and t <= self.t:
-            self.counters.nonpositive_dt += 1
-            return None
-        self.counters.samples += 1
+        self._count(K_SAMPLES)
         if not self.initialised:
             return self._calibrate(t, accel, gyro)
         return self._advance(t, accel, gyro, known_still)
 
+    def _accepts(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> bool:
+        """Whether a sample is usable (finite, later than the last); counts it if not."""
+        if not (math.isfinite(t) and all_finite(accel, gyro)):
+            self._count(K_BAD_VALUES)
+            return False
+        if self.t is not None and t <= self.t:
+            self._count(K_NONPOSITIVE_DT)
+            return False
+        return True
+
     def _advance(self, t: float, accel: np.ndarray, gyro: np.ndarray, known_still: bool = False) -> Estimate:
         """One accepted sample through the running filter."""
-        c = self.config
-        dt = t - self.t
-        self.t = t
-        if dt > c.max_dt:
-            self.counters.gaps += 1
-            self._inflate(dt)
-            self.spike_gate.reset()
-            self.still_detector.reset()
-            return self._estimate(gyro)
-        n = c.noise
-        # per-axis std of what the sample may be missing, accel then gyro: a clipped reading hides
-        # up to half the range again; a spike the gate cut hides what was cut
-        doubt = np.zeros(6)
-        if self._saturation_doubt(accel, gyro, n.accel_range, n.gyro_range, doubt):
-            self.counters.saturated += 1
-        accel, removed = self.spike_gate.apply(accel, dt)
-        if removed is not None:
-            self.counters.spikes_clipped += 1
-            doubt[0:3] = np.maximum(doubt[0:3], np.abs(removed))
-        self.rollback.remember(self, t, accel, gyro, doubt)
-        self._step(t, accel, gyro, dt, doubt, known_still)
-        if c.health.enabled:
-            self.recovery.watch(self, t, accel, gyro)
-        if self.noise_floor is None:
-            self._learn_from_a_moving_start(t, accel, gyro)
+        self._cfg = pack_config(self.config)
+        self._make_room()
+        code = advance_in(*self._arena, self._cfg, float(t), accel, gyro, bool(known_still), self._clipped)
+        self._finish(code, t, self._clipped, gyro)
+        return self._estimate(gyro)
+
+    def _make_room(self) -> None:
+        """Room in the rings for one more sample (they double when full)."""
+        if has_room_in(*self._arena, self._cfg):
+            return
+        a = self.arrays
+        capacities = [a.detector_times.size, a.rollback_times.size, a.nis.shape[0]]
+        for i, (used, size) in enumerate(((a.detector_head_count[1], capacities[0]),
+                                          (a.rollback_head_count[1], capacities[1]))):
+            if used >= size:
+                capacities[i] = 2 * size
+        capacities[2] = max(capacities[2], self.config.health.nis_window + 1)
+        self._arena = regrown(*self._arena, tuple(capacities))
+        self._views()
+
+    def _finish(self, code: int, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
+        """What the compiled path left to Python of a sample (``accel``: as the filter took it)."""
+        if code == REINIT_BEYOND_DOUBT:
+            self.reinitialise(t, self.recovery.beyond_doubt)
+            self.recovery.standing.reset()
+        elif code == REINIT_STANDING:
+            self.reinitialise(t, self.recovery.standing)
+            self.recovery.beyond_doubt.reset()
+        elif code == LEARN:
+            self._learn_from_a_moving_start(t, accel.copy(), gyro)
+
+    def run(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, known_still: np.ndarray | None = None,
+            share_at: np.ndarray | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A whole recording through :meth:`update`, compiled where it can be: one row per sample of
+        :mod:`imu_velocity.filter_core`'s ``R_*`` layout (t NaN where the sample was rejected). With
+        ``share_at`` (sample indices, increasing), also the :meth:`shared_state` and its covariance after each of
+        those samples (NaN where it was rejected or calibrating)."""
+        n = len(t)
+        share_slot = np.full(n, -1, dtype=np.int64)
+        wanted = np.zeros(0, dtype=np.int64) if share_at is None else np.asarray(share_at, dtype=np.int64)
+        share_slot[wanted] = np.arange(wanted.size)
+        shared = np.full((wanted.size, SHARED_SIZE), np.nan)
+        shared_cov = np.full((wanted.size, SHARED_SIZE, SHARED_SIZE), np.nan)
+        t = np.ascontiguousarray(t, dtype=float)
+        accel = np.ascontiguousarray(accel, dtype=float)
+        gyro = np.ascontiguousarray(gyro, dtype=float)
+        known = np.zeros(n, dtype=bool) if known_still is None else np.ascontiguousarray(known_still, dtype=bool)
+        out = np.full((n, ROW_SIZE), np.nan)
+        i = 0
+        while i < n:
+            self._cfg = pack_config(self.config)
+            i, code = run_in(*self._arena, self._cfg, t, accel, gyro, known, i, out, self._clipped, share_slot,
+                             shared, shared_cov)
+            if code == DONE and i >= n:
+                break
+            if code == NEEDS_PYTHON:
+                e = self.update(float(t[i]), accel[i], gyro[i], bool(known[i]))
+            else:
+                e = self.finish(code, float(t[i]), accel[i], gyro[i])
+            if e is not None:
+                estimate_row(e, out[i])
+                if share_slot[i] >= 0 and not e.calibrating:
+                    shared[share_slot[i]], shared_cov[share_slot[i]] = self.shared_state()
+            i += 1
+        return out if share_at is None else (out, shared, shared_cov)
+
+    def finish(self, code: int, t: float, accel: np.ndarray, gyro: np.ndarray) -> Estimate:
+        """A sample the compiled loop returned with ``code`` (:mod:`imu_velocity.filter_core`), finished; its
+        estimate. ``accel``: the sample as it came (the loop left it as the filter took it in ``_clipped``)."""
+        self._finish(code, t, self._clipped, gyro)
         return self._estimate(gyro)
 
     def _learn_from_a_moving_start(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
@@ -242,11 +337,11 @@ class StrapdownEstimator:
         if learner.accel_density is not None:
             self.accel_density = max(self.accel_density, learner.accel_density)
         if learner.floor is not None:
-            self.noise_floor = self.still_detector.floor = learner.floor
+            self.noise_floor = learner.floor
 
     def take_gyro_bias(self, bias: np.ndarray, covariance: np.ndarray) -> None:
         """The gyro bias is known (say, from a stop later in the recording), to ``covariance`` (rad/s)^2."""
-        self.bg = np.asarray(bias, dtype=float).copy()
+        self.bg = np.asarray(bias, dtype=float)
         self.P[BG, :] = 0.0
         self.P[:, BG] = 0.0
         self.P[BG, BG] = covariance
@@ -266,54 +361,15 @@ class StrapdownEstimator:
     def reinitialise(self, t: float, finder: StillStretch) -> None:
         """Start again from a standstill, as from a still start, where the vehicle is and facing where it was."""
         if self.noise_floor is None:  # a start that was not still: this standstill shows the floor
-            self.noise_floor = self.still_detector.floor = finder.noise_floor()
+            self.noise_floor = finder.noise_floor()
         position, heading = self.p.copy(), yaw_of(self.R)
         self._initialise_from(t, finder.stretch, still=True)
         self.R = rot_z(heading) @ self.R
         self.p = position
         finder.reset()
         # the samples before belong to the faulty state: no rollback may return to it
-        self.rollback.clear()
-        self.counters.reinitialisations += 1
-
-    def _step(self, t: float, accel: np.ndarray, gyro: np.ndarray, dt: float, doubt: np.ndarray,
-              known_still: bool = False) -> None:
-        c = self.config
-        self._predict(accel, gyro, dt, doubt)
-        rate = gyro - self.bg
-        speed = self.speed
-        if self.rollback.replaying:
-            still = False
-        else:
-            linear = accel - self.ba + self.R.T @ GRAVITY_WORLD
-            still = self.still_detector.push(t, math.sqrt(accel.dot(accel)), rate, linear)
-            # until its window fills (after the still start, after a gap) the detector holds its last word
-            still = still if self.still_detector.full else self._last_still
-            still = self._held(t, still)
-            still = (still and speed < c.still.max_speed) or known_still
-            if self._last_still and not still and c.zupt.enabled:
-                self._last_still = False
-                if self.rollback.undo(self):
-                    self.counters.zupt_rollbacks += 1
-                return
-        self._last_still = still
-        if still:
-            self.counters.still += 1
-            if c.zupt.enabled:
-                self._zupt(gyro)
-        elif c.nhc.enabled and speed > c.nhc.min_speed:
-            # the body rocks on its suspension: constrain the mean body velocity over the period,
-            # not the instantaneous one
-            c_m = self.vehicle_from_sensor
-            self._nhc_sum[0:2] += (c_m @ (self.R.T @ self.v))[1:3]
-            self._nhc_sum[2] += (c_m @ rate)[2]
-            self._nhc_count += 1
-            if t - self._last_nhc >= c.nhc.period_s:
-                self._last_nhc = t
-                mean = self._nhc_sum / self._nhc_count
-                self._nhc(mean[0:2], float(mean[2]))
-                self._nhc_sum = np.zeros(3)
-                self._nhc_count = 0
+        clear_rollback(self.arrays)
+        self._count(K_REINITIALISATIONS)
 
     @property
     def holds_still(self) -> bool:
@@ -323,55 +379,35 @@ class StrapdownEstimator:
     @property
     def late_window_s(self) -> float:
         """How late a standstill may end: the detector leaves 'still' up to a window late, and on a
-        noisy sensor holds it a window more (:meth:`_held`)."""
+        noisy sensor holds it a window more."""
         window = self.still_detector.window_s
         return 2.0 * window if window > self.config.still.window_s else window
-
-    def _held(self, t: float, still: bool) -> bool:
-        """On a noisy sensor a standstill ends only when the detector has said 'moving' for a whole
-        window: one window mean of an idling engine's noise past its threshold is not a pull-away (the
-        updates of a real one are undone, :class:`LateZuptRollback`)."""
-        if still or not self._last_still or not self.holds_still:
-            self._moving_since = None
-            return still
-        if self._moving_since is None:
-            self._moving_since = t
-        return t - self._moving_since < self.still_detector.window_s
-
-    def _snapshot(self) -> tuple:
-        """What :class:`LateZuptRollback` goes back to: the state the updates change."""
-        return (self.p.copy(), self.v.copy(), self.R.copy(), self.ba.copy(), self.bg.copy(), self.mount.copy(),
-                self.P.copy(), self._last_nhc, self.lever)
-
-    def _restore(self, snap: tuple) -> None:
-        self._nhc_sum = np.zeros(3)
-        self._nhc_count = 0
-        self.p, self.v, self.R, self.ba, self.bg, self.mount, self.P, self._last_nhc, self.lever = (
-            snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(), snap[4].copy(), snap[5].copy(),
-            snap[6].copy(), snap[7], snap[8])
 
     def update_speed(self, speed: float, sigma: float | None = None) -> bool:
         """Aiding: a measured forward speed of the vehicle (wheel speed, GNSS). Returns whether it was used."""
         if not self.initialised or not math.isfinite(speed):
             return False
         sigma = sigma if sigma is not None else self.config.aiding.speed_sigma
-        used = self._correct('speed', *forward_speed(self.R, self.v, self.vehicle_from_sensor, speed, sigma))
+        innovation, h, r = forward_speed(self.R, self.v, self.mount, float(speed), float(sigma))
+        self._cfg = pack_config(self.config)
+        self._make_room()
+        used = bool(correct_in(*self._arena, self._cfg, U_SPEED, innovation, h, r, False))
         if used:
-            self.counters.speed_updates += 1
+            self._count(K_SPEED_UPDATES)
         return used
 
     # ------------------------------------------------------------ calibration
 
     def _calibrate(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> Estimate:
         c = self.config
-        self.counters.calibrating += 1
+        self._count(K_CALIBRATING)
         self.t = t
         if c.initial_speed > 0 or not c.calibration.enabled:
             return self._start_moving(t, accel, gyro)
         found = self._still_start.add(t, accel, gyro)
         if found is not None:
             if found.floor is not None:
-                self.noise_floor = self.still_detector.floor = found.floor
+                self.noise_floor = found.floor
             if found.densities is not None:
                 self.accel_density, self.gyro_density = found.densities
             self._initialise_from(t, found.stats, found.still)
@@ -406,82 +442,18 @@ class StrapdownEstimator:
                          gyro_var=np.maximum(var[3:6], self.config.noise.gyro_noise_density**2 * 100.0),
                          samples=stats.n)
 
-    # ------------------------------------------------------------ filter
-
-    def _noise_q(self, dt: float) -> np.ndarray:
-        n = self.config.noise
-        q = np.zeros(N_ERR)
-        q[V] = max(n.accel_noise_density, self.accel_density) ** 2 * dt
-        q[TH] = max(n.gyro_noise_density, self.gyro_density) ** 2 * dt
-        q[BA] = n.accel_bias_random_walk**2 * dt
-        q[BG] = n.gyro_bias_random_walk**2 * dt
-        q[M] = 1e-12 * dt
-        return q
-
-    def _inflate(self, dt: float) -> None:
-        self.P[np.diag_indices(N_ERR)] += self._noise_q(dt)
-
-    def _predict(self, accel: np.ndarray, gyro: np.ndarray, dt: float, doubt: np.ndarray) -> None:
-        self._propagate(self.p, self.v, self.R, self.ba, self.bg, self.vehicle_from_sensor, self.P, accel, gyro,
-                        dt, GRAVITY, self._noise_q(dt), doubt, self._last_accel_body)
-
-    def _gate(self, dof: int) -> float:
-        key = (dof, self.config.gating.chi2_probability)
-        if key not in self._gate_cache:
-            self._gate_cache[key] = float(chdtri(dof, 1.0 - key[1]))  # the chi-square quantile
-        return self._gate_cache[key]
-
-    def _correct(self, name: str, innovation: np.ndarray, h: np.ndarray, r: np.ndarray,
-                 deweight: bool = False) -> bool:
-        """One EKF update, gated on its Mahalanobis distance. Beyond the gate a measurement is
-        rejected (and accepted again after ``max_consecutive_rejections`` in a row), or with
-        ``deweight`` applied with its covariance scaled up to put it on the gate."""
-        m = innovation.size
-        p_ht, s_inv = np.empty((N_ERR, m)), np.empty((m, m))
-        d2 = self._innovation_distance(self.P, h, r, innovation, p_ht, s_inv)
-        g = self.config.gating
-        if g.enabled:
-            self.health.innovation(d2, m)
-            gate = self._gate(m)
-            if d2 > gate and deweight:
-                self.counters.gated[name] += 1
-                r = r * (d2 / gate)
-                self._innovation_distance(self.P, h, r, innovation, p_ht, s_inv)
-            elif d2 > gate:
-                run = self._rejections.get(name, 0) + 1
-                self._rejections[name] = run
-                if run < g.max_consecutive_rejections:
-                    self.counters.gated[name] += 1
-                    return False
-        self._rejections[name] = 0
-        self.lever += self._apply_update(self.p, self.v, self.R, self.ba, self.bg, self.mount, self.P, h, r,
-                                         innovation, p_ht, s_inv)
-        return True
-
-    def _zupt(self, gyro: np.ndarray) -> None:
-        if self._correct('zupt', *zero_velocity(self.v, self.config.zupt.velocity_sigma)):
-            self.counters.zupt_updates += 1
-        self._correct('zaru', *zero_rate(gyro, self.bg, self.gyro_sample_var))
-
-    def _nhc(self, mean_body_velocity: np.ndarray, yaw_rate: float) -> None:
-        """Mean vehicle-frame (lateral, vertical) velocity and yaw rate over the last period."""
-        measurement = non_holonomic(self.R, self.v, self.vehicle_from_sensor, self.lever, mean_body_velocity,
-                                    yaw_rate, self.config.nhc)
-        # a car cannot slide sideways or fly: an innovation past the gate means the filter is off,
-        # and dropping the constraint would let it drift further, so it is weakened, not dropped
-        if self._correct('nhc', *measurement, deweight=True):
-            self.counters.nhc_updates += 1
-
     # ------------------------------------------------------------ smoothing
 
     def shared_state(self) -> tuple[np.ndarray, np.ndarray]:
         """What the stop-by-stop smoother combines of a forward and a time-reversed pass, with its
         covariance (:func:`imu_velocity.error_state.shared_state`)."""
         q, j = self._shared_jacobian()
-        return q, j @ self.P @ j.T
+        covariance = np.empty((SHARED_SIZE, SHARED_SIZE))
+        shared_covariance(j, self.P, covariance)
+        return q, covariance
 
     def _shared_jacobian(self) -> tuple[np.ndarray, np.ndarray]:
-        return shared_state(self.R, self.v, self.vehicle_from_sensor, self.ba, self.bg)
+        return shared_state(self.R, self.v, self.mount, self.ba, self.bg)
 
     # ------------------------------------------------------------ output
 
@@ -489,8 +461,8 @@ class StrapdownEstimator:
         # the sensor slides sideways at yaw rate x lever arm in a turn, which base_link (the rear axle) does
         # not; none while standing or calibrating (the rate is then gyro noise)
         slide_arm = self.lever if self.initialised and not self._last_still else 0.0
-        pose_cov, twist_cov, velocity_body, heading, yaw_rate = self._odometry(
-            self.R, self.v, self.vehicle_from_sensor, self.P, gyro - self.bg, slide_arm,
+        pose_cov, twist_cov, velocity_body, heading, yaw_rate = odometry(
+            self.R, self.v, self.mount, self.P, gyro - self.bg, slide_arm,
             self.config.noise.gyro_noise_density**2 * 100.0)
         if not self.initialised:
             # calibrating (from the start, or after a reset): where the odometry frame starts is where the
@@ -504,7 +476,7 @@ class StrapdownEstimator:
             velocity_world=self.v.copy(),
             velocity_body=velocity_body,
             yaw_rate=yaw_rate,
-            accel_body=self._last_accel_body.copy(),
+            accel_body=self.arrays.accel_body.copy(),
             pose_covariance=pose_cov,
             twist_covariance=twist_cov,
             # while calibrating: still as far as the samples so far are one still stretch
@@ -513,3 +485,26 @@ class StrapdownEstimator:
             fault=self.health.fault,
         )
 
+
+def estimate_row(e: Estimate, row: np.ndarray) -> None:
+    """An estimate into a row of :meth:`StrapdownEstimator.run`'s output."""
+    row[R_T:R_STILL] = (e.t, *e.position, e.heading, *e.velocity_world, *e.velocity_body, e.yaw_rate,
+                        *e.accel_body)
+    row[R_STILL], row[R_CALIBRATING], row[R_FAULT] = e.still, e.calibrating, e.fault is not None
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) everything the filter runs per sample: a short still start and
+    drive through :meth:`StrapdownEstimator.update` and :meth:`StrapdownEstimator.run`, and an aiding
+    update. A node calls it before it subscribes, so its first samples do not wait for the compiler."""
+    n = 400
+    t = np.arange(n) * 0.01
+    accel = np.zeros((n, 3))
+    accel[:, 2] = GRAVITY
+    accel[250:, 0] = 1.0
+    gyro = np.zeros((n, 3))
+    est = StrapdownEstimator()
+    est.run(t[:300], accel[:300], gyro[:300])
+    for i in range(300, n):
+        est.update(float(t[i]), accel[i], gyro[i])
+    est.update_speed(1.0)

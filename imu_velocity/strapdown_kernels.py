@@ -12,10 +12,10 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels import accumulate_moments, rodrigues, window_push
+from .kernels import rodrigues
 
 __all__ = ['all_finite', 'apply_update', 'clip_spike', 'covariance_ok', 'innovation_distance', 'joseph_update',
-           'odometry', 'propagate', 'saturation_doubt', 'warm_up']
+           'odometry', 'propagate', 'saturation_doubt']
 
 
 @njit(cache=True)
@@ -337,26 +337,3 @@ def clip_spike(accel: np.ndarray, mean: np.ndarray, var: np.ndarray, sigmas: flo
         mean[i] = mean[i] + mean_gain * dev[i]
         var[i] = var[i] + var_gain * (dev[i] * dev[i] - var[i])
     return cut
-
-
-def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel the filter runs per sample, for the arrays it passes
-    (these, and the still stretches' and the still detector's in :mod:`imu_velocity.kernels`): a node calls
-    it before it subscribes, so its first samples do not wait for the compiler."""
-    n = 19
-    cov, v3, m3 = np.eye(n), np.zeros(3), np.eye(3)
-    accumulate_moments(np.zeros(7), np.zeros(7), v3, v3)
-    window_push(np.zeros(8), np.zeros((8, 8)), np.zeros(8), np.zeros(2, dtype=np.int64), 0.0, 9.8, v3, v3, 0.3, 6)
-    propagate(np.zeros(3), np.zeros(3), np.eye(3), v3, v3, m3, cov, v3, v3, 0.01, 9.8, np.zeros(n), np.zeros(6),
-              np.zeros(3))
-    for m in (1, 2, 3, 4):
-        h, r = np.zeros((m, n)), np.eye(m)
-        p_ht, s_inv = np.zeros((n, m)), np.zeros((m, m))
-        innovation_distance(cov, h, r, np.zeros(m), p_ht, s_inv)
-        apply_update(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3), np.eye(3), np.eye(n), h, r,
-                     np.zeros(m), p_ht, s_inv)
-    all_finite(v3, v3)
-    covariance_ok(cov)
-    odometry(m3, v3, m3, cov, v3, 0.0, 0.0)
-    saturation_doubt(v3, v3, 1.0, 1.0, np.zeros(6))
-    clip_spike(v3, np.zeros(3), np.ones(3), 8.0, 1.5, True, 0.1, 0.01, np.zeros(3), np.zeros(3))

@@ -138,8 +138,8 @@ def test_running_moments_are_the_samples_mean_and_variance_compiled_or_not():
     rows = np.column_stack([accel, gyro, np.linalg.norm(accel, axis=1)])
     np.testing.assert_allclose(moments.mean, rows.mean(axis=0), rtol=1e-12)
     np.testing.assert_allclose(moments.var, rows.var(axis=0), rtol=1e-9)
-    np.testing.assert_array_equal(moments._sum, sums)
-    np.testing.assert_array_equal(moments._sq, squares)
+    np.testing.assert_array_equal(moments.state[3:10], sums)
+    np.testing.assert_array_equal(moments.state[10:17], squares)
     assert moments.span == pytest.approx(4.99)
 
 
@@ -153,8 +153,9 @@ def test_the_window_keeps_its_last_seconds_as_it_grows_past_its_first_room():
     rates, linear = rng.normal(0, 1e-3, (5000, 3)), rng.normal(0, 1e-3, (5000, 3))
     for i in range(5000):
         det.push(t[i], norms[i], rates[i], linear[i])
-    assert det._times.size > 2000 and det.is_still
+    assert det.times.size > 2000 and det.is_still
     inside = t >= t[-1] - 2.0 - 1e-9
-    assert det._samples == inside.sum() and det._span == pytest.approx(2.0)
-    np.testing.assert_allclose(det._sum[0], norms[inside].sum(), rtol=1e-12)
-    np.testing.assert_allclose(det._sum[2:5], rates[inside].sum(axis=0), atol=1e-12)
+    head, count = det.head_count
+    assert count == inside.sum() and det.times[(head + count - 1) % det.times.size] - det.times[head] == pytest.approx(2.0)
+    np.testing.assert_allclose(det.sums[0], norms[inside].sum(), rtol=1e-12)
+    np.testing.assert_allclose(det.sums[2:5], rates[inside].sum(axis=0), atol=1e-12)

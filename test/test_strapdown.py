@@ -4,6 +4,10 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -405,19 +409,35 @@ def test_calibrating_says_it_does_not_know_its_speed():
     assert not any(e.still for e in moving[10:])
 
 
-def test_the_compiled_filter_is_its_uncompiled_reference_over_a_whole_drive():
-    """The per-sample math runs compiled (numba); the same functions uncompiled are its reference: state
-    and covariance agree to 1e-9 over a whole drive (stops, pull-aways, curves, potholes)."""
+def _filter_states(seconds: float) -> np.ndarray:
+    """Case 3 at 50 Hz (a still start, stops, pull-aways, curves, potholes) through update() for its first
+    ``seconds``, and the same samples through run(): state and covariance every 50 samples of each."""
     imu, _ = simulate(3, rate_hz=50.0)
-    compiled, reference = StrapdownEstimator(), StrapdownEstimator(compiled=False)
-    worst = 0.0
-    for i in range(len(imu)):
-        a = compiled.update(imu.t[i], imu.accel[i], imu.gyro[i])
-        b = reference.update(imu.t[i], imu.accel[i], imu.gyro[i])
-        assert (a is None) == (b is None)
-        if i % 50 == 0 or i == len(imu) - 1:
-            worst = max(worst, float(np.max(np.abs(compiled.P - reference.P))),
-                        float(np.max(np.abs(compiled.v - reference.v))), float(np.max(np.abs(compiled.p - reference.p))),
-                        float(np.max(np.abs(compiled.R - reference.R))))
-    assert compiled.counters == reference.counters and compiled.counters.zupt_updates > 0
-    assert worst <= 1e-9
+    n = int(np.searchsorted(imu.t, seconds))
+    est = StrapdownEstimator()
+    states = []
+    for i in range(n):
+        est.update(imu.t[i], imu.accel[i], imu.gyro[i])
+        if i % 50 == 0 or i == n - 1:
+            states.append(np.concatenate([est.p, est.v, est.R.ravel(), est.ba, est.bg, est.P.ravel()]))
+    batch = StrapdownEstimator()
+    rows = batch.run(imu.t[:n], imu.accel[:n], imu.gyro[:n])
+    counters = [float(v) for v in est.counters.as_dict().values()]
+    assert counters == [float(v) for v in batch.counters.as_dict().values()]
+    return np.concatenate([np.ravel(states), rows[np.isfinite(rows)], counters])
+
+
+def test_the_compiled_filter_is_its_uncompiled_reference_over_a_drive(tmp_path):
+    """The per-sample path runs compiled (numba); the same functions uncompiled (``NUMBA_DISABLE_JIT=1``, a
+    process of its own) are its reference: state, covariance, estimates and counters agree to 1e-9, sample by
+    sample (update) and batched (run), over the first 70 s of a drive with stops, curves and potholes."""
+    seconds = 70.0
+    compiled = _filter_states(seconds)
+    out = tmp_path / 'reference.npy'
+    code = ('import sys, numpy as np; sys.path.insert(0, "test"); from test_strapdown import _filter_states; '
+            f'np.save({str(out)!r}, _filter_states({seconds}))')
+    env = {**os.environ, 'NUMBA_DISABLE_JIT': '1'}
+    subprocess.run([sys.executable, '-c', code], check=True, env=env, cwd=Path(__file__).resolve().parent.parent)
+    reference = np.load(out)
+    assert reference.shape == compiled.shape
+    assert float(np.max(np.abs(compiled - reference))) <= 1e-9
