@@ -5,12 +5,13 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test fuzz colcon tf2-overlay bags bench bench-live results robustness moving-starts loo simcheck clean
+.PHONY: venv demo test fuzz colcon tf2-overlay bags bench bench-live results robustness moving-starts loo simcheck clean numba-clean
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --disable-pip-version-check -r requirements.txt -c constraints.txt
 	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps -e .
+	$(BIN)/python -m imu_velocity.warm_up
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -108,3 +109,7 @@ loo: venv
 	  tail -1 out/loo/$(LOO_PARAM)__$$v.log; done
 	$(BIN)/python bench/loo.py $(foreach v,$(LOO_VALUES),$(v)=out/loo/$(LOO_PARAM)__$(v).json) \
 	  --method both --readme README.md --block $(LOO_PARAM)
+
+# numba's cache follows each module's own source only: after editing a compiled module, drop it all
+numba-clean:
+	find imu_velocity -name '*.nbi' -delete -o -name '*.nbc' -delete

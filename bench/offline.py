@@ -5,15 +5,15 @@
 On one real drive, in the same run: ``imu-velocity compare DRIVE --no-figures`` as a subprocess
 (process start included: ``compare_samples_per_s``, and its ``peak_rss_mb``); reading the IMU topic
 with plain rosbags, one deserialised message at a time (``rosbags_samples_per_s``) and with the
-package's columnar reader (``read_samples_per_s``); one strapdown EKF step
-(``StrapdownEstimator.update``, ``filter_step_us``); the thesis per-axis filter compiled against
-filterpy (``thesis_kf_vs_filterpy``, ``thesis_kf_max_abs_diff``); two drives compared with ``--jobs 2``
-against ``--jobs 1`` (``jobs_speedup``). The strapdown step runs compiled (``filter_step_us``) and as its
-uncompiled reference (``filter_step_reference_us``) over the whole drive, their state and covariance
-compared every 100 samples (``filter_max_abs_diff``); ``filter_compile_s`` / ``filter_cached_start_s``:
-a fresh process's first kernel call with an empty and with a filled numba cache. Last line: JSON with
-issue 10's fields. The one-hour 1 kHz drive is not run (3.6 M samples, three passes: about 20 minutes at
-today's step).
+package's columnar reader (``read_samples_per_s``); the strapdown filter per sample over the whole drive,
+batched as ``compare`` runs it (``StrapdownEstimator.run``, ``filter_step_us``) and one ``update`` call at a
+time as the node does (``filter_update_us``); the thesis per-axis filter compiled against filterpy
+(``thesis_kf_vs_filterpy``, ``thesis_kf_max_abs_diff``); two drives compared with ``--jobs 2`` against
+``--jobs 1`` (``jobs_speedup``). The filter's first :data:`REFERENCE_SAMPLES` run compiled and as their
+uncompiled reference (``NUMBA_DISABLE_JIT=1``, ``filter_step_reference_us``), each in a process of its own:
+every estimate and the final state and covariance compared (``filter_max_abs_diff``);
+``filter_compile_s`` / ``filter_cached_start_s``: a fresh process's :func:`warm_up` with an empty and with a
+filled numba cache. Last line: JSON with issue 10's fields. The one-hour 1 kHz drive is not run.
 """
 
 from __future__ import annotations
@@ -38,10 +38,12 @@ from imu_velocity.bagio import read_recording_imu  # noqa: E402
 from imu_velocity.cli import fill_block  # noqa: E402
 from imu_velocity.kalman import ThesisKalmanConfig, filter_axes, filter_axes_reference  # noqa: E402
 from imu_velocity.strapdown import StrapdownEstimator  # noqa: E402
-from imu_velocity.strapdown import warm_up  # noqa: E402
+from imu_velocity.warm_up import warm_up  # noqa: E402
 
 CLI = Path(sys.executable).with_name('imu-velocity')
 JOBS_DRIVES = ('wid_trial02', 'wid_trial03')
+REFERENCE_SAMPLES = 6000
+"""samples the uncompiled reference runs (a minute of driving at 100 Hz: it runs at about a millisecond a sample)"""
 README_START = '<!-- offline-bench:start -->'
 README_END = '<!-- offline-bench:end -->'
 TARGETS = {'compare_samples_per_s': '>= 100,000', 'compare_vs_rosbags_read': '<= 3', 'filter_step_us': '<= 5',
@@ -76,26 +78,50 @@ def compare_run(bags: list[Path], jobs: int) -> float:
         return time.perf_counter() - start
 
 
-def filter_run(series, compiled: bool) -> tuple[float, np.ndarray]:
-    """Seconds per sample of :meth:`StrapdownEstimator.update` over the whole drive, and its state and
-    covariance every 100 samples."""
-    est = StrapdownEstimator(compiled=compiled)
+def filter_run(series) -> tuple[float, float]:
+    """Seconds per sample of the filter over the whole drive: batched (:meth:`StrapdownEstimator.run`, what
+    ``compare`` runs, best of three) and one :meth:`StrapdownEstimator.update` call at a time (what the node
+    runs)."""
     t, accel, gyro = series.t, series.accel, series.gyro
-    states = []
-    elapsed = 0.0
+    batch_s, _ = best_of(3, lambda: StrapdownEstimator().run(t, accel, gyro))
+    est = StrapdownEstimator()
+    start = time.perf_counter()
     for i in range(len(t)):
-        start = time.perf_counter()
         est.update(t[i], accel[i], gyro[i])
-        elapsed += time.perf_counter() - start
-        if i % 100 == 0 or i == len(t) - 1:
-            states.append(np.concatenate([est.p, est.v, est.R.ravel(), est.ba, est.bg, est.P.ravel()]))
-    return elapsed / len(t), np.array(states)
+    return batch_s / len(t), (time.perf_counter() - start) / len(t)
+
+
+REFERENCE_CODE = """
+import sys, time, numpy as np
+from pathlib import Path
+from imu_velocity.bagio import read_recording_imu
+from imu_velocity.strapdown import StrapdownEstimator
+series = read_recording_imu(Path(sys.argv[1]))
+n = int(sys.argv[2])
+est = StrapdownEstimator()
+start = time.perf_counter()
+rows = est.run(series.t[:n], series.accel[:n], series.gyro[:n])
+elapsed = (time.perf_counter() - start) / n
+np.save(sys.argv[3], np.concatenate([rows.ravel(), est.P.ravel(), est.v, est.p]))
+print(elapsed)
+"""
+
+
+def reference_run(bag: Path, samples: int, uncompiled: bool) -> tuple[float, np.ndarray]:
+    """The filter over the first ``samples`` of the drive in a process of its own, compiled or (``NUMBA_DISABLE_JIT``)
+    as its uncompiled reference: seconds per sample, and every estimate with the final state and covariance."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / 'states.npy'
+        env = {**os.environ, 'PYTHONPATH': str(ROOT), **({'NUMBA_DISABLE_JIT': '1'} if uncompiled else {})}
+        run = subprocess.run([sys.executable, '-c', REFERENCE_CODE, str(bag), str(samples), str(out)], check=True,
+                             capture_output=True, text=True, env=env)
+        return float(run.stdout.split()[-1]), np.load(out)
 
 
 def kernel_start_s(cache_dir: str) -> float:
     """Wall time of a fresh process's first call of the strapdown kernels (import excluded), with numba's
     cache in ``cache_dir``: an empty one compiles, a filled one loads."""
-    code = ('import time; from imu_velocity import strapdown as k; s = time.perf_counter(); k.warm_up(); '
+    code = ('import time; from imu_velocity import warm_up as k; s = time.perf_counter(); k.warm_up(); '
             'print(time.perf_counter() - s)')
     env = {**os.environ, 'NUMBA_CACHE_DIR': cache_dir, 'PYTHONPATH': str(ROOT)}
     out = subprocess.run([sys.executable, '-c', code], check=True, capture_output=True, text=True, env=env)
@@ -118,9 +144,10 @@ def main(argv: list[str] | None = None) -> int:
     n = len(series)
     assert len(objects.stamp) == n
     warm_up()
-    step_s, states = filter_run(series, True)
-    reference_step_s, reference_states = filter_run(series, False)
-    filter_diff = float(np.max(np.abs(states - reference_states)))
+    step_s, update_s = filter_run(series)
+    _, states = reference_run(bag, REFERENCE_SAMPLES, uncompiled=False)
+    reference_step_s, reference_states = reference_run(bag, REFERENCE_SAMPLES, uncompiled=True)
+    filter_diff = float(np.nanmax(np.abs(states - reference_states)))
     with tempfile.TemporaryDirectory() as cache:
         first_start_s, cached_start_s = kernel_start_s(cache), kernel_start_s(cache)
     t, accel = series.t, series.accel[:, :2]
@@ -135,15 +162,16 @@ def main(argv: list[str] | None = None) -> int:
     jobs_speedup = compare_run(pair, 1) / compare_run(pair, 2)
     print(f'{args.drive}: {n} samples; compare {compare_s:.1f} s ({n / compare_s:.0f} samples/s, peak RSS '
           f'{peak_rss_mb:.0f} MB), {compare_s / rosbags_s:.1f}x reading it with rosbags ({rosbags_s:.2f} s); '
-          f'columnar read {read_s:.3f} s; strapdown step {step_s * 1e6:.0f} us (uncompiled '
-          f'{reference_step_s * 1e6:.0f} us, max |difference| {filter_diff:.2e}; kernels first start '
+          f'columnar read {read_s:.3f} s; strapdown step {step_s * 1e6:.1f} us batched, {update_s * 1e6:.0f} us a '
+          f'call (uncompiled {reference_step_s * 1e6:.0f} us, max |difference| {filter_diff:.2e}; first start '
           f'{first_start_s:.2f} s, cached {cached_start_s:.2f} s)')
     print(f'thesis filter, 2 axes: compiled {fast_s * 1e3:.1f} ms, filterpy {ref_s:.2f} s ({ref_s / fast_s:.0f}x), '
           f'max |difference| {diff:.2e}; first call {compile_s:.2f} s')
     print(f'{" + ".join(JOBS_DRIVES)}: --jobs 2 is {jobs_speedup:.2f}x --jobs 1')
     figures = {'samples': n, 'compare_samples_per_s': round(n / compare_s, 1),
                'rosbags_samples_per_s': round(n / rosbags_s, 1), 'read_samples_per_s': round(n / read_s, 1),
-               'filter_step_us': round(step_s * 1e6, 2), 'filter_step_reference_us': round(reference_step_s * 1e6, 2),
+               'filter_step_us': round(step_s * 1e6, 2), 'filter_update_us': round(update_s * 1e6, 2),
+               'filter_step_reference_us': round(reference_step_s * 1e6, 2),
                'filter_max_abs_diff': filter_diff, 'filter_compile_s': round(first_start_s, 3),
                'filter_cached_start_s': round(cached_start_s, 3), 'thesis_kf_vs_filterpy': round(ref_s / fast_s, 1),
                'thesis_kf_max_abs_diff': diff, 'thesis_kf_compile_s': round(compile_s, 3),

@@ -5,9 +5,8 @@ filter, and a loop of them over a whole recording.
 started: the saturation and spike tests, the late-ZUPT rollback's memory, propagation, the still detector,
 the zero-velocity and non-holonomic updates (gated, :func:`correct`), the health watch. What it cannot
 finish alone (a re-initialisation, a start that was not still learning its noise floor) it returns as a
-code, and the Python around it finishes the sample. :func:`run` loops it over arrays of samples until
-one needs Python (the calibration, a rejected or unusual sample, a ring that needs room), writing each
-sample's estimate as a row (``R_*``). Everything works on :class:`~imu_velocity.filter_layout.FilterArrays`
+code, and the Python around it finishes the sample; :func:`write_row` is a sample's estimate as a row
+(``R_*``). The loop over a recording is :mod:`imu_velocity.filter_loop`'s. Everything works on :class:`~imu_velocity.filter_layout.FilterArrays`
 and the packed settings; ``NUMBA_DISABLE_JIT=1`` runs the same functions uncompiled, the reference the
 tests hold them to. ROS-free.
 """
@@ -36,27 +35,26 @@ from .recovery import NO_ACTION, watch
 from .rollback import has_room, remember, restore
 from .spike_gate import spike_gate_apply, spike_gate_reset
 from .standstill_kernels import MIN_WINDOW_SAMPLES, detector_full, detector_is_still
-from .strapdown_kernels import (all_finite, apply_update, innovation_distance, odometry, propagate,
-                                saturation_doubt)
+from .strapdown_kernels import (all_finite, apply_update, innovation_distance, propagate, saturation_doubt,
+                                vehicle_motion)
 from .types import GRAVITY
 
-__all__ = ['DONE', 'LEARN', 'NEEDS_PYTHON', 'ROW_SIZE', 'advance', 'advance_in', 'correct', 'correct_in', 'has_room_in',
-           'run', 'run_in', 'write_row']
+__all__ = ['DONE', 'LEARN', 'NEEDS_PYTHON', 'ROW_SIZE', 'advance', 'correct', 'correct_in', 'has_room_in', 'write_row']
 
 DONE = 0
 """the sample is done (codes 1, 2 are :mod:`imu_velocity.recovery`'s re-initialisations)"""
 LEARN = 3
 """a start that was not still: the sample is done but for learning the noise floor (Python)"""
 NEEDS_PYTHON = 4
-"""(:func:`run`) the sample was not started: the Python path takes it"""
+"""(:mod:`imu_velocity.filter_loop`) the sample was not started: the Python path takes it"""
 
 (R_T, R_P, _R_P1, _R_P2, R_HEADING, R_VW, _R_VW1, _R_VW2, R_VB, _R_VB1, _R_VB2, R_YAW_RATE, R_ACCEL,
  _R_A1, _R_A2, R_STILL, R_CALIBRATING, R_FAULT, ROW_SIZE) = range(19)
-"""a row of :func:`run`'s output: t, position (3), heading, world velocity (3), vehicle-frame velocity (3),
+"""a row of the loop's output: t, position (3), heading, world velocity (3), vehicle-frame velocity (3),
 yaw rate, gravity-free vehicle acceleration (3), still, calibrating, fault (0/1)"""
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def noise_q(a: FilterArrays, cfg: np.ndarray, dt: float) -> np.ndarray:
     """The process noise of a ``dt`` step (diagonal), at least what the still start measured."""
     s = a.scalars
@@ -72,7 +70,7 @@ def noise_q(a: FilterArrays, cfg: np.ndarray, dt: float) -> np.ndarray:
     return q
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def inflate(a: FilterArrays, cfg: np.ndarray, dt: float) -> None:
     """A gap: the covariance grows by the process noise of its length."""
     q = noise_q(a, cfg, dt)
@@ -80,7 +78,7 @@ def inflate(a: FilterArrays, cfg: np.ndarray, dt: float) -> None:
         a.P[i, i] += q[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def correct(a: FilterArrays, cfg: np.ndarray, kind: int, innovation: np.ndarray, h: np.ndarray, r: np.ndarray,
             deweight: bool) -> bool:
     """One EKF update, gated on its Mahalanobis distance. Beyond the gate a measurement is rejected (and
@@ -108,7 +106,7 @@ def correct(a: FilterArrays, cfg: np.ndarray, kind: int, innovation: np.ndarray,
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _zupt(a: FilterArrays, cfg: np.ndarray, gyro: np.ndarray) -> None:
     innovation, h, r = zero_velocity(a.v, cfg[C_ZUPT_SIGMA])
     if correct(a, cfg, U_ZUPT, innovation, h, r, False):
@@ -117,7 +115,7 @@ def _zupt(a: FilterArrays, cfg: np.ndarray, gyro: np.ndarray) -> None:
     correct(a, cfg, U_ZARU, innovation, h, r, False)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _nhc(a: FilterArrays, cfg: np.ndarray, mean_body_velocity: np.ndarray, yaw_rate: float) -> None:
     """Mean vehicle-frame (lateral, vertical) velocity and yaw rate over the last period."""
     innovation, h, r = nhc_measurement(a.R, a.v, a.mount, a.scalars[X_LEVER], mean_body_velocity, yaw_rate,
@@ -128,7 +126,7 @@ def _nhc(a: FilterArrays, cfg: np.ndarray, mean_body_velocity: np.ndarray, yaw_r
         a.counts[K_NHC_UPDATES] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _held(a: FilterArrays, cfg: np.ndarray, t: float, still: bool) -> bool:
     """On a noisy sensor a standstill ends only when the detector has said 'moving' for a whole window: one
     window mean of an idling engine's noise past its threshold is not a pull-away (the updates of a real one
@@ -143,7 +141,7 @@ def _held(a: FilterArrays, cfg: np.ndarray, t: float, still: bool) -> bool:
     return t - s[X_MOVING_SINCE] < window
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _detect_still(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, rate: np.ndarray) -> bool:
     """The sample into the still detector's window; its verdict (held while its window fills)."""
     s = a.scalars
@@ -163,7 +161,7 @@ def _detect_still(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray,
     return _held(a, cfg, t, still)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _step(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro: np.ndarray, dt: float,
           doubt: np.ndarray, known_still: bool) -> bool:
     """Propagate, detect, update; returns True where a standstill has just ended and its late zero-velocity
@@ -207,7 +205,7 @@ def _step(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro: n
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _undo_late_zupts(a: FilterArrays, cfg: np.ndarray) -> bool:
     """Go back to the state before the rollback's window and run its samples again without zero-velocity
     updates; returns whether there was a window to undo."""
@@ -230,7 +228,7 @@ def _undo_late_zupts(a: FilterArrays, cfg: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def advance(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro: np.ndarray, known_still: bool,
             clipped: np.ndarray) -> int:
     """One accepted sample (finite, later than the last) through the running filter; ``clipped`` becomes the
@@ -253,7 +251,7 @@ def advance(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro:
     if saturation_doubt(accel, gyro, cfg[C_ACCEL_RANGE], cfg[C_GYRO_RANGE], doubt):
         a.counts[K_SATURATED] += 1
     removed = np.zeros(3)
-    if spike_gate_apply(a, cfg, accel, dt, clipped, removed):
+    if spike_gate_apply(a.scalars, a.spike_mean, a.spike_var, cfg, accel, dt, clipped, removed):
         a.counts[K_SPIKES_CLIPPED] += 1
         for i in range(3):
             doubt[i] = max(doubt[i], abs(removed[i]))
@@ -270,14 +268,14 @@ def advance(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro:
     return DONE
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def has_room_for_a_sample(a: FilterArrays, cfg: np.ndarray) -> bool:
     """Whether the still detector's window, the rollback's ring and the NIS ring can take one more sample."""
     return (a.detector_head_count[1] < a.detector_times.size and has_room(a)
             and a.nis.shape[0] > cfg[C_NIS_WINDOW])
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def write_row(a: FilterArrays, cfg: np.ndarray, gyro: np.ndarray, row: np.ndarray) -> None:
     """The running filter's estimate for this sample as a row (``R_*``)."""
     s = a.scalars
@@ -287,8 +285,7 @@ def write_row(a: FilterArrays, cfg: np.ndarray, gyro: np.ndarray, row: np.ndarra
     rate = np.empty(3)
     for i in range(3):
         rate[i] = gyro[i] - a.bg[i]
-    _, _, velocity_body, heading, yaw_rate = odometry(a.R, a.v, a.mount, a.P, rate, slide_arm,
-                                                      cfg[C_GYRO_DENSITY] ** 2 * 100.0)
+    velocity_body, heading, yaw_rate = vehicle_motion(a.R, a.v, a.mount, rate, slide_arm)
     row[R_T] = s[X_T]
     row[R_HEADING] = heading
     row[R_YAW_RATE] = yaw_rate
@@ -302,52 +299,7 @@ def write_row(a: FilterArrays, cfg: np.ndarray, gyro: np.ndarray, row: np.ndarra
     row[R_FAULT] = 1.0 if s[X_FAULT] else 0.0
 
 
-@njit(cache=True)
-def run(a: FilterArrays, cfg: np.ndarray, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
-        known_still: np.ndarray, start: int, out: np.ndarray, clipped: np.ndarray, share_slot: np.ndarray,
-        shared: np.ndarray, shared_cov: np.ndarray) -> tuple[int, int]:
-    """Samples from ``start`` through the running filter, each one's estimate into its row of ``out``, until
-    the end (returns (len, ``DONE``)) or a sample Python must take (returns (its index, ``NEEDS_PYTHON``)) or
-    finish (its index and :func:`advance`'s code; ``clipped`` then holds it as the filter took it). Where
-    ``share_slot`` of a sample is not -1, its shared state and covariance go to that row of ``shared``,
-    ``shared_cov`` (:func:`imu_velocity.error_state.shared_state`)."""
-    s = a.scalars
-    for i in range(start, t.size):
-        ti = t[i]
-        if (not s[X_INITIALISED] or not math.isfinite(ti) or not all_finite(accel[i], gyro[i]) or ti <= s[X_T]
-                or not has_room_for_a_sample(a, cfg)):
-            return i, NEEDS_PYTHON
-        a.counts[K_SAMPLES] += 1
-        code = advance(a, cfg, ti, accel[i], gyro[i], known_still[i], clipped)
-        if code != DONE:
-            return i, code
-        write_row(a, cfg, gyro[i], out[i])
-        slot = share_slot[i]
-        if slot >= 0:
-            q, j = shared_state(a.R, a.v, a.mount, a.ba, a.bg)
-            shared[slot] = q
-            shared_covariance(j, a.P, shared_cov[slot])
-    return t.size, DONE
-
-
 # ------------------------------------------------------------ entry points on the arena
-
-@njit(cache=True)
-def advance_in(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray, cfg: np.ndarray, t: float,
-               accel: np.ndarray, gyro: np.ndarray, known_still: bool, clipped: np.ndarray) -> int:
-    """:func:`advance` on a filter's arena (:func:`imu_velocity.filter_layout.new_arena`): a Python caller
-    hands over three arrays, not the thirty-odd of :class:`FilterArrays`."""
-    return advance(arrays_view(floats, ints, layout), cfg, t, accel, gyro, known_still, clipped)
-
-
-@njit(cache=True)
-def run_in(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray, cfg: np.ndarray, t: np.ndarray,
-           accel: np.ndarray, gyro: np.ndarray, known_still: np.ndarray, start: int, out: np.ndarray,
-           clipped: np.ndarray, share_slot: np.ndarray, shared: np.ndarray, shared_cov: np.ndarray) -> tuple[int, int]:
-    """:func:`run` on a filter's arena."""
-    return run(arrays_view(floats, ints, layout), cfg, t, accel, gyro, known_still, start, out, clipped,
-               share_slot, shared, shared_cov)
-
 
 @njit(cache=True)
 def correct_in(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray, cfg: np.ndarray, kind: int,

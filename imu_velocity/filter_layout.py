@@ -16,6 +16,7 @@ from numba import njit
 from scipy.special import chdtri
 
 from .config import EstimatorConfig, StillConfig
+from .measurements import frame_velocities
 from .standstill_kernels import FLOOR_SIZE, MOMENTS_SIZE, STILL_SIZE, STRETCH_SIZE, detector_window_s
 
 __all__ = ['COUNTER_NAMES', 'FilterArrays', 'GATED_NAMES', 'SNAPSHOT_SIZE', 'arrays_view', 'new_arena', 'pack_config',
@@ -207,7 +208,7 @@ def regrown(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray,
     return new_floats, ints, new_layout
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def arrays_view(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray) -> FilterArrays:
     """The state's parts as views of its arena (:func:`new_arena`)."""
     o = layout
@@ -230,30 +231,24 @@ MOVING_START_GYRO_BIAS_SIGMA = math.radians(1.0)
 """rad/s per axis: what a filter that has not stood still knows of its gyro bias"""
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def speed_of(v: np.ndarray) -> float:
     return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def vehicle_velocity_of(r: np.ndarray, v: np.ndarray, mount: np.ndarray) -> np.ndarray:
     """The velocity in the vehicle frame (x forward): mount (R^T v), m/s."""
-    u = np.empty(3)
-    w = np.empty(3)
-    for i in range(3):
-        u[i] = r[0, i] * v[0] + r[1, i] * v[1] + r[2, i] * v[2]
-    for i in range(3):
-        w[i] = mount[i, 0] * u[0] + mount[i, 1] * u[1] + mount[i, 2] * u[2]
-    return w
+    return frame_velocities(r, v, mount)[1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def backing_speed_of(a: FilterArrays) -> float:
     """How fast the filter has the vehicle drive backwards (the pass's driving sign applied), m/s."""
     return -a.scalars[X_DRIVING_SIGN] * vehicle_velocity_of(a.R, a.v, a.mount)[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def hold_backing_speed(a: FilterArrays, limit: float) -> None:
     """Take the velocity's backwards part down to ``limit`` (the rest of it stays)."""
     w = vehicle_velocity_of(a.R, a.v, a.mount)
@@ -266,7 +261,7 @@ def hold_backing_speed(a: FilterArrays, limit: float) -> None:
         a.v[i] = a.R[i, 0] * u[0] + a.R[i, 1] * u[1] + a.R[i, 2] * u[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def turn_tolerance_of(a: FilterArrays, gyro_rate: float) -> float:
     """The mean bias-corrected rate below which a stretch of samples is not a turn, rad/s: ``gyro_rate`` and
     three stds of the gyro bias's doubt (a filter that has not stood still keeps its prior doubt)."""
@@ -277,13 +272,13 @@ def turn_tolerance_of(a: FilterArrays, gyro_rate: float) -> float:
     return gyro_rate + 3.0 * math.sqrt(max(doubt, 0.0))
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def detector_window_of(a: FilterArrays, cfg: np.ndarray) -> float:
     """The still detector's window: the configured one, longer on a noisy sensor."""
     return detector_window_s(cfg[C_STILL:C_STILL_END], a.scalars[X_HAS_FLOOR] != 0.0, a.floor)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def late_window_of(a: FilterArrays, cfg: np.ndarray) -> float:
     """How late a standstill may end: a window, and on a noisy sensor (its window grown) two."""
     window = detector_window_of(a, cfg)

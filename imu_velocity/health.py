@@ -39,7 +39,7 @@ __all__ = ['FilterHealth', 'covariance_ok', 'health_check', 'health_innovation',
  FAULT_NIS) = range(8)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def health_reset(scalars: np.ndarray, nis_head_count: np.ndarray) -> None:
     """A fresh start (a re-initialisation): the window and the fault go (the last fault stays)."""
     nis_head_count[0] = nis_head_count[1] = 0
@@ -47,13 +47,13 @@ def health_reset(scalars: np.ndarray, nis_head_count: np.ndarray) -> None:
     scalars[X_FAULT] = NO_FAULT
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def mean_nis(scalars: np.ndarray) -> float:
     """Mean NIS per degree of freedom over the window (1 for a consistent filter)."""
     return scalars[X_NIS_SUM] / scalars[X_NIS_DOF] if scalars[X_NIS_DOF] else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def health_innovation(scalars: np.ndarray, nis: np.ndarray, nis_head_count: np.ndarray, window: int, d2: float,
                       dof: int) -> None:
     """One update's NIS into the window (``nis``: a ring of (d2, dof) with room for ``window`` + 1)."""
@@ -73,7 +73,7 @@ def health_innovation(scalars: np.ndarray, nis: np.ndarray, nis_head_count: np.n
         nis_head_count[1] -= 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def health_check(scalars: np.ndarray, nis_head_count: np.ndarray, max_speed: float, max_reverse_speed: float,
                  max_mount_shift_deg: float, max_gyro_bias_shift_dps: float, nis_window: int, max_mean_nis: float,
                  speed: float, mount_shift: float, gyro_bias_shift: float, cov_ok: bool, stopped_s: float,
@@ -141,14 +141,17 @@ class FilterHealth:
 
     @property
     def fault(self) -> str | None:
-        s = self.scalars
-        return fault_text(int(s[X_FAULT]), float(s[X_FAULT_A]), float(s[X_FAULT_B]), self.config)
+        return self._text(X_FAULT)
 
     @property
     def last_fault(self) -> str | None:
         """the latest fault's reason, kept through :meth:`reset` (a re-initialisation can follow at once)"""
+        return self._text(X_LAST_FAULT)
+
+    def _text(self, index: int) -> str | None:
+        """The fault whose code is at ``index`` of the scalars (its two figures follow it), in words."""
         s = self.scalars
-        return fault_text(int(s[X_LAST_FAULT]), float(s[X_LAST_FAULT_A]), float(s[X_LAST_FAULT_B]), self.config)
+        return fault_text(int(s[index]), float(s[index + 1]), float(s[index + 2]), self.config)
 
     def innovation(self, d2: float, dof: int) -> None:
         if self.nis.shape[0] <= self.config.nis_window:

@@ -15,7 +15,7 @@ from numba import njit
 
 from .config import NhcConfig
 
-__all__ = ['forward_speed', 'nhc_measurement', 'non_holonomic', 'skew_matrix', 'vehicle_velocity', 'zero_rate',
+__all__ = ['forward_speed', 'frame_velocities', 'nhc_measurement', 'non_holonomic', 'skew_matrix', 'vehicle_velocity', 'zero_rate',
            'zero_velocity']
 
 N_ERR = 19
@@ -49,15 +49,22 @@ def zero_rate(gyro: np.ndarray, bg: np.ndarray, sample_var: np.ndarray) -> tuple
 
 
 @njit(cache=True)
-def vehicle_velocity(r: np.ndarray, v: np.ndarray, c_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The vehicle-frame velocity (x forward) and its Jacobian over the error state (3 x N_ERR):
-    w = C_m R^T v; dw = C_m R^T dv + C_m skew(u) dtheta - skew(w) dmount, with u = R^T v."""
+def frame_velocities(r: np.ndarray, v: np.ndarray, c_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The odom-frame velocity in the sensor frame (u = R^T v) and in the vehicle frame (C_m u), m/s."""
     u = np.empty(3)
     w = np.empty(3)
     for i in range(3):
         u[i] = r[0, i] * v[0] + r[1, i] * v[1] + r[2, i] * v[2]
     for i in range(3):
         w[i] = c_m[i, 0] * u[0] + c_m[i, 1] * u[1] + c_m[i, 2] * u[2]
+    return u, w
+
+
+@njit(cache=True)
+def vehicle_velocity(r: np.ndarray, v: np.ndarray, c_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vehicle-frame velocity (x forward) and its Jacobian over the error state (3 x N_ERR):
+    w = C_m R^T v; dw = C_m R^T dv + C_m skew(u) dtheta - skew(w) dmount, with u = R^T v."""
+    u, w = frame_velocities(r, v, c_m)
     h = np.zeros((3, N_ERR))
     su = skew_matrix(u)
     sw = skew_matrix(w)

@@ -42,7 +42,7 @@ NO_ACTION, REINIT_BEYOND_DOUBT, REINIT_STANDING = range(3)
 """what :func:`watch` asks of the filter: nothing, or a re-initialisation from one of the two stretches"""
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _rotation_angle_between(a: np.ndarray, b: np.ndarray) -> float:
     """Angle of the rotation a b^T, rad."""
     trace = 0.0
@@ -52,7 +52,7 @@ def _rotation_angle_between(a: np.ndarray, b: np.ndarray) -> float:
     return math.acos(min(1.0, max(-1.0, (trace - 1.0) / 2.0)))
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _driving(a: FilterArrays, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
     """One sample of what the filter takes for driving: the spread of |a| per second of it."""
     block = a.driving_block
@@ -69,27 +69,40 @@ def _driving(a: FilterArrays, t: float, accel: np.ndarray, gyro: np.ndarray) -> 
 
 
 @njit(cache=True)
+def tenth_percentile(values: np.ndarray) -> float:
+    """``np.percentile(values, 10)`` (linear interpolation, numpy's rounding of it): numba's own costs the
+    filter's compile twenty seconds."""
+    ordered = np.sort(values)
+    rank = 0.1 * (ordered.size - 1)
+    low = int(math.floor(rank))
+    high = min(low + 1, ordered.size - 1)
+    frac = rank - low
+    below, above = ordered[low], ordered[high]
+    return above - (above - below) * (1.0 - frac) if frac >= 0.5 else below + (above - below) * frac
+
+
+@njit(cache=True, inline='always')
 def clearly_quieter(a: FilterArrays) -> bool:
     """Whether a standstill beyond doubt shakes less than half what the quietest tenth of driving did."""
     count = a.driving_head_count[1]
     if count < MIN_DRIVING_BLOCKS:
         return False
-    quiet_driving = np.percentile(a.driving_spread[:count], 10)
+    quiet_driving = tenth_percentile(a.driving_spread[:count])
     return moments_norm_std(a.beyond_doubt, STRETCH) < 0.5 * quiet_driving
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def standing_for(a: FilterArrays, cfg: np.ndarray) -> float:
     """How long the samples alone have stood still, not turning (within the gyro bias's doubt), s."""
     return stretch_still_span(a.standing, a.bg, turn_tolerance_of(a, cfg[C_STILL + 3]))
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _clear_standstill(a: FilterArrays, cfg: np.ndarray, beyond_doubt: float) -> bool:
     return beyond_doubt >= cfg[C_CALIBRATION_S] and clearly_quieter(a)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def settles_it(a: FilterArrays, cfg: np.ndarray, beyond_doubt: float) -> bool:
     """Whether the standstill so far is one a cautious filter re-initialises at: beyond doubt for the
     calibration time and clearly quieter than the driving, or standing for ``health.standstill_s`` (a noisy
@@ -99,7 +112,7 @@ def settles_it(a: FilterArrays, cfg: np.ndarray, beyond_doubt: float) -> bool:
     return _clear_standstill(a, cfg, beyond_doubt)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _reinitialise(a: FilterArrays, cfg: np.ndarray, beyond_doubt: float) -> int:
     """Which stretch to start again from, once one spans a still start."""
     if beyond_doubt >= cfg[C_CALIBRATION_S]:
@@ -109,7 +122,7 @@ def _reinitialise(a: FilterArrays, cfg: np.ndarray, beyond_doubt: float) -> int:
     return NO_ACTION
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def watch(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro: np.ndarray) -> int:
     """Judge the state; on a fault, say so in the covariance and keep the speed physical; returns the
     re-initialisation it asks for (``REINIT_*``), or ``NO_ACTION``."""

@@ -17,18 +17,18 @@ from .filter_layout import N_ERR, X_LAST_NHC, X_LEVER, X_NHC_COUNT, FilterArrays
 __all__ = ['clear', 'has_room', 'remember', 'restore']
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def clear(a: FilterArrays) -> None:
     """Forget the window: the samples before now belong to a state no rollback may return to."""
     a.rollback_head_count[0] = a.rollback_head_count[1] = 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def has_room(a: FilterArrays) -> bool:
     return a.rollback_head_count[1] < a.rollback_times.size
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _snapshot(a: FilterArrays, out: np.ndarray) -> None:
     """What a rollback goes back to: the state the updates change."""
     k = 0
@@ -49,7 +49,7 @@ def _snapshot(a: FilterArrays, out: np.ndarray) -> None:
     out[k + 1] = a.scalars[X_LEVER]
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def restore(a: FilterArrays, snap: np.ndarray) -> None:
     a.nhc_sum[:] = 0.0
     a.scalars[X_NHC_COUNT] = 0.0
@@ -70,7 +70,7 @@ def restore(a: FilterArrays, snap: np.ndarray) -> None:
     a.scalars[X_LEVER] = snap[k + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def remember(a: FilterArrays, t: float, accel: np.ndarray, gyro: np.ndarray, doubt: np.ndarray,
              keep_s: float) -> None:
     """One sample about to be processed, with the filter's state before it; the ring keeps ``keep_s``

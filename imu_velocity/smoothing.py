@@ -37,8 +37,9 @@ from .rotation import rotate_planar
 from .filter_core import (DONE, NEEDS_PYTHON, R_ACCEL, R_CALIBRATING, R_FAULT, R_HEADING, R_STILL, R_T, R_VB,
                           ROW_SIZE)
 from .filter_layout import pack_config
+from .filter_loop import run_in
 from .stop_finder import (CLOSE_AT_STOP, CLOSE_LONG, SEG_STOP0, SEG_STOP1, SHARE_SIZE, SHARED_PERIOD_S, new_segmenter,
-                          run_smoothing_in, segment_step_in, start_segment)
+                          segment_step_in, start_segment)
 from .standstill_kernels import STRETCH_SIZE
 from .strapdown import StrapdownEstimator, estimate_row
 from .types import path_length
@@ -197,16 +198,18 @@ class StopSmoother:
 
     def add_many(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> None:
         """A whole recording, as :meth:`add` sample by sample would take it, through the compiled loop
-        (:func:`imu_velocity.stop_finder.run_smoothing_in`) wherever the samples let it; the segments go to
+        (:func:`imu_velocity.filter_loop.run_in` with the stop finder) wherever the samples let it; the segments go to
         ``segments``."""
         f, c = self.forward, self.config
         t, accel, gyro = (np.ascontiguousarray(x, dtype=float) for x in (t, accel, gyro))
         capacity = int(c.smoothing.max_segment_s / SHARED_PERIOD_S) + 64
         shared, covariance = np.empty((capacity, SHARED_SIZE)), np.empty((capacity, SHARED_SIZE, SHARED_SIZE))
         flags, share_rows, count = np.empty((capacity, SHARE_SIZE)), np.empty(capacity, dtype=np.int64), np.zeros(1, dtype=np.int64)
+        no_slots = np.full(0, -1, dtype=np.int64)
         for c0 in range(0, t.size, CHUNK):
             ct, ca, cg = t[c0:c0 + CHUNK], accel[c0:c0 + CHUNK], gyro[c0:c0 + CHUNK]
             out = np.full((ct.size, ROW_SIZE), np.nan)
+            known = np.zeros(ct.size, dtype=bool)
             pending = 0
 
             def flush(end: int) -> None:
@@ -224,9 +227,9 @@ class StopSmoother:
             i = 0
             while i < ct.size:
                 f._cfg = cfg = pack_config(c)
-                i, code = run_smoothing_in(*f._arena, self._seg, cfg, c.smoothing.stop_duration_s,
-                                           c.smoothing.max_segment_s, ct, ca, cg, i, out, f._clipped, shared,
-                                           covariance, flags, share_rows, count)
+                i, code = run_in(*f._arena, cfg, ct, ca, cg, known, i, out, f._clipped, no_slots, shared, covariance,
+                                 flags, share_rows, count, self._seg, c.smoothing.stop_duration_s,
+                                 c.smoothing.max_segment_s)
                 if code == DONE:
                     break
                 flush(i + 1 if code in (CLOSE_AT_STOP, CLOSE_LONG) else i)

@@ -19,26 +19,26 @@ from .strapdown_kernels import clip_spike
 __all__ = ['spike_gate_apply', 'spike_gate_reset']
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def spike_gate_reset(a: FilterArrays) -> None:
     a.scalars[X_SPIKE_READY] = 0.0
     a.scalars[X_SPIKE_ELAPSED] = 0.0
     a.spike_var[:] = 0.0
 
 
-@njit(cache=True)
-def spike_gate_apply(a: FilterArrays, cfg: np.ndarray, accel: np.ndarray, dt: float, out: np.ndarray,
-                     removed: np.ndarray) -> bool:
-    """``out`` = the sample, clipped; ``removed`` = what was cut off it per axis. Returns whether anything was."""
-    s = a.scalars
+@njit(cache=True, inline='always')
+def spike_gate_apply(s: np.ndarray, spike_mean: np.ndarray, spike_var: np.ndarray, cfg: np.ndarray,
+                     accel: np.ndarray, dt: float, out: np.ndarray, removed: np.ndarray) -> bool:
+    """``out`` = the sample, clipped; ``removed`` = what was cut off it per axis. Returns whether anything was
+    (``s``: the filter's scalars)."""
     if not s[X_SPIKE_READY]:
         s[X_SPIKE_READY] = 1.0
-        a.spike_mean[:] = accel
+        spike_mean[:] = accel
         out[:] = accel
         return False
     k = cfg[C_SPIKE_SIGMA]
     armed = k > 0 and s[X_SPIKE_ELAPSED] >= cfg[C_SPIKE_WARMUP]
-    cut = clip_spike(accel, a.spike_mean, a.spike_var, k, cfg[C_SPIKE_FLOOR], armed,
+    cut = clip_spike(accel, spike_mean, spike_var, k, cfg[C_SPIKE_FLOOR], armed,
                      min(dt / cfg[C_SPIKE_MEAN_TAU], 1.0), min(dt / cfg[C_SPIKE_VAR_TAU], 1.0), out, removed)
     s[X_SPIKE_ELAPSED] += dt
     return cut

@@ -5,9 +5,9 @@
 calibration will see one, that the forward filter agrees is standing, after the vehicle has moved), or
 when a drive has gone ``smoothing.max_segment_s`` without one. :func:`segment_step` is that test for one
 sample (``SEG_*`` state: the still stretch, whether the vehicle moved, the stop found), and
-:func:`share_due` the forward pass's shared state every :data:`SHARED_PERIOD_S`. :func:`run_smoothing`
-runs the forward filter (:func:`imu_velocity.filter_core.advance`) with both over a stretch of samples until
-a segment ends or a sample needs Python. The live smoother calls the same functions sample by sample.
+:func:`share_due` the forward pass's shared state every :data:`SHARED_PERIOD_S`; the batch loop
+(:mod:`imu_velocity.filter_loop`) runs them beside the forward filter, and the live smoother calls them
+sample by sample.
 ROS-free.
 """
 
@@ -19,15 +19,13 @@ import numpy as np
 from numba import njit
 
 from .error_state import shared_covariance, shared_state
-from .filter_core import DONE, NEEDS_PYTHON, R_CALIBRATING, R_STILL, R_T, R_VB, advance, has_room_for_a_sample, \
-    write_row
-from .filter_layout import (C_STILL, C_STILL_END, K_SAMPLES, X_FAULT, X_HAS_FLOOR, X_INITIALISED, X_STARTED_STILL,
-                            X_T, FilterArrays, arrays_view, turn_tolerance_of)
+from .filter_core import R_CALIBRATING, R_STILL, R_T, R_VB
+from .filter_layout import (C_STILL, C_STILL_END, X_FAULT, X_HAS_FLOOR, X_STARTED_STILL, FilterArrays, arrays_view,
+                            turn_tolerance_of)
 from .standstill_kernels import BROKEN, STRETCH, STRETCH_SIZE, stretch_add, stretch_still_span
-from .strapdown_kernels import all_finite
 
-__all__ = ['CLOSE_AT_STOP', 'CLOSE_LONG', 'SEG_SIZE', 'SHARED_PERIOD_S', 'new_segmenter', 'run_smoothing_in',
-           'segment_step_in', 'share_due']
+__all__ = ['CLOSE_AT_STOP', 'CLOSE_LONG', 'NO_EVENT', 'SEG_SIZE', 'SHARED_PERIOD_S', 'new_segmenter', 'segment_step',
+           'segment_step_in', 'share_due', 'share_into']
 
 SHARED_PERIOD_S = 0.02
 """The forward pass keeps its shared state at most this often; the correction is interpolated between."""
@@ -52,7 +50,7 @@ def new_segmenter() -> np.ndarray:
     return seg
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def start_segment(seg: np.ndarray, first_t: float) -> None:
     """A new segment, its first row at ``first_t`` (NaN: the next sample)."""
     seg[SEG_MOVED] = 0.0
@@ -61,7 +59,7 @@ def start_segment(seg: np.ndarray, first_t: float) -> None:
     seg[SEG_START_T] = first_t
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def segment_step(seg: np.ndarray, a: FilterArrays, cfg: np.ndarray, stop_duration_s: float, max_segment_s: float,
                  t: float, accel: np.ndarray, gyro: np.ndarray, row: np.ndarray) -> int:
     """One sample (``row``: the forward pass's estimate of it, NaN if rejected): ``CLOSE_AT_STOP`` when it
@@ -94,7 +92,7 @@ def segment_step(seg: np.ndarray, a: FilterArrays, cfg: np.ndarray, stop_duratio
     return NO_EVENT
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def share_due(seg: np.ndarray, row: np.ndarray) -> bool:
     """Whether the forward pass keeps its shared state at this sample (and, if so, it is now the last kept)."""
     if math.isnan(row[R_T]) or row[R_CALIBRATING] == 1.0 or row[R_T] - seg[SEG_SHARE_LAST] < SHARED_PERIOD_S * 0.999:
@@ -103,7 +101,7 @@ def share_due(seg: np.ndarray, row: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def share_into(a: FilterArrays, shared: np.ndarray, shared_cov: np.ndarray, flags: np.ndarray) -> None:
     """The pass's shared state, its covariance and its flags (``SHARE_SIZE``) into these rows."""
     q, j = shared_state(a.R, a.v, a.mount, a.ba, a.bg)
@@ -125,37 +123,3 @@ def segment_step_in(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray, se
     if due:
         share_into(a, shared, shared_cov, flags)
     return event, due
-
-
-@njit(cache=True)
-def run_smoothing_in(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray, seg: np.ndarray, cfg: np.ndarray,
-                     stop_duration_s: float, max_segment_s: float, t: np.ndarray, accel: np.ndarray,
-                     gyro: np.ndarray, start: int, out: np.ndarray, clipped: np.ndarray, shared: np.ndarray,
-                     shared_cov: np.ndarray, share_flags: np.ndarray, share_rows: np.ndarray,
-                     share_count: np.ndarray) -> tuple[int, int]:
-    """The smoother's forward pass from ``start``: each sample through the filter (its estimate into ``out``),
-    :func:`segment_step` and :func:`share_due` (kept states appended at ``share_count[0]``, with their sample
-    index in ``share_rows``), until the end (len, ``DONE``), a sample Python must take (its index,
-    ``NEEDS_PYTHON``) or finish (its index, :func:`~imu_velocity.filter_core.advance`'s code), or one that
-    ends a segment (its index, ``CLOSE_AT_STOP`` / ``CLOSE_LONG``; done but for the close)."""
-    a = arrays_view(floats, ints, layout)
-    s = a.scalars
-    for i in range(start, t.size):
-        ti = t[i]
-        if (not s[X_INITIALISED] or not math.isfinite(ti) or not all_finite(accel[i], gyro[i]) or ti <= s[X_T]
-                or not has_room_for_a_sample(a, cfg) or share_count[0] >= shared.shape[0]):
-            return i, NEEDS_PYTHON
-        a.counts[K_SAMPLES] += 1
-        code = advance(a, cfg, ti, accel[i], gyro[i], False, clipped)
-        if code != DONE:
-            return i, code
-        write_row(a, cfg, gyro[i], out[i])
-        event = segment_step(seg, a, cfg, stop_duration_s, max_segment_s, ti, accel[i], gyro[i], out[i])
-        if share_due(seg, out[i]):
-            k = share_count[0]
-            share_into(a, shared[k], shared_cov[k], share_flags[k])
-            share_rows[k] = i
-            share_count[0] = k + 1
-        if event != NO_EVENT:
-            return i, event
-    return t.size, DONE

@@ -39,8 +39,9 @@ from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
 from .error_state import BG, N_ERR, P, SHARED_SIZE, V, initial_covariance, shared_covariance, shared_state
 from .estimate import Estimate, FilterCounters
-from .filter_core import (DONE, LEARN, NEEDS_PYTHON, R_CALIBRATING, R_FAULT, R_STILL, R_T, ROW_SIZE, advance_in,
-                          correct_in, has_room_in, run_in)
+from .filter_core import (DONE, LEARN, NEEDS_PYTHON, R_CALIBRATING, R_FAULT, R_STILL, R_T, ROW_SIZE, correct_in,
+                          has_room_in)
+from .filter_loop import run_in
 from .filter_layout import (COUNTER_NAMES, GATED_NAMES, K_BAD_VALUES, K_CALIBRATING, K_GATED, K_NONPOSITIVE_DT,
                             K_REINITIALISATIONS, K_SAMPLES, K_SPEED_UPDATES, U_SPEED, X_ACCEL_DENSITY,
                             X_DRIVING_SIGN, X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC, X_LAST_STILL,
@@ -57,8 +58,11 @@ from .still_start import StillStart
 from .strapdown_kernels import all_finite, odometry
 from .types import GRAVITY
 
-__all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator', 'estimate_row', 'warm_up']
+__all__ = ['N_ERR', 'Estimate', 'StrapdownEstimator', 'estimate_row']
 
+_NO_SHARING = (np.full(0, -1, dtype=np.int64), np.zeros((0, SHARED_SIZE)), np.zeros((0, SHARED_SIZE, SHARED_SIZE)),
+               np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(0), 0.0, 0.0)
+""":func:`~imu_velocity.filter_loop.run_in`'s arguments for keeping no shared state and finding no stops"""
 UNKNOWN_POSE_VARIANCE = 1e-6
 """m², rad²: the pose variance before the filter starts (the odometry frame starts at the vehicle)"""
 
@@ -86,7 +90,7 @@ class StrapdownEstimator:
         c = self.config
         self.still_detector = StillDetector(c.still)
         self._noise_floor: NoiseFloor | None = None
-        self._arena = new_arena(nis_capacity=max(c.health.nis_window + 1, 256))
+        self._arena = new_arena(16, 16, max(c.health.nis_window + 1, 16))
         self._views()
         s = self.arrays.scalars
         s[X_DRIVING_SIGN] = self.driving_sign
@@ -241,8 +245,8 @@ class StrapdownEstimator:
         gyro = np.asarray(gyro, dtype=float)
         if not self._accepts(t, accel, gyro):
             return None
-        self._count(K_SAMPLES)
         if not self.initialised:
+            self._count(K_SAMPLES)
             return self._calibrate(t, accel, gyro)
         return self._advance(t, accel, gyro, known_still)
 
@@ -256,11 +260,17 @@ class StrapdownEstimator:
             return False
         return True
 
-    def _advance(self, t: float, accel: np.ndarray, gyro: np.ndarray, known_still: bool = False) -> Estimate:
-        """One accepted sample through the running filter."""
+    def _advance(self, t: float, accel: np.ndarray, gyro: np.ndarray, known_still: bool = False,
+                 counted: bool = False) -> Estimate:
+        """One accepted sample through the running filter (the compiled loop, over this one sample; it counts
+        the sample unless it was ``counted`` already)."""
         self._cfg = pack_config(self.config)
         self._make_room()
-        code = advance_in(*self._arena, self._cfg, float(t), accel, gyro, bool(known_still), self._clipped)
+        one = np.full((1, ROW_SIZE), np.nan)
+        _, code = run_in(*self._arena, self._cfg, np.array([t], dtype=float), accel.reshape(1, 3),
+                         gyro.reshape(1, 3), np.array([known_still]), 0, one, self._clipped, *_NO_SHARING)
+        if counted:
+            self.arrays.counts[K_SAMPLES] -= 1
         self._finish(code, t, self._clipped, gyro)
         return self._estimate(gyro)
 
@@ -310,7 +320,7 @@ class StrapdownEstimator:
         while i < n:
             self._cfg = pack_config(self.config)
             i, code = run_in(*self._arena, self._cfg, t, accel, gyro, known, i, out, self._clipped, share_slot,
-                             shared, shared_cov)
+                             shared, shared_cov, *_NO_SHARING[3:])
             if code == DONE and i >= n:
                 break
             if code == NEEDS_PYTHON:
@@ -432,7 +442,7 @@ class StrapdownEstimator:
         if len(held) == 1:
             return self._estimate(gyro, calibrating=True)
         for ti, ai, gi in held[1:]:
-            estimate = self._advance(ti, ai, gi)
+            estimate = self._advance(ti, ai, gi, counted=True)
         return estimate
 
     def _initialise_from(self, t: float, stats: RunningMoments, still: bool) -> None:
@@ -492,19 +502,3 @@ def estimate_row(e: Estimate, row: np.ndarray) -> None:
                         *e.accel_body)
     row[R_STILL], row[R_CALIBRATING], row[R_FAULT] = e.still, e.calibrating, e.fault is not None
 
-
-def warm_up() -> None:
-    """Compile (or load from numba's cache) everything the filter runs per sample: a short still start and
-    drive through :meth:`StrapdownEstimator.update` and :meth:`StrapdownEstimator.run`, and an aiding
-    update. A node calls it before it subscribes, so its first samples do not wait for the compiler."""
-    n = 400
-    t = np.arange(n) * 0.01
-    accel = np.zeros((n, 3))
-    accel[:, 2] = GRAVITY
-    accel[250:, 0] = 1.0
-    gyro = np.zeros((n, 3))
-    est = StrapdownEstimator()
-    est.run(t[:300], accel[:300], gyro[:300])
-    for i in range(300, n):
-        est.update(float(t[i]), accel[i], gyro[i])
-    est.update_speed(1.0)

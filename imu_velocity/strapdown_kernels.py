@@ -15,7 +15,7 @@ from numba import njit
 from .kernels import rodrigues
 
 __all__ = ['all_finite', 'apply_update', 'clip_spike', 'covariance_ok', 'innovation_distance', 'joseph_update',
-           'odometry', 'propagate', 'saturation_doubt']
+           'odometry', 'propagate', 'saturation_doubt', 'vehicle_motion']
 
 
 @njit(cache=True)
@@ -32,33 +32,44 @@ def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray, b_transposed: bool) 
 
 
 @njit(cache=True)
-def _apply_transition(cov: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray, d: np.ndarray,
-                      rows: bool) -> None:
-    """``cov`` = F cov (``rows``) or cov F^T, in place, for the strapdown transition F: the identity but for
-    F[P, V] = I dt, F[V, TH] = ``a``, F[V, BA] = ``b``, F[TH, TH] = ``d``, F[TH, BG] = -I dt."""
+def _transition_rows(cov: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray, d: np.ndarray) -> None:
+    """``cov`` = F cov in place, for the strapdown transition F: the identity but for F[P, V] = I dt,
+    F[V, TH] = ``a``, F[V, BA] = ``b``, F[TH, TH] = ``d``, F[TH, BG] = -I dt (rows 0-8 change)."""
     n = cov.shape[0]
     new = np.empty((9, n))
-    for j in range(n):
-        for i in range(3):
-            pv = cov[i, j] if rows else cov[j, i]
-            vv = cov[3 + i, j] if rows else cov[j, 3 + i]
-            new[i, j] = pv + dt * vv
+    for i in range(3):
+        for j in range(n):
+            vv = cov[3 + i, j]
+            new[i, j] = cov[i, j] + dt * vv
             acc = vv
             acc_th = 0.0
             for k in range(3):
-                th = cov[6 + k, j] if rows else cov[j, 6 + k]
-                ba = cov[9 + k, j] if rows else cov[j, 9 + k]
-                acc += a[i, k] * th + b[i, k] * ba
+                th = cov[6 + k, j]
+                acc += a[i, k] * th + b[i, k] * cov[9 + k, j]
                 acc_th += d[i, k] * th
-            bg = cov[12 + i, j] if rows else cov[j, 12 + i]
             new[3 + i, j] = acc
-            new[6 + i, j] = acc_th - dt * bg
-    for i in range(9):
-        for j in range(n):
-            if rows:
-                cov[i, j] = new[i, j]
-            else:
-                cov[j, i] = new[i, j]
+            new[6 + i, j] = acc_th - dt * cov[12 + i, j]
+    cov[0:9, :] = new
+
+
+@njit(cache=True)
+def _transition_columns(cov: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray, d: np.ndarray) -> None:
+    """``cov`` = cov F^T in place (columns 0-8 change)."""
+    n = cov.shape[0]
+    new = np.empty((n, 9))
+    for j in range(n):
+        for i in range(3):
+            vv = cov[j, 3 + i]
+            new[j, i] = cov[j, i] + dt * vv
+            acc = vv
+            acc_th = 0.0
+            for k in range(3):
+                th = cov[j, 6 + k]
+                acc += a[i, k] * th + b[i, k] * cov[j, 9 + k]
+                acc_th += d[i, k] * th
+            new[j, 3 + i] = acc
+            new[j, 6 + i] = acc_th - dt * cov[j, 12 + i]
+    cov[:, 0:9] = new
 
 
 @njit(cache=True)
@@ -101,8 +112,8 @@ def propagate(p: np.ndarray, v: np.ndarray, r: np.ndarray, ba: np.ndarray, bg: n
         for k in range(3):
             b[i, k] = -r[i, k] * dt
             d[i, k] = d_rot[k, i]
-    _apply_transition(cov, dt, a, b, d, True)
-    _apply_transition(cov, dt, a, b, d, False)
+    _transition_rows(cov, dt, a, b, d)
+    _transition_columns(cov, dt, a, b, d)
     for i in range(cov.shape[0]):
         cov[i, i] += q[i]
     if doubt[0] != 0.0 or doubt[1] != 0.0 or doubt[2] != 0.0:
@@ -120,30 +131,70 @@ def propagate(p: np.ndarray, v: np.ndarray, r: np.ndarray, ba: np.ndarray, bg: n
 
 
 @njit(cache=True)
+def _nonzero_columns(h: np.ndarray, cols: np.ndarray) -> int:
+    """The columns of ``h`` with a non-zero entry, into ``cols``; how many. An update's sums skip the others:
+    their terms are exactly zero, so the sums are the same."""
+    m, n = h.shape
+    k = 0
+    for j in range(n):
+        for a in range(m):
+            if h[a, j] != 0.0:
+                cols[k] = j
+                k += 1
+                break
+    return k
+
+
+@njit(cache=True)
+def _h_times(h: np.ndarray, cols: np.ndarray, nz: int, cov: np.ndarray, transposed: bool, out: np.ndarray) -> None:
+    """``out`` = h cov, or h cov^T, summed over ``h``'s non-zero columns (:func:`_nonzero_columns`)."""
+    m, n = out.shape
+    out[:, :] = 0.0
+    for a in range(m):
+        for c in range(nz):
+            k = cols[c]
+            hv = h[a, k]
+            for j in range(n):
+                out[a, j] += hv * (cov[j, k] if transposed else cov[k, j])
+
+
+@njit(cache=True)
 def joseph_update(cov: np.ndarray, h: np.ndarray, r: np.ndarray, gain: np.ndarray) -> None:
-    """``cov`` = (I - K h) cov (I - K h)^T + K r K^T in place, for the gain ``gain`` (K, n x m)."""
+    """``cov`` = (I - K h) cov (I - K h)^T + K r K^T in place, for the gain ``gain`` (K, n x m). Every sum
+    runs in a fixed order whatever the loops' nesting (the innermost loops are the long, contiguous ones)."""
     n, m = gain.shape
+    cols = np.empty(n, dtype=np.int64)
+    nz = _nonzero_columns(h, cols)
     # (I - K h) cov = cov - K (h cov)
     h_cov = np.empty((m, n))
-    _product(h, cov, h_cov, False)
-    left = np.empty((n, n))
+    _h_times(h, cols, nz, cov, False, h_cov)
+    left = cov.copy()
     for i in range(n):
-        for j in range(n):
-            acc = cov[i, j]
-            for a in range(m):
-                acc -= gain[i, a] * h_cov[a, j]
-            left[i, j] = acc
+        for a in range(m):
+            g = gain[i, a]
+            for j in range(n):
+                left[i, j] -= g * h_cov[a, j]
     # left (I - K h)^T = left - (left h^T) K^T
-    left_ht = np.empty((n, m))
-    _product(left, h, left_ht, True)
     k_r = np.empty((n, m))
     _product(gain, r, k_r, False)
     for i in range(n):
+        for a in range(m):
+            acc = 0.0
+            for c in range(nz):
+                k = cols[c]
+                acc += left[i, k] * h[a, k]
+            k_r[i, a] -= acc
+    gain_t = np.empty((m, n))
+    for i in range(n):
+        for a in range(m):
+            gain_t[a, i] = gain[i, a]
+    for i in range(n):
         for j in range(n):
-            acc = left[i, j]
-            for a in range(m):
-                acc += (k_r[i, a] - left_ht[i, a]) * gain[j, a]
-            cov[i, j] = acc
+            cov[i, j] = left[i, j]
+        for a in range(m):
+            c = k_r[i, a]
+            for j in range(n):
+                cov[i, j] += c * gain_t[a, j]
 
 
 @njit(cache=True)
@@ -184,10 +235,22 @@ def innovation_distance(cov: np.ndarray, h: np.ndarray, r: np.ndarray, innovatio
                         s_inv: np.ndarray) -> float:
     """The squared Mahalanobis distance of a measurement's ``innovation`` (``h``: its Jacobian, ``r``: its
     covariance); on the way ``p_ht`` = cov h^T and ``s_inv`` = (h cov h^T + r)^-1. NaN if that is singular."""
-    m = h.shape[0]
-    _product(cov, h, p_ht, True)
+    m, n = h.shape
+    cols = np.empty(n, dtype=np.int64)
+    nz = _nonzero_columns(h, cols)
+    p_ht_t = np.empty((m, n))
+    _h_times(h, cols, nz, cov, True, p_ht_t)
+    for i in range(n):
+        for a in range(m):
+            p_ht[i, a] = p_ht_t[a, i]
     s = np.empty((m, m))
-    _product(h, p_ht, s, False)
+    for a in range(m):
+        for b in range(m):
+            acc = 0.0
+            for c in range(nz):
+                k = cols[c]
+                acc += h[a, k] * p_ht[k, b]
+            s[a, b] = acc
     s += r
     if not _invert(s, s_inv):
         s_inv[:, :] = np.nan
@@ -263,16 +326,32 @@ def covariance_ok(cov: np.ndarray) -> bool:
 
 
 @njit(cache=True)
+def vehicle_motion(r: np.ndarray, v: np.ndarray, mount: np.ndarray, rate: np.ndarray,
+                   slide_arm: float) -> tuple[np.ndarray, float, float]:
+    """(vehicle-frame velocity, heading, yaw rate) of the vehicle (base_link): :func:`odometry` without its
+    covariances."""
+    body_from_world = np.empty((3, 3))
+    _product(mount, r, body_from_world, True)
+    # heading of the vehicle x axis: world_from_vehicle = body_from_world^T
+    heading = math.atan2(body_from_world[0, 1], body_from_world[0, 0])
+    velocity = np.empty(3)
+    for i in range(3):
+        velocity[i] = body_from_world[i, 0] * v[0] + body_from_world[i, 1] * v[1] + body_from_world[i, 2] * v[2]
+    velocity[1] -= (mount[2, 0] * rate[0] + mount[2, 1] * rate[1] + mount[2, 2] * rate[2]) * slide_arm
+    yaw_rate = r[2, 0] * rate[0] + r[2, 1] * rate[1] + r[2, 2] * rate[2]
+    return velocity, heading, yaw_rate
+
+
+@njit(cache=True)
 def odometry(r: np.ndarray, v: np.ndarray, mount: np.ndarray, cov: np.ndarray, rate: np.ndarray, slide_arm: float,
              yaw_rate_variance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """What the filter reports of the vehicle (base_link): (pose covariance (x, y, yaw), twist covariance
     (vx, vy, vz, yaw rate), vehicle-frame velocity, heading, yaw rate). ``rate``: the bias-corrected gyro
     reading; ``slide_arm``: the lever arm the sensor's sideways slide in a turn is taken off with (0: none);
     ``yaw_rate_variance``: what the rate's noise adds to the bias's doubt."""
+    velocity, heading, yaw_rate = vehicle_motion(r, v, mount, rate, slide_arm)
     body_from_world = np.empty((3, 3))
     _product(mount, r, body_from_world, True)
-    # heading of the vehicle x axis: world_from_vehicle = body_from_world^T
-    heading = math.atan2(body_from_world[0, 1], body_from_world[0, 0])
     twist = np.zeros((4, 4))
     for i in range(3):
         for j in range(3):
@@ -286,11 +365,6 @@ def odometry(r: np.ndarray, v: np.ndarray, mount: np.ndarray, cov: np.ndarray, r
     pose[0, 0], pose[0, 1], pose[1, 0], pose[1, 1] = cov[0, 0], cov[0, 1], cov[1, 0], cov[1, 1]
     pose[2, 2] = cov[8, 8] + cov[17, 17]
     pose[0, 2], pose[1, 2], pose[2, 0], pose[2, 1] = cov[0, 8], cov[1, 8], cov[0, 8], cov[1, 8]
-    velocity = np.empty(3)
-    for i in range(3):
-        velocity[i] = body_from_world[i, 0] * v[0] + body_from_world[i, 1] * v[1] + body_from_world[i, 2] * v[2]
-    velocity[1] -= (mount[2, 0] * rate[0] + mount[2, 1] * rate[1] + mount[2, 2] * rate[2]) * slide_arm
-    yaw_rate = r[2, 0] * rate[0] + r[2, 1] * rate[1] + r[2, 2] * rate[2]
     return pose, twist, velocity, heading, yaw_rate
 
 

@@ -35,7 +35,7 @@ from ..sample_clock import SampleClock
 from ..smoother_worker import SmootherWorker
 from ..smoothing import SmoothedSegment
 from ..strapdown import StrapdownEstimator
-from ..strapdown import warm_up
+from ..warm_up import warm_up
 from .common import declare_input_parameters, diagnostic_array, imu_qos, output_qos, spin_nodes
 from .params import ConfigParameters
 from .tf import TfPublisher, tf_available
