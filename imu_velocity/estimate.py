@@ -6,7 +6,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ['Estimate', 'FilterCounters']
+from .filter_core import R_CALIBRATING, R_FAULT, R_STILL, R_T
+
+__all__ = ['Estimate', 'FilterCounters', 'estimate_row']
 
 
 @dataclass
@@ -55,3 +57,11 @@ class FilterCounters:
         out = {k: v for k, v in self.__dict__.items() if k != 'gated'}
         out.update({f'gated_{k}': v for k, v in self.gated.items()})
         return out
+
+
+def estimate_row(e: Estimate, row: np.ndarray) -> None:
+    """An estimate into a row of the filter's batched output (:mod:`imu_velocity.filter_core`'s ``R_*`` layout)."""
+    row[R_T:R_STILL] = (e.t, *e.position, e.heading, *e.velocity_world, *e.velocity_body, e.yaw_rate,
+                        *e.accel_body)
+    row[R_STILL], row[R_CALIBRATING], row[R_FAULT] = e.still, e.calibrating, e.fault is not None
+

@@ -22,12 +22,11 @@ from .filter_layout import (C_ACCEL_DENSITY, C_ACCEL_RANGE, C_ACCEL_WALK, C_GATE
                             C_GYRO_RANGE, C_GYRO_WALK, C_HEALTH, C_MAX_DT, C_MAX_REJECTIONS, C_NHC, C_NHC_LATERAL,
                             C_NHC_LEVEL_TILT_DEG, C_NHC_MIN_SPEED, C_NHC_PERIOD, C_NHC_VERTICAL, C_NIS_WINDOW,
                             C_STILL, C_STILL_END, C_STILL_MAX_SPEED, C_ZUPT, C_ZUPT_SIGMA, K_GAPS, K_GATED,
-                            K_NHC_UPDATES, K_REJECTIONS, K_SAMPLES, K_SATURATED, K_SPIKES_CLIPPED, K_STILL,
+                            K_NHC_UPDATES, K_REJECTIONS, K_SATURATED, K_SPIKES_CLIPPED, K_STILL,
                             K_ZUPT_ROLLBACKS, K_ZUPT_UPDATES, N_ERR, U_NHC, U_ZARU, U_ZUPT, X_ACCEL_DENSITY,
                             X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC, X_LAST_STILL, X_LEVER,
                             X_FAULT, X_MOVING_SINCE, X_NHC_COUNT, X_REPLAYING, X_T, FilterArrays, arrays_view, detector_window_of,
                             late_window_of, speed_of, vehicle_velocity_of)
-from .error_state import shared_covariance, shared_state
 from .health import health_innovation
 from .kernels import window_push
 from .measurements import nhc_measurement, zero_rate, zero_velocity
@@ -35,8 +34,7 @@ from .recovery import NO_ACTION, watch
 from .rollback import has_room, remember, restore
 from .spike_gate import spike_gate_apply, spike_gate_reset
 from .standstill_kernels import MIN_WINDOW_SAMPLES, detector_full, detector_is_still
-from .strapdown_kernels import (all_finite, apply_update, innovation_distance, propagate, saturation_doubt,
-                                vehicle_motion)
+from .strapdown_kernels import apply_update, innovation_distance, propagate, saturation_doubt, vehicle_motion
 from .types import GRAVITY
 
 __all__ = ['DONE', 'LEARN', 'NEEDS_PYTHON', 'ROW_SIZE', 'advance', 'correct', 'correct_in', 'has_room_in', 'write_row']

@@ -19,8 +19,8 @@ from .config import EstimatorConfig, StillConfig
 from .measurements import frame_velocities
 from .standstill_kernels import FLOOR_SIZE, MOMENTS_SIZE, STILL_SIZE, STRETCH_SIZE, detector_window_s
 
-__all__ = ['COUNTER_NAMES', 'FilterArrays', 'GATED_NAMES', 'SNAPSHOT_SIZE', 'arrays_view', 'new_arena', 'pack_config',
-           'pack_still', 'regrown']
+__all__ = ['COUNTER_NAMES', 'FilterArrays', 'GATED_NAMES', 'SNAPSHOT_SIZE', 'array_field', 'arrays_view', 'new_arena',
+           'pack_config', 'pack_still', 'regrown', 'scalar_field']
 
 N_ERR = 19
 
@@ -289,3 +289,27 @@ def late_window_of(a: FilterArrays, cfg: np.ndarray) -> float:
 def turn_tolerance_in(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray, gyro_rate: float) -> float:
     """:func:`turn_tolerance_of` on a filter's arena (asked at every sample by the smoother)."""
     return turn_tolerance_of(arrays_view(floats, ints, layout), gyro_rate)
+
+
+# ------------------------------------------------------------ the Python views
+
+def array_field(name: str, doc: str) -> property:
+    """A class's property that is the ``name`` part of its ``arrays`` (assigning it copies into it)."""
+    def get(self) -> np.ndarray:
+        return getattr(self.arrays, name)
+
+    def set_(self, value: np.ndarray) -> None:
+        getattr(self.arrays, name)[...] = value
+
+    return property(get, set_, doc=doc)
+
+
+def scalar_field(index: int, doc: str, kind: type = float) -> property:
+    """A class's property that is the scalar at ``index`` of its ``arrays.scalars``, as ``kind``."""
+    def get(self):
+        return kind(self.arrays.scalars[index])
+
+    def set_(self, value) -> None:
+        self.arrays.scalars[index] = value
+
+    return property(get, set_, doc=doc)

@@ -30,9 +30,9 @@ import numpy as np
 
 from .calibration import StillStretch
 from .config import EstimatorConfig
-from .error_state import BG, SHARED_SIZE, SHARED_TIME_REVERSAL
-from .estimate import Estimate
+from .error_state import BG, SHARED_SIZE
 from .integration import cumulative_trapezoid
+from .pass_fusion import BackwardPass, Rows, SharedTrack, combine, weighed, without_late_ends
 from .rotation import rotate_planar
 from .filter_core import (DONE, NEEDS_PYTHON, R_ACCEL, R_CALIBRATING, R_FAULT, R_HEADING, R_STILL, R_T, R_VB,
                           ROW_SIZE)
@@ -45,9 +45,6 @@ from .strapdown import StrapdownEstimator, estimate_row
 from .types import path_length
 
 __all__ = ['SmoothedSegment', 'StopSmoother', 'smooth_samples', 'smoothing_config']
-
-FAULTED_DOUBT = 100.0
-"""a faulty pass's shared covariance is taken this many times wider in the combination"""
 
 # a row: t, accel (3), gyro (3), then the forward estimate (:mod:`imu_velocity.filter_core`'s R_* layout)
 _E = 7
@@ -106,39 +103,6 @@ def _assign_in_place(target: object, source: object) -> None:
             setattr(target, f.name, value)
 
 
-class _Rows:
-    """An append-only float table kept in one growing array (a long drive is millions of rows)."""
-
-    def __init__(self, width: int) -> None:
-        self._data = np.empty((1024, width))
-        self.n = 0
-
-    def append(self, row: np.ndarray) -> None:
-        if self.n == len(self._data):
-            self._data = np.concatenate([self._data, np.empty_like(self._data)])
-        self._data[self.n] = row
-        self.n += 1
-
-    def extend(self, block: np.ndarray) -> None:
-        while self.n + len(block) > len(self._data):
-            self._data = np.concatenate([self._data, np.empty_like(self._data)])
-        self._data[self.n:self.n + len(block)] = block
-        self.n += len(block)
-
-    def view(self) -> np.ndarray:
-        return self._data[:self.n]
-
-
-@dataclass
-class _Backward:
-    shared: np.ndarray
-    covariance: np.ndarray
-    started_still: bool
-    counters: dict[str, float]
-    faulted: np.ndarray
-    """per shared state: whether the pass was faulty there"""
-
-
 class StopSmoother:
     """Feed samples with :meth:`add`; each stop returns the smoothed segment since the previous one."""
 
@@ -152,8 +116,8 @@ class StopSmoother:
         # (:mod:`imu_velocity.stop_finder`)
         self._seg = new_segmenter()
         self._standing = StillStretch(self.config.still, state=self._seg[:STRETCH_SIZE])
-        self._rows = _Rows(_ROW)
-        self._track = _SharedTrack()
+        self._rows = Rows(_ROW)
+        self._track = SharedTrack()
         start_segment(self._seg, np.nan)
 
     def reconfigure(self, config: EstimatorConfig) -> None:
@@ -279,24 +243,24 @@ class StopSmoother:
         at, q_f, c_f, faulted_f = track.arrays()
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
         if ends_at_stop:
-            backward = self._backward(rows, at, _without_late_ends(still, rows[:, 0], self.forward.late_window_s))
+            backward = self._backward(rows, at, without_late_ends(still, rows[:, 0], self.forward.late_window_s))
         else:
-            backward = _Backward(np.full_like(q_f, np.nan), np.full_like(c_f, np.nan), False, {},
+            backward = BackwardPass(np.full_like(q_f, np.nan), np.full_like(c_f, np.nan), False, {},
                                  np.zeros(at.size, dtype=bool))
-        fused = _combine(q_f, c_f, backward, started_still, faulted_f)
+        fused = combine(q_f, c_f, backward, started_still, faulted_f)
         segment = self._path(rows, at, fused, ends_at_stop, backward.counters)
         self.segments.append(segment)
         self._carry_over(everything[upto:].copy(), after)
         return segment
 
-    def _carry_over(self, rows: np.ndarray, track: _SharedTrack) -> None:
+    def _carry_over(self, rows: np.ndarray, track: SharedTrack) -> None:
         """Start the next segment with the rows (and their shared states) that came after the stop."""
-        self._rows = _Rows(_ROW)
+        self._rows = Rows(_ROW)
         self._rows.extend(rows)
         self._track = track
         start_segment(self._seg, float(rows[0, 0]) if len(rows) else np.nan)
 
-    def _rerun_knowing_the_stop(self, rows: np.ndarray) -> tuple[np.ndarray, _SharedTrack]:
+    def _rerun_knowing_the_stop(self, rows: np.ndarray) -> tuple[np.ndarray, SharedTrack]:
         """A drive that started moving, run forward once more to its first stop, knowing from the start the
         gyro bias about the level axes that the stop shows. The first run had to learn the bias while
         driving, and the tilt it gathered meanwhile (a degree a second from a 1 deg/s bias) stays: no car
@@ -305,7 +269,7 @@ class StopSmoother:
         estimator = StrapdownEstimator(self.config, smoother_pass=True)
         rows = rows.copy()
         rows[:, 7:] = np.nan
-        track = _SharedTrack()
+        track = SharedTrack()
         told = False
         for n, row in enumerate(rows):
             e = estimator.update(float(row[0]), row[1:4], row[4:7])
@@ -335,7 +299,7 @@ class StopSmoother:
                       + vertical @ forward.P[BG, BG] @ vertical)
         return bias, covariance
 
-    def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> _Backward:
+    def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> BackwardPass:
         n = len(rows)
         t = rows[:, 0]
         t_back = t[0] + (t[-1] - t[::-1])
@@ -350,8 +314,8 @@ class StopSmoother:
         at_back = n - 1 - at
         out, shared, covariance = estimator.run(t_back, accel, gyro, still_back, share_at=at_back)
         faulted = (out[at_back, R_FAULT] == 1.0) & np.isfinite(shared[:, 0])
-        covariance = _weighed(covariance, faulted)
-        return _Backward(shared, covariance, estimator.started_still, estimator.counters.as_dict(), faulted)
+        covariance = weighed(covariance, faulted)
+        return BackwardPass(shared, covariance, estimator.started_still, estimator.counters.as_dict(), faulted)
 
     def _path(self, rows: np.ndarray, at: np.ndarray, fused: np.ndarray, ends_at_stop: bool,
               counters: dict[str, float]) -> SmoothedSegment:
@@ -374,129 +338,6 @@ class StopSmoother:
             self._end = (float(t[-1]), xy[-1].copy(), world[-1].copy())
         return SmoothedSegment(t, xy, world, heading, rows[kept, _ACCEL], rows[kept, _STILL] == 1.0,
                                ends_at_stop, counters)
-
-
-class _SharedTrack:
-    """A forward pass's shared state (and its covariance, and whether the pass was faulty) at most every
-    :data:`~imu_velocity.stop_finder.SHARED_PERIOD_S`, with the row each belongs to; kept in growing arrays."""
-
-    def __init__(self, last: float = -math.inf) -> None:
-        self._index = np.zeros(64, dtype=np.int64)
-        self._state = np.zeros((64, SHARED_SIZE))
-        self._covariance = np.zeros((64, SHARED_SIZE, SHARED_SIZE))
-        self._faulted = np.zeros(64, dtype=bool)
-        self.n = 0
-        self.last = last
-        self.started_still: bool | None = None
-        """whether the pass had started still when it first kept a state"""
-
-    def add(self, row: int, estimator: StrapdownEstimator, e: Estimate) -> None:
-        """A pass's estimate, kept if it is a shared state's time (a pass run here, sample by sample)."""
-        if e.calibrating or e.t - self.last < SHARED_PERIOD_S * 0.999:
-            return
-        self.last = e.t
-        q, c = estimator.shared_state()
-        self.extend(np.array([row]), q[None], c[None],
-                    np.array([[e.fault is not None, estimator.started_still]], dtype=float))
-
-    def extend(self, rows: np.ndarray, states: np.ndarray, covariances: np.ndarray, flags: np.ndarray) -> None:
-        """Kept states (:func:`imu_velocity.stop_finder.share_into`'s flags: faulty, started still); a faulty
-        pass's covariance is widened here (:func:`_weighed`)."""
-        k = len(rows)
-        if not k:
-            return
-        if self.started_still is None:
-            self.started_still = bool(flags[0, 1])
-        if self.n + k > len(self._index):
-            size = max(2 * len(self._index), self.n + k, 64)
-            self._index, self._state, self._covariance, self._faulted = (
-                np.concatenate([x[:self.n], np.zeros((size - self.n, *x.shape[1:]), dtype=x.dtype)])
-                for x in (self._index, self._state, self._covariance, self._faulted))
-        faulted = flags[:, 0] == 1.0
-        end = self.n + k
-        self._index[self.n:end], self._state[self.n:end] = rows, states
-        self._covariance[self.n:end], self._faulted[self.n:end] = _weighed(covariances, faulted), faulted
-        self.n = end
-
-    def split(self, upto: int) -> tuple[_SharedTrack, _SharedTrack]:
-        """The states of rows before ``upto``, and those after (their rows renumbered from ``upto``)."""
-        before, after = _SharedTrack(self.last), _SharedTrack(self.last)
-        before.started_still = self.started_still
-        index, state, covariance, faulted = self.arrays()
-        first = index < upto
-        for part, keep, shift in ((before, first, 0), (after, ~first, upto)):
-            part._index, part._state, part._covariance, part._faulted = (index[keep] - shift, state[keep],
-                                                                         covariance[keep], faulted[keep])
-            part.n = int(keep.sum())
-        return before, after
-
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(row index, shared state, covariance, faulted) as arrays."""
-        n = self.n
-        return self._index[:n], self._state[:n], self._covariance[:n], self._faulted[:n]
-
-
-def _weighed(covariances: np.ndarray, faulted: np.ndarray) -> np.ndarray:
-    """The covariances the combination weighs shared states by. A pass its health monitor has found faulty
-    counts for little: its covariance no longer describes its error, so it is widened by
-    :data:`FAULTED_DOUBT` (tilt and biases as well as velocity, which the fault itself widens)."""
-    return np.where(faulted[:, None, None], covariances * FAULTED_DOUBT, covariances)
-
-
-def _combine(q_f: np.ndarray, c_f: np.ndarray, backward: _Backward, forward_started_still: bool,
-             faulted_f: np.ndarray) -> np.ndarray:
-    """Vehicle-frame (forward, lateral) velocity at the shared-state instants: the two passes'
-    shared states combined by their covariances (NaN where neither pass has one)."""
-    flip = SHARED_TIME_REVERSAL
-    q_b = backward.shared * flip
-    c_b = backward.covariance * np.outer(flip, flip)
-    fused = np.full((q_f.shape[0], 2), np.nan)
-    known_f, known_b = np.isfinite(q_f[:, 0]), np.isfinite(q_b[:, 0])
-    both = known_f & known_b
-    fused[both] = _fuse(q_f[both], c_f[both], q_b[both], c_b[both])[:, 0:2]
-    _velocities_alone(fused, both & (faulted_f | backward.faulted), q_f, c_f, q_b, c_b)
-    # where one pass is still calibrating it knows the vehicle stands (if its start was still);
-    # otherwise the other pass is all there is
-    only_f = known_f & ~known_b
-    only_b = known_b & ~known_f
-    fused[only_f] = 0.0 if backward.started_still else q_f[only_f, 0:2]
-    fused[only_b] = 0.0 if forward_started_still else q_b[only_b, 0:2]
-    return fused
-
-
-def _velocities_alone(fused: np.ndarray, where: np.ndarray, q_f: np.ndarray, c_f: np.ndarray, q_b: np.ndarray,
-                      c_b: np.ndarray) -> None:
-    """Where a faulty pass's combination left the span of the two passes' velocities, combine the velocities
-    alone, by their own covariances. A faulty pass's covariance no longer describes its error, and through
-    the cross-covariances of the whole shared state (tilt, biases) the combination can land far from both
-    (35 m/s where the passes said 3 and 0.7, at the join of two drives)."""
-    v_f, v_b = q_f[where][:, 0:2], q_b[where][:, 0:2]
-    outside = np.any((fused[where] < np.minimum(v_f, v_b) - 1e-9) | (fused[where] > np.maximum(v_f, v_b) + 1e-9),
-                     axis=1)
-    if not outside.any():
-        return
-    idx = np.flatnonzero(where)[outside]
-    fused[idx] = _fuse(q_f[idx][:, 0:2], c_f[idx][:, 0:2, 0:2], q_b[idx][:, 0:2], c_b[idx][:, 0:2, 0:2])
-
-
-def _fuse(q_f: np.ndarray, c_f: np.ndarray, q_b: np.ndarray, c_b: np.ndarray) -> np.ndarray:
-    """Two estimates of the same rows combined by their covariances (information form), row by row."""
-    eye = np.eye(q_f.shape[1]) * 1e-12
-    info_f, info_b = np.linalg.inv(c_f + eye), np.linalg.inv(c_b + eye)
-    return np.linalg.solve(info_f + info_b, info_f @ q_f[:, :, None] + info_b @ q_b[:, :, None])[:, :, 0]
-
-
-def _without_late_ends(still: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:
-    """The still flags without the last window of each still stretch: the windowed detector says
-    'moving' up to a window late (the filter undoes those updates; its flags do not show it)."""
-    out = still.copy()
-    ends = np.flatnonzero(still[:-1] & ~still[1:])
-    for end in ends:
-        start = end
-        while start > 0 and still[start - 1] and t[end] - t[start - 1] <= window_s:
-            start -= 1
-        out[start:end + 1] = False
-    return out
 
 
 def smooth_samples(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: EstimatorConfig,

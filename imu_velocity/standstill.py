@@ -30,8 +30,8 @@ from .standstill_kernels import spread_factor as _spread_factor
 from .standstill_kernels import spread_threshold as _spread_threshold
 from .standstill_kernels import strict_spread_threshold as _strict_spread_threshold
 
-__all__ = ['NoiseFloor', 'StillDetector', 'mean_threshold', 'spread_factor', 'spread_threshold',
-           'strict_spread_threshold']
+__all__ = ['MEAN_SIGMAS', 'MIN_WINDOW_SAMPLES', 'QUIET_FRACTION', 'SPREAD_FACTOR', 'SPREAD_SIGMAS', 'NoiseFloor',
+           'StillDetector', 'mean_threshold', 'spread_factor', 'spread_threshold', 'strict_spread_threshold']
 
 NO_FLOOR = np.zeros(FLOOR_SIZE)
 WINDOW_CAPACITY = 256

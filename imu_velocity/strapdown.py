@@ -38,15 +38,15 @@ import numpy as np
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
 from .error_state import BG, N_ERR, P, SHARED_SIZE, V, initial_covariance, shared_covariance, shared_state
-from .estimate import Estimate, FilterCounters
-from .filter_core import (DONE, LEARN, NEEDS_PYTHON, R_CALIBRATING, R_FAULT, R_STILL, R_T, ROW_SIZE, correct_in,
-                          has_room_in)
+from .estimate import Estimate, FilterCounters, estimate_row
+from .filter_core import DONE, LEARN, NEEDS_PYTHON, ROW_SIZE, correct_in, has_room_in
 from .filter_loop import run_in
 from .filter_layout import (COUNTER_NAMES, GATED_NAMES, K_BAD_VALUES, K_CALIBRATING, K_GATED, K_NONPOSITIVE_DT,
                             K_REINITIALISATIONS, K_SAMPLES, K_SPEED_UPDATES, U_SPEED, X_ACCEL_DENSITY,
                             X_DRIVING_SIGN, X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC, X_LAST_STILL,
-                            X_LEVER, X_SMOOTHER_PASS, X_STARTED_STILL, X_T, FilterArrays, arrays_view,
-                            backing_speed_of, hold_backing_speed, new_arena, pack_config, regrown, turn_tolerance_in)
+                            X_LEVER, X_SMOOTHER_PASS, X_STARTED_STILL, X_T, array_field, arrays_view,
+                            backing_speed_of, hold_backing_speed, new_arena, pack_config, regrown, scalar_field,
+                            turn_tolerance_in)
 from .health import FilterHealth
 from .measurements import forward_speed
 from .noise_adaptation import MovingStartLearner
@@ -113,40 +113,21 @@ class StrapdownEstimator:
         self.recovery = FaultRecovery(c, a)
         self.recovery.standing.floor = self.recovery.beyond_doubt.floor = self._noise_floor
 
-    def _array_property(name: str, doc: str) -> property:  # noqa: N805 (a helper of the class body)
-        def get(self: StrapdownEstimator) -> np.ndarray:
-            return getattr(self.arrays, name)
-
-        def set_(self: StrapdownEstimator, value: np.ndarray) -> None:
-            getattr(self.arrays, name)[...] = value
-
-        return property(get, set_, doc=doc)
-
-    def _scalar_property(index: int, doc: str, kind: type = float) -> property:  # noqa: N805
-        def get(self: StrapdownEstimator):
-            return kind(self.arrays.scalars[index])
-
-        def set_(self: StrapdownEstimator, value) -> None:
-            self.arrays.scalars[index] = value
-
-        return property(get, set_, doc=doc)
-
-    p = _array_property('p', 'position, odom frame, m')
-    v = _array_property('v', 'velocity, odom frame, m/s')
-    R = _array_property('R', 'attitude: world from sensor')
-    ba = _array_property('ba', 'accelerometer bias, m/s²')
-    bg = _array_property('bg', 'gyro bias, rad/s')
-    mount = _array_property('mount', 'vehicle-from-sensor rotation')
-    P = _array_property('P', 'error-state covariance (:mod:`imu_velocity.error_state`)')
-    gyro_sample_var = _array_property('gyro_sample_var', "the gyro's per-sample variance while standing")
-    lever = _scalar_property(X_LEVER, 'how far the sensor sits ahead of the rear axle, m')
-    initialised = _scalar_property(X_INITIALISED, 'whether the filter runs (its calibration is done)', bool)
-    started_still = _scalar_property(X_STARTED_STILL, 'whether the filter started from a still-start calibration',
+    p = array_field('p', 'position, odom frame, m')
+    v = array_field('v', 'velocity, odom frame, m/s')
+    R = array_field('R', 'attitude: world from sensor')
+    ba = array_field('ba', 'accelerometer bias, m/s²')
+    bg = array_field('bg', 'gyro bias, rad/s')
+    mount = array_field('mount', 'vehicle-from-sensor rotation')
+    P = array_field('P', 'error-state covariance (:mod:`imu_velocity.error_state`)')
+    gyro_sample_var = array_field('gyro_sample_var', "the gyro's per-sample variance while standing")
+    lever = scalar_field(X_LEVER, 'how far the sensor sits ahead of the rear axle, m')
+    initialised = scalar_field(X_INITIALISED, 'whether the filter runs (its calibration is done)', bool)
+    started_still = scalar_field(X_STARTED_STILL, 'whether the filter started from a still-start calibration',
                                      bool)
-    accel_density = _scalar_property(X_ACCEL_DENSITY, 'the accelerometer noise density learnt from the data')
-    gyro_density = _scalar_property(X_GYRO_DENSITY, 'the gyro noise density learnt from the data')
-    _last_still = _scalar_property(X_LAST_STILL, 'whether the last sample was taken for standing', bool)
-    del _array_property, _scalar_property
+    accel_density = scalar_field(X_ACCEL_DENSITY, 'the accelerometer noise density learnt from the data')
+    gyro_density = scalar_field(X_GYRO_DENSITY, 'the gyro noise density learnt from the data')
+    _last_still = scalar_field(X_LAST_STILL, 'whether the last sample was taken for standing', bool)
 
     @property
     def t(self) -> float | None:
@@ -494,11 +475,4 @@ class StrapdownEstimator:
             calibrating=calibrating,
             fault=self.health.fault,
         )
-
-
-def estimate_row(e: Estimate, row: np.ndarray) -> None:
-    """An estimate into a row of :meth:`StrapdownEstimator.run`'s output."""
-    row[R_T:R_STILL] = (e.t, *e.position, e.heading, *e.velocity_world, *e.velocity_body, e.yaw_rate,
-                        *e.accel_body)
-    row[R_STILL], row[R_CALIBRATING], row[R_FAULT] = e.still, e.calibrating, e.fault is not None
 

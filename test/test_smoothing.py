@@ -102,6 +102,32 @@ def test_the_worker_process_smooths_exactly_as_in_process():
         np.testing.assert_array_equal(a.xy, b.xy)
 
 
+@pytest.mark.parametrize('start', ['still', 'moving'])
+def test_the_batch_path_smooths_exactly_as_sample_by_sample(start):
+    """``smooth_samples`` runs the compiled loop over the whole recording (``StopSmoother.add_many``) and goes
+    back to Python for a bad sample, a gap, a segment too long without a stop, a moving start's learning:
+    its path is, to the bit, that of ``add`` sample by sample."""
+    imu, _, _ = two_legs()
+    t, accel, gyro = imu.t.copy(), imu.accel.copy(), imu.gyro.copy()
+    config = EstimatorConfig()
+    config.smoothing.max_segment_s = 30.0
+    if start == 'moving':  # from the middle of the first leg
+        k = int(np.searchsorted(t, 20.0))
+        t, accel, gyro = t[k:], accel[k:], gyro[k:]
+        config.initial_speed = 5.0
+    accel[1500] = np.nan
+    t[2500:] += 0.5
+    batch = smooth_samples(t, accel, gyro, config).segments
+    live = StopSmoother(config)
+    for i in range(t.size):
+        live.add(float(t[i]), accel[i], gyro[i])
+    live.finish()
+    assert len(batch) == len(live.segments) >= 2
+    for a, b in zip(batch, live.segments):
+        np.testing.assert_array_equal(a.t, b.t)
+        np.testing.assert_array_equal(a.xy, b.xy)
+
+
 def test_a_dead_worker_process_holds_nothing_up():
     imu, _ = simulate(2, rate_hz=50.0)
     worker = SmootherWorker(EstimatorConfig())
@@ -193,7 +219,7 @@ def test_a_faulty_pass_lends_the_combination_no_extrapolation():
     combination lands outside both velocities. Where a pass is faulty only the velocities are combined, and
     the result lies between them; where both are healthy the full combination stands."""
     from imu_velocity.error_state import SHARED_SIZE, SHARED_TIME_REVERSAL
-    from imu_velocity.smoothing import _Backward, _combine
+    from imu_velocity.pass_fusion import BackwardPass, combine
 
     m = SHARED_SIZE
     c_f = np.eye(m) * 0.01
@@ -205,7 +231,7 @@ def test_a_faulty_pass_lends_the_combination_no_extrapolation():
     q_f[:, 0], q_b[:, 0] = 3.0, 0.7
     q_b[:, 3] = 0.2
     flip = SHARED_TIME_REVERSAL
-    backward = _Backward(q_b * flip, np.stack([c_b * np.outer(flip, flip)] * 2), True, {}, np.array([False, False]))
-    fused = _combine(q_f, np.stack([c_f, c_f]), backward, True, np.array([False, True]))
+    backward = BackwardPass(q_b * flip, np.stack([c_b * np.outer(flip, flip)] * 2), True, {}, np.array([False, False]))
+    fused = combine(q_f, np.stack([c_f, c_f]), backward, True, np.array([False, True]))
     assert not 0.7 <= fused[0, 0] <= 3.0  # healthy: the full combination, outside both
     assert 0.7 <= fused[1, 0] <= 3.0
