@@ -13,7 +13,8 @@ import time
 
 import numpy as np
 
-from .config import EstimatorConfig
+from .config import ClockConfig, EstimatorConfig
+from .sample_clock import SampleClock
 from .smoothing import StopSmoother, smooth_samples
 from .strapdown import StrapdownEstimator
 from .types import GRAVITY
@@ -32,9 +33,11 @@ def _drive(n: int = 700) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def warm_up() -> None:
-    """Every compiled entry point once: the filter batched and sample by sample, an aiding update, the smoother
-    batched and live."""
+    """Every compiled entry point once: the sample clock, the filter batched and sample by sample, an aiding
+    update, the smoother batched and live."""
     t, accel, gyro = _drive()
+    SampleClock(ClockConfig()).run(t)
+    SampleClock(ClockConfig()).add(0.0)
     est = StrapdownEstimator()
     est.run(t[:300], accel[:300], gyro[:300])
     for i in range(300, 400):
