@@ -3,7 +3,7 @@
     python bench/offline.py [--data ../shared/data] [--drive rtklib_drive0708] [--repeat 3]
 
 On one real drive, in the same run: ``imu-velocity compare DRIVE --no-figures`` as a subprocess
-(process start included: ``compare_samples_per_s``, and its ``peak_rss_mb``); reading the IMU topic
+(process start included, best of ``--repeat``: ``compare_samples_per_s``, and its ``peak_rss_mb``); reading the IMU topic
 with plain rosbags, one deserialised message at a time (``rosbags_samples_per_s``) and with the
 package's columnar reader (``read_samples_per_s``); the strapdown filter per sample over the whole drive,
 batched as ``compare`` runs it (``StrapdownEstimator.run``, ``filter_step_us``) and one ``update`` call at a
@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     data = Path(args.data)
     bag = data / args.drive
-    compare_s = compare_run([bag], 1)
+    compare_s = min(compare_run([bag], 1) for _ in range(args.repeat))
     peak_rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     rosbags_s, objects = best_of(args.repeat, lambda: bagio._read_imu_objects(bag, None))
     read_s, series = best_of(args.repeat, lambda: read_recording_imu(bag))
