@@ -61,23 +61,16 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
     """Every setting the compiled path reads, at its ``C_*`` index (read again at every sample: a node's
     new parameter applies at once)."""
     n, g, s, z, h, a = c.noise, c.gating, c.still, c.zupt, c.nhc, c.health
-    out = np.empty(C_SIZE)
-    out[C_MAX_DT:C_GATING] = (c.max_dt, n.accel_noise_density, n.gyro_noise_density, n.accel_bias_random_walk,
-                              n.gyro_bias_random_walk, n.accel_range, n.gyro_range)
-    out[C_GATING:C_GATE1] = (g.enabled, g.spike_sigma, g.max_consecutive_rejections)
-    out[C_GATE1:C_STILL] = _chi2_gates(g.chi2_probability)
-    out[C_STILL:C_STILL_END] = pack_still(s)
-    out[C_STILL_MAX_SPEED] = s.max_speed
-    out[C_ZUPT], out[C_ZUPT_SIGMA] = z.enabled, z.velocity_sigma
-    out[C_NHC:C_HEALTH] = (h.enabled, h.lateral_sigma, h.vertical_sigma, h.level_tilt_sigma_deg, h.min_speed,
-                           h.period_s)
-    out[C_HEALTH:C_SMOOTHING_CAUTIOUS] = (a.enabled, a.max_speed, a.max_reverse_speed, a.max_mount_shift_deg,
-                                          a.max_gyro_bias_shift_dps, a.standstill_s, a.clear_standstill_s,
-                                          a.cautious_reinit, a.nis_window, a.max_mean_nis)
-    out[C_SMOOTHING_CAUTIOUS:C_SPIKE_FLOOR] = (c.smoothing.cautious_reinit, c.smoothing.reverse_limit,
-                                               c.calibration.duration_s)
-    out[C_SPIKE_FLOOR:C_SIZE] = (SPIKE_FLOOR, SPIKE_MEAN_TAU_S, SPIKE_VAR_TAU_S, SPIKE_WARMUP_S)
-    return out
+    return np.array((c.max_dt, n.accel_noise_density, n.gyro_noise_density, n.accel_bias_random_walk,
+                     n.gyro_bias_random_walk, n.accel_range, n.gyro_range,
+                     g.enabled, g.spike_sigma, g.max_consecutive_rejections, *_chi2_gates(g.chi2_probability),
+                     s.window_s, s.max_window_s, s.accel_std, s.gyro_rate, s.linear_accel, s.max_vibration, s.max_speed,
+                     z.enabled, z.velocity_sigma,
+                     h.enabled, h.lateral_sigma, h.vertical_sigma, h.level_tilt_sigma_deg, h.min_speed, h.period_s,
+                     a.enabled, a.max_speed, a.max_reverse_speed, a.max_mount_shift_deg, a.max_gyro_bias_shift_dps,
+                     a.standstill_s, a.clear_standstill_s, a.cautious_reinit, a.nis_window, a.max_mean_nis,
+                     c.smoothing.cautious_reinit, c.smoothing.reverse_limit, c.calibration.duration_s,
+                     SPIKE_FLOOR, SPIKE_MEAN_TAU_S, SPIKE_VAR_TAU_S, SPIKE_WARMUP_S), dtype=float)
 
 
 # ------------------------------------------------------------ state

@@ -441,3 +441,15 @@ def test_the_compiled_filter_is_its_uncompiled_reference_over_a_drive(tmp_path):
     reference = np.load(out)
     assert reference.shape == compiled.shape
     assert float(np.max(np.abs(compiled - reference))) <= 1e-9
+
+
+def test_the_packed_settings_sit_at_their_indices():
+    """The compiled path reads its settings by index (``filter_layout.C_*``): each is where its index says."""
+    from imu_velocity.filter_layout import (C_HEALTH, C_MAX_DT, C_NIS_WINDOW, C_SIZE, C_SPIKE_WARMUP, C_STILL,
+                                            C_STILL_END, C_ZUPT_SIGMA, SPIKE_WARMUP_S, pack_config, pack_still)
+    c = EstimatorConfig(max_dt=0.123)
+    c.zupt.velocity_sigma, c.health.enabled, c.health.nis_window = 0.031, False, 77
+    packed = pack_config(c)
+    assert packed.size == C_SIZE and np.array_equal(packed[C_STILL:C_STILL_END], pack_still(c.still))
+    assert (packed[C_MAX_DT], packed[C_ZUPT_SIGMA], packed[C_HEALTH], packed[C_NIS_WINDOW],
+            packed[C_SPIKE_WARMUP]) == (0.123, 0.031, 0.0, 77.0, SPIKE_WARMUP_S)
