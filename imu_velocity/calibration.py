@@ -11,8 +11,8 @@ import yaml
 from .config import StillConfig
 from .errors import ConfigError
 from .filter_layout import pack_still
-from .standstill import NoiseFloor
-from .standstill_kernels import (BLOCK, BLOCK_MEANS, BROKEN, FLOOR_SIZE, MOMENTS_SIZE, MOVED_OFF, STRETCH,
+from .standstill import NoiseFloor, packed_floor
+from .standstill_kernels import (BLOCK, BLOCK_MEANS, BROKEN, MOMENTS_SIZE, MOVED_OFF, STRETCH,
                                  STRETCH_SIZE, moments_add, moments_merge, moments_norm_std, moments_reset,
                                  moments_span, stretch_add, stretch_reset, stretch_still_span)
 from .types import GRAVITY
@@ -20,7 +20,6 @@ from .types import GRAVITY
 __all__ = ['RunningMoments', 'StillCalibration', 'StillStretch', 'find_still_start', 'is_still_stretch',
            'still_calibration']
 
-_NO_FLOOR = np.zeros(FLOOR_SIZE)
 
 
 @dataclass(frozen=True)
@@ -195,7 +194,7 @@ class StillStretch:
     def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         floor = self.floor
         stretch_add(self.state, pack_still(self.config), floor is not None,
-                    _NO_FLOOR if floor is None else floor.packed, self.start, self.strict, float(t),
+                    packed_floor(floor), self.start, self.strict, float(t),
                     np.asarray(accel, dtype=float), np.asarray(gyro, dtype=float))
 
     def __deepcopy__(self, memo: dict) -> StillStretch:

@@ -142,7 +142,6 @@ FLOAT_FIELDS = ('scalars', 'p', 'v', 'R', 'ba', 'bg', 'mount', 'P', 'gyro_sample
                 'floor', 'detector_times', 'detector_rows', 'detector_sums', 'spike_mean', 'spike_var',
                 'rollback_times', 'rollback_samples', 'rollback_states', 'standing', 'beyond_doubt', 'driving_block',
                 'driving_spread', 'mount_start', 'bg_start', 'nis')
-INT_FIELDS = ('counts', 'detector_head_count', 'rollback_head_count', 'driving_head_count', 'nis_head_count')
 RINGS = {'detector_times': 0, 'detector_rows': 0, 'rollback_times': 1, 'rollback_samples': 1,
          'rollback_states': 1, 'nis': 2}
 """the fields that are rings, and which capacity (``L_CAPACITIES`` + i of the layout) each has"""

@@ -34,10 +34,9 @@ from .error_state import BG, SHARED_SIZE
 from .integration import cumulative_trapezoid
 from .pass_fusion import BackwardPass, Rows, SharedTrack, combine, weighed, without_late_ends
 from .rotation import rotate_planar
-from .filter_core import (DONE, NEEDS_PYTHON, R_ACCEL, R_CALIBRATING, R_FAULT, R_HEADING, R_STILL, R_T, R_VB,
-                          ROW_SIZE)
+from .estimate import Estimate
+from .filter_core import R_ACCEL, R_CALIBRATING, R_FAULT, R_HEADING, R_STILL, R_T, R_VB, ROW_SIZE
 from .filter_layout import pack_config
-from .filter_loop import run_in
 from .stop_finder import (CLOSE_AT_STOP, CLOSE_LONG, SEG_STOP0, SEG_STOP1, SHARE_SIZE, SHARED_PERIOD_S, new_segmenter,
                           segment_step_in, start_segment)
 from .standstill_kernels import STRETCH_SIZE
@@ -132,12 +131,7 @@ class StopSmoother:
 
     def add(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> SmoothedSegment | None:
         """One sample; at a stop, the segment it ends."""
-        row = np.full(_ROW, np.nan)
-        row[0], row[1:4], row[4:7] = t, accel, gyro
-        estimate = self.forward.update(t, accel, gyro)
-        if estimate is not None:
-            estimate_row(estimate, row[_E:])
-        return self._after(row)
+        return self._after(_row(t, accel, gyro, self.forward.update(t, accel, gyro)))
 
     def _after(self, row: np.ndarray) -> SmoothedSegment | None:
         """A sample the forward pass has taken (``row``): its shared state kept when due, the segment it ends."""
@@ -188,27 +182,19 @@ class StopSmoother:
                 count[0] = 0
                 pending = end
 
-            i = 0
-            while i < ct.size:
-                f._cfg = cfg = pack_config(c)
-                i, code = run_in(*f._arena, cfg, ct, ca, cg, known, i, out, f._clipped, no_slots, shared, covariance,
-                                 flags, share_rows, count, self._seg, c.smoothing.stop_duration_s,
-                                 c.smoothing.max_segment_s)
-                if code == DONE:
-                    break
-                flush(i + 1 if code in (CLOSE_AT_STOP, CLOSE_LONG) else i)
-                if code in (CLOSE_AT_STOP, CLOSE_LONG):
-                    self._closed_by(code)
-                else:
-                    row = np.full(_ROW, np.nan)
-                    row[0], row[1:4], row[4:7] = ct[i], ca[i], cg[i]
-                    estimate = (f.update(float(ct[i]), ca[i], cg[i]) if code == NEEDS_PYTHON
-                                else f.finish(code, float(ct[i]), ca[i], cg[i]))
-                    if estimate is not None:
-                        estimate_row(estimate, row[_E:])
-                    self._after(row)
-                    pending = i + 1
-                i += 1
+            def taken_by_python(i: int, estimate: Estimate | None) -> None:
+                nonlocal pending
+                flush(i)
+                self._after(_row(ct[i], ca[i], cg[i], estimate))
+                pending = i + 1
+
+            def segment_ends(i: int, event: int) -> None:
+                flush(i + 1)
+                self._closed_by(event)
+
+            f.drive(ct, ca, cg, known, out, (no_slots, shared, covariance, flags, share_rows, count, self._seg,
+                                             c.smoothing.stop_duration_s, c.smoothing.max_segment_s),
+                    taken_by_python, segment_ends)
             flush(ct.size)
 
     @property
@@ -338,6 +324,15 @@ class StopSmoother:
             self._end = (float(t[-1]), xy[-1].copy(), world[-1].copy())
         return SmoothedSegment(t, xy, world, heading, rows[kept, _ACCEL], rows[kept, _STILL] == 1.0,
                                ends_at_stop, counters)
+
+
+def _row(t: float, accel: np.ndarray, gyro: np.ndarray, estimate: Estimate | None) -> np.ndarray:
+    """A sample and the forward pass's estimate of it (NaN where it was rejected) as a segment's row."""
+    row = np.full(_ROW, np.nan)
+    row[0], row[1:4], row[4:7] = t, accel, gyro
+    if estimate is not None:
+        estimate_row(estimate, row[_E:])
+    return row
 
 
 def smooth_samples(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: EstimatorConfig,

@@ -31,7 +31,8 @@ from .standstill_kernels import spread_threshold as _spread_threshold
 from .standstill_kernels import strict_spread_threshold as _strict_spread_threshold
 
 __all__ = ['MEAN_SIGMAS', 'MIN_WINDOW_SAMPLES', 'QUIET_FRACTION', 'SPREAD_FACTOR', 'SPREAD_SIGMAS', 'NoiseFloor',
-           'StillDetector', 'mean_threshold', 'spread_factor', 'spread_threshold', 'strict_spread_threshold']
+           'StillDetector', 'mean_threshold', 'packed_floor', 'spread_factor', 'spread_threshold',
+           'strict_spread_threshold']
 
 NO_FLOOR = np.zeros(FLOOR_SIZE)
 WINDOW_CAPACITY = 256
@@ -103,17 +104,18 @@ def spread_factor(floor: NoiseFloor, samples: int | None) -> float:
 
 def spread_threshold(absolute: float, floor: NoiseFloor | None, samples: int | None = None) -> float:
     """The largest std of |a| over ``samples`` samples that still counts as standing."""
-    return float(_spread_threshold(absolute, floor is not None, _packed(floor), _count(samples)))
+    return float(_spread_threshold(absolute, floor is not None, packed_floor(floor), _count(samples)))
 
 
 def strict_spread_threshold(absolute: float, floor: NoiseFloor | None, samples: int | None = None) -> float:
     """The std of |a| a standstill shows beyond doubt: no more than the floor's own (or, with no floor
     known, :data:`QUIET_FRACTION` of the configured threshold). Driving shakes a sensor at least twice as
     hard as standing does on every shared drive, at every rate down to 10 Hz."""
-    return float(_strict_spread_threshold(absolute, floor is not None, _packed(floor), _count(samples)))
+    return float(_strict_spread_threshold(absolute, floor is not None, packed_floor(floor), _count(samples)))
 
 
-def _packed(floor: NoiseFloor | None) -> np.ndarray:
+def packed_floor(floor: NoiseFloor | None) -> np.ndarray:
+    """The floor as the compiled tests read it (zeros, unused, when there is none)."""
     return NO_FLOOR if floor is None else floor.packed
 
 
@@ -175,9 +177,9 @@ class StillDetector:
     @property
     def full(self) -> bool:
         return bool(detector_full(self.times, self.head_count, pack_still(self.config), self.floor is not None,
-                                  _packed(self.floor)))
+                                  packed_floor(self.floor)))
 
     @property
     def is_still(self) -> bool:
         return bool(detector_is_still(self.times, self.sums, self.head_count, pack_still(self.config),
-                                      self.floor is not None, _packed(self.floor)))
+                                      self.floor is not None, packed_floor(self.floor)))

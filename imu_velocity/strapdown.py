@@ -32,6 +32,7 @@ samples and get the same result.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -41,6 +42,7 @@ from .error_state import BG, N_ERR, P, SHARED_SIZE, V, initial_covariance, share
 from .estimate import Estimate, FilterCounters, estimate_row
 from .filter_core import DONE, LEARN, NEEDS_PYTHON, ROW_SIZE, correct_in, has_room_in
 from .filter_loop import run_in
+from .stop_finder import CLOSE_AT_STOP, CLOSE_LONG
 from .filter_layout import (COUNTER_NAMES, GATED_NAMES, K_BAD_VALUES, K_CALIBRATING, K_GATED, K_NONPOSITIVE_DT,
                             K_REINITIALISATIONS, K_SAMPLES, K_SPEED_UPDATES, U_SPEED, X_ACCEL_DENSITY,
                             X_DRIVING_SIGN, X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC, X_LAST_STILL,
@@ -297,29 +299,37 @@ class StrapdownEstimator:
         gyro = np.ascontiguousarray(gyro, dtype=float)
         known = np.zeros(n, dtype=bool) if known_still is None else np.ascontiguousarray(known_still, dtype=bool)
         out = np.full((n, ROW_SIZE), np.nan)
-        i = 0
-        while i < n:
-            self._cfg = pack_config(self.config)
-            i, code = run_in(*self._arena, self._cfg, t, accel, gyro, known, i, out, self._clipped, share_slot,
-                             shared, shared_cov, *_NO_SHARING[3:])
-            if code == DONE and i >= n:
-                break
-            if code == NEEDS_PYTHON:
-                e = self.update(float(t[i]), accel[i], gyro[i], bool(known[i]))
-            else:
-                e = self.finish(code, float(t[i]), accel[i], gyro[i])
+
+        def taken_by_python(i: int, e: Estimate | None) -> None:
             if e is not None:
                 estimate_row(e, out[i])
                 if share_slot[i] >= 0 and not e.calibrating:
                     shared[share_slot[i]], shared_cov[share_slot[i]] = self.shared_state()
-            i += 1
+
+        self.drive(t, accel, gyro, known, out, (share_slot, shared, shared_cov, *_NO_SHARING[3:]), taken_by_python)
         return out if share_at is None else (out, shared, shared_cov)
 
-    def finish(self, code: int, t: float, accel: np.ndarray, gyro: np.ndarray) -> Estimate:
-        """A sample the compiled loop returned with ``code`` (:mod:`imu_velocity.filter_core`), finished; its
-        estimate. ``accel``: the sample as it came (the loop left it as the filter took it in ``_clipped``)."""
-        self._finish(code, t, self._clipped, gyro)
-        return self._estimate(gyro)
+    def drive(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, known_still: np.ndarray, out: np.ndarray,
+              sharing: tuple, taken_by_python: Callable[[int, Estimate | None], None],
+              segment_ends: Callable[[int, int], None] | None = None) -> None:
+        """The compiled loop (:func:`imu_velocity.filter_loop.run_in`, its kept-state and stop-finder arguments
+        ``sharing``) over these samples, each estimate into its row of ``out``. A sample the loop leaves to
+        Python goes through :meth:`update` (or is finished) and then to ``taken_by_python(i, its estimate or
+        None)``; one that ends a smoothed segment to ``segment_ends(i, event)``."""
+        i = 0
+        while i < len(t):
+            self._cfg = pack_config(self.config)
+            i, code = run_in(*self._arena, self._cfg, t, accel, gyro, known_still, i, out, self._clipped, *sharing)
+            if code == DONE:
+                break
+            if code in (CLOSE_AT_STOP, CLOSE_LONG):
+                segment_ends(i, code)
+            elif code == NEEDS_PYTHON:
+                taken_by_python(i, self.update(float(t[i]), accel[i], gyro[i], bool(known_still[i])))
+            else:
+                self._finish(code, float(t[i]), self._clipped, gyro[i])
+                taken_by_python(i, self._estimate(gyro[i]))
+            i += 1
 
     def _learn_from_a_moving_start(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         """A start that was not still learns its noise and its floor later (:class:`MovingStartLearner`)."""
