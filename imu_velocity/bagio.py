@@ -29,6 +29,7 @@ __all__ = [
     'iter_imu_messages',
     'list_topics',
     'read_imu',
+    'read_imu_and_truth',
     'read_truth',
 ]
 
@@ -174,52 +175,69 @@ def _storage_files(path: Path) -> tuple[list[Path], dict[str, int]]:
     return files, stated
 
 
-def _raw_messages(path: Path, topic: str | None, msgtype: str, required: bool) -> tuple[list[bytes], list[str]]:
-    """The fast path's messages: the raw CDR of the chosen ``msgtype`` topic (:func:`_choose_topic`),
-    and what was lost (a file cut off: what comes before the cut is read). NotHandled for what
-    :mod:`rawbag` does not read."""
+@dataclass(frozen=True)
+class _Wanted:
+    """One topic to read: named, or the bag's only one of ``msgtype``; whether the bag must have it."""
+
+    topic: str | None
+    msgtype: str
+    required: bool
+
+    def matches(self, name: str, kind: str) -> bool:
+        return name in _topic_names(self.topic) if self.topic else kind == self.msgtype
+
+
+def _raw_messages(path: Path, wants: list[_Wanted]) -> list[tuple[list[bytes], list[str]]]:
+    """The fast path's messages, every wanted topic in one pass over the files: for each of ``wants``
+    the raw CDR of its topic (:func:`_choose_topic`) and what was lost (a file cut off: what comes
+    before the cut is read). NotHandled for what :mod:`rawbag` does not read."""
     files, stated = _storage_files(path)
-
-    def wanted(name: str, kind: str) -> bool:
-        return name in _topic_names(topic) if topic else kind == msgtype
-
+    scans = [(file, rawbag.scan(file, lambda name, kind: any(w.matches(name, kind) for w in wants)))
+             for file in files]
     types: dict[str, str] = {}
     counts: dict[str, int] = {}
-    messages: dict[str, list[bytes]] = {}
-    problems = []
-    for file in files:
-        raw = rawbag.scan(file, wanted)
+    for _, raw in scans:
         types.update(raw.types)
         for name, n in raw.counts.items():
             counts[name] = counts.get(name, 0) + n
-        for name, kept in raw.messages.items():
-            messages.setdefault(name, []).extend(kept)
-        if raw.problem is not None:
-            problems.append((file.name, raw.problem, sum(map(len, raw.messages.values()))))
-    what = 'IMU' if msgtype == IMU_TYPE else msgtype
-    notes = [f'{name}: {problem}; {n} {what} messages read from it' for name, problem, n in problems]
     topics = [TopicInfo(name, kind, counts.get(name, 0)) for name, kind in types.items()]
-    try:
-        chosen = _choose_topic(path, topics, topic, msgtype, required)
-    except BagError as exc:
-        raise BagError(f'{exc}' + (f' ({"; ".join(notes)})' if notes else '')) from None
-    notes += [f'{stated[t.name] - len(messages.get(t.name, []))} of the {stated[t.name]} messages metadata.yaml '
-              f'states on {t.name} are not in the file' for t in chosen
-              if len(messages.get(t.name, [])) < stated.get(t.name, 0)]
-    return [m for t in chosen for m in messages.get(t.name, [])], notes
+    out = []
+    for want in wants:
+        what = 'IMU' if want.msgtype == IMU_TYPE else want.msgtype
+        notes = []
+        for file, raw in scans:
+            if raw.problem is not None:
+                n = sum(len(kept) for name, kept in raw.messages.items() if want.matches(name, types.get(name, '')))
+                notes.append(f'{file.name}: {raw.problem}; {n} {what} messages read from it')
+        try:
+            chosen = _choose_topic(path, topics, want.topic, want.msgtype, want.required)
+        except BagError as exc:
+            raise BagError(f'{exc}' + (f' ({"; ".join(notes)})' if notes else '')) from None
+        messages = {t.name: [m for _, raw in scans for m in raw.messages.get(t.name, [])] for t in chosen}
+        notes += [f'{stated[t.name] - len(messages[t.name])} of the {stated[t.name]} messages metadata.yaml '
+                  f'states on {t.name} are not in the file' for t in chosen
+                  if len(messages[t.name]) < stated.get(t.name, 0)]
+        out.append(([m for t in chosen for m in messages[t.name]], notes))
+    return out
 
 
-def _read_imu_columns(path: Path, topic: str | None) -> tuple[ImuColumns, list[str]]:
-    """The fast path of :func:`read_imu`: the IMU topic's raw messages decoded as columns, and what
-    was lost."""
-    kept, notes = _raw_messages(path, topic, IMU_TYPE, required=True)
+def _imu_columns(path: Path, kept: list[bytes], notes: list[str]) -> ImuColumns:
+    """The fast path of :func:`read_imu`: the IMU topic's raw messages decoded as columns (what was lost
+    added to ``notes``)."""
     if not kept:
         raise BagError(f'{path}: the IMU topic has no messages' + (f' ({"; ".join(notes)})' if notes else ''))
     columns = rawbag.decode_imu(kept)
     if columns.undecodable:
         notes.append(f'{columns.undecodable} of {len(kept)} IMU messages are not sensor_msgs/Imu CDR (damaged), '
                      'left out')
-    return columns, notes
+    return columns
+
+
+def _read_imu_columns(path: Path, topic: str | None) -> tuple[ImuColumns, list[str]]:
+    """The fast path of :func:`read_imu`: the columns and what was lost; NotHandled for what
+    :mod:`rawbag` does not read."""
+    [(kept, notes)] = _raw_messages(path, [_Wanted(topic, IMU_TYPE, True)])
+    return _imu_columns(path, kept, notes), notes
 
 
 def _read_imu_objects(path: Path, topic: str | None) -> ImuColumns:
@@ -237,18 +255,27 @@ def _read_imu_objects(path: Path, topic: str | None) -> ImuColumns:
     return ImuColumns(np.array(ns, dtype=np.int64), np.array(acc), np.array(gyr), frame)
 
 
+def _existing(path: Path) -> Path:
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f'{path}: no such file or folder')
+    return path
+
+
 def read_imu(path: Path, topic: str | None = None) -> ImuSeries:
     """All IMU samples of a bag, stamped by ``header.stamp``; raises BagError / TimestampError.
 
     MCAP and sqlite3 files are read by :mod:`rawbag` (columns, and the readable part of a file that
     was cut off); anything else, or anything unusual in them, by rosbags."""
-    path = Path(path)
-    if not path.exists():
-        raise BagError(f'{path}: no such file or folder')
+    path = _existing(path)
     try:
         columns, notes = _read_imu_columns(path, topic)
     except NotHandled:
         columns, notes = _read_imu_objects(path, topic), []
+    return _imu_series(path, columns, notes)
+
+
+def _imu_series(path: Path, columns: ImuColumns, notes: list[str]) -> ImuSeries:
     # one bad reading is one lost sample, as the estimator node skips it live; not a lost recording
     raw = ImuSeries(columns.stamp, columns.accel, columns.gyro, frame_id=columns.frame_id or 'imu_link',
                     source=str(path), skipped=tuple(notes), stamp_ns=columns.stamp_ns)
@@ -262,13 +289,27 @@ def read_truth(path: Path, topic: str | None = None) -> GroundTruth | None:
     """Ground truth from a nav_msgs/Odometry topic, or None when the bag has none. MCAP and sqlite3 files
     are read as :func:`read_imu` reads them (the readable part of a damaged file, what was lost warned
     of); anything else by rosbags."""
-    path = Path(path)
-    if not path.exists():
-        raise BagError(f'{path}: no such file or folder')
+    path = _existing(path)
     try:
-        raw, notes = _raw_messages(path, topic, ODOM_TYPE, required=bool(topic))
+        [(raw, notes)] = _raw_messages(path, [_Wanted(topic, ODOM_TYPE, bool(topic))])
     except NotHandled:
         return _truth_of(path, _truth_objects(path, topic))
+    return _truth_of_raw(path, raw, notes)
+
+
+def read_imu_and_truth(path: Path, imu_topic: str | None = None,
+                       truth_topic: str | None = None) -> tuple[ImuSeries, GroundTruth | None]:
+    """:func:`read_imu` and :func:`read_truth` of one bag, from one pass over its files."""
+    path = _existing(path)
+    try:
+        (kept, imu_notes), (raw, truth_notes) = _raw_messages(
+            path, [_Wanted(imu_topic, IMU_TYPE, True), _Wanted(truth_topic, ODOM_TYPE, bool(truth_topic))])
+    except NotHandled:
+        return read_imu(path, imu_topic), read_truth(path, truth_topic)
+    return _imu_series(path, _imu_columns(path, kept, imu_notes), imu_notes), _truth_of_raw(path, raw, truth_notes)
+
+
+def _truth_of_raw(path: Path, raw: list[bytes], notes: list[str]) -> GroundTruth | None:
     messages, undecodable = [], 0
     for data in raw:
         try:
@@ -353,4 +394,12 @@ def read_recording_truth(path: Path, topic: str | None = None) -> GroundTruth | 
     return read_truth(path, topic)
 
 
-__all__ += ['read_recording_imu', 'read_recording_truth']
+def read_recording(path: Path, imu_topic: str | None = None,
+                   truth_topic: str | None = None) -> tuple[ImuSeries, GroundTruth | None]:
+    """:func:`read_recording_imu` and :func:`read_recording_truth` (a bag's read in one pass)."""
+    if Path(path).suffix.lower() in TEXT_SUFFIXES:
+        return read_recording_imu(path, imu_topic), read_recording_truth(path, truth_topic)
+    return read_imu_and_truth(path, imu_topic, truth_topic)
+
+
+__all__ += ['read_recording', 'read_recording_imu', 'read_recording_truth']

@@ -44,24 +44,24 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
     """One recording, start to finish: (result, its files, None) or (None, {}, the error). Nothing it
     raises stops the other recordings: an error this package does not expect is reported as one."""
     from .analysis import compare_recording
-    from .bagio import read_recording_imu, read_recording_truth
+    from .bagio import read_recording, read_recording_imu
     from .bagwriter import write_odometry_bag
     from .report import recording_folder, write_bag_outputs
     from .types import GroundTruth
     import numpy as np
 
     try:
-        series = read_recording_imu(Path(bag), compare.imu_topic or None)
-        for line in series.skipped:
-            print(f'warning: {bag}: {line}', file=sys.stderr)
         if compare.truth_distance > 0:
+            series = read_recording_imu(Path(bag), compare.imu_topic or None)
             truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=compare.truth_distance)
         else:
-            truth = read_recording_truth(Path(bag), compare.truth_topic or None)
-            if truth is not None and truth.notes:
-                series = replace(series, skipped=series.skipped + truth.notes)
-                for line in truth.notes:
-                    print(f'warning: {bag}: {line}', file=sys.stderr)
+            series, truth = read_recording(Path(bag), compare.imu_topic or None, compare.truth_topic or None)
+        for line in series.skipped:
+            print(f'warning: {bag}: {line}', file=sys.stderr)
+        if truth is not None and truth.notes:
+            series = replace(series, skipped=series.skipped + truth.notes)
+            for line in truth.notes:
+                print(f'warning: {bag}: {line}', file=sys.stderr)
         result = compare_recording(name, series, truth, compare, estimator,
                                    _watched(_progress(name) if progress else None))
         for line in result.series.skipped[len(series.skipped):]:

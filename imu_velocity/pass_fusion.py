@@ -162,10 +162,10 @@ def _velocities_alone(fused: np.ndarray, where: np.ndarray, q_f: np.ndarray, c_f
 
 
 def _fuse(q_f: np.ndarray, c_f: np.ndarray, q_b: np.ndarray, c_b: np.ndarray) -> np.ndarray:
-    """Two estimates of the same rows combined by their covariances (information form), row by row."""
-    eye = np.eye(q_f.shape[1]) * 1e-12
-    info_f, info_b = np.linalg.inv(c_f + eye), np.linalg.inv(c_b + eye)
-    return np.linalg.solve(info_f + info_b, info_f @ q_f[:, :, None] + info_b @ q_b[:, :, None])[:, :, 0]
+    """Two estimates of the same rows combined by their covariances, row by row: q_f + c_f (c_f + c_b)^-1
+    (q_b - q_f), the information-weighted mean, with one solve a row and no inverse."""
+    gap = np.linalg.solve(c_f + c_b, (q_b - q_f)[:, :, None])
+    return q_f + (c_f @ gap)[:, :, 0]
 
 
 def without_late_ends(still: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:
