@@ -30,7 +30,6 @@ from __future__ import annotations
 from enum import Enum
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid as _scipy_cumtrapz
 from scipy.interpolate import PchipInterpolator
 
 from .errors import IntegrationInputError
@@ -74,7 +73,11 @@ def cumulative_trapezoid(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     if y.shape[0] != x.shape[0]:
         raise IntegrationInputError(
             f'x and y must have the same length (x has {x.shape[0]}, y has {y.shape[0]})')
-    return _scipy_cumtrapz(y, x, axis=0, initial=0)
+    # scipy.integrate.cumulative_trapezoid(y, x, axis=0, initial=0)'s sum, term for term (the same bits):
+    # importing scipy.integrate costs a process 0.3 s, a tenth of a whole compare
+    dx = np.diff(x).reshape((-1,) + (1,) * (y.ndim - 1))
+    steps = np.cumsum(dx * (y[1:] + y[:-1]) / 2.0, axis=0)
+    return np.concatenate([np.zeros((1,) + y.shape[1:]), steps], axis=0)
 
 
 def _signed_area(ax, ay, bx, by, cx, cy):

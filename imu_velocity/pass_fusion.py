@@ -122,7 +122,11 @@ def weighed(covariances: np.ndarray, faulted: np.ndarray) -> np.ndarray:
     """The covariances the combination weighs shared states by. A pass its health monitor has found faulty
     counts for little: its covariance no longer describes its error, so it is widened by
     :data:`FAULTED_DOUBT` (tilt and biases as well as velocity, which the fault itself widens)."""
-    return np.where(faulted[:, None, None], covariances * FAULTED_DOUBT, covariances)
+    if not faulted.any():
+        return covariances
+    out = covariances.copy()
+    out[faulted] *= FAULTED_DOUBT
+    return out
 
 
 def combine(q_f: np.ndarray, c_f: np.ndarray, backward: BackwardPass, forward_started_still: bool,
