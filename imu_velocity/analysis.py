@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -24,6 +25,7 @@ __all__ = ['BagResult', 'MethodScore', 'add_path', 'align_to_truth', 'compare_re
            'speed_rms_error']
 
 METHOD_ORDER = ('trapezoidal', 'triangles', 'triangles_pchip', 'kalman_thesis', 'kalman_forward', 'kalman')
+ESTIMATOR_METHODS = ('kalman_forward', 'kalman')
 
 
 @dataclass
@@ -139,44 +141,67 @@ def _with_gaps_said(series: ImuSeries, max_dt: float) -> ImuSeries:
 
 def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, config: CompareConfig,
                       estimator: EstimatorConfig, progress: Callable[[str, float], None] | None = None,
-                      methods: tuple[str, ...] = METHOD_ORDER) -> BagResult:
+                      methods: tuple[str, ...] = METHOD_ORDER, threads: int = 1) -> BagResult:
     """Every method on one recording: 2-D path, velocity, distance, scores. Samples no IMU gives are
     left out and said in the series' ``skipped`` (:meth:`ImuSeries.usable`); bad stamps or fewer than
-    three usable samples raise an ImuVelocityError naming the recording."""
+    three usable samples raise an ImuVelocityError naming the recording. With ``threads`` > 1 the
+    forward filter (``kalman_forward``) runs beside the others (its compiled loop lets go of the GIL);
+    the results are the same either way."""
     series = _with_gaps_said(series.usable(min_samples=3), estimator.max_dt)
     report = progress or (lambda _m, _f: None)
-    accel, gyro = baseline_inputs(series, config.baseline_calibration, estimator)
-    v0 = estimator.initial_speed
-    paths: dict[str, PlanarPath] = {}
-    counters: dict[str, float] = {}
-    times: np.ndarray | None = None  # the stamps through the sample clock, once for both estimator methods
-    for method in methods:
-        if method == 'kalman_forward' and not config.forward:
-            continue
-        report(method, 0.0)
-        if method in BASELINE_METHODS:
-            paths[method] = planar_by_integral(method, series.t, accel, gyro, BASELINE_METHODS[method](config), v0)
-        elif method == 'kalman_thesis':
-            paths[method] = planar_kalman_thesis(
-                series.t, accel, gyro, ThesisKalmanConfig(thesis_noise=config.thesis_noise, seed=config.seed), v0)
-        elif method in ('kalman', 'kalman_forward'):
-            cfg = estimator
-            if series.accel_range and not cfg.noise.accel_range:
-                cfg = _with_ranges(cfg, series)
-            n = max(len(series), 1)
-            run = planar_strapdown_smoothed if method == 'kalman' else planar_strapdown
-            if times is None:
-                times = clocked_times(series, cfg)
-            paths[method], method_counters = run(series, cfg, lambda i: report(method, i / n), times)
-            counters.update(method_counters if method == 'kalman'
-                            else {f'forward_{k}': v for k, v in method_counters.items()})
-        else:
-            raise ValueError(f'unknown method {method!r}; known: {", ".join(METHOD_ORDER)}')
-        report(method, 1.0)
+    unknown = [m for m in methods if m not in METHOD_ORDER]
+    if unknown:
+        raise ValueError(f'unknown method {unknown[0]!r}; known: {", ".join(METHOD_ORDER)}')
+    methods = tuple(m for m in methods if m != 'kalman_forward' or config.forward)
+    filters = [m for m in methods if m in ESTIMATOR_METHODS]
+    cfg = _with_ranges(estimator, series) if series.accel_range and not estimator.noise.accel_range else estimator
+    times = clocked_times(series, cfg) if filters else None  # the stamps through the sample clock, once for both
+    runs: dict[str, Callable[[], tuple[PlanarPath, dict[str, float]]]] = {
+        m: (lambda m=m: _strapdown_path(m, series, cfg, times, report)) for m in filters}
+    beside = ThreadPoolExecutor(1) if threads > 1 and len(filters) > 1 else None
+    done = {'kalman_forward': beside.submit(runs.pop('kalman_forward'))} if beside is not None else {}
+    try:
+        accel, gyro = baseline_inputs(series, config.baseline_calibration, estimator)
+        paths: dict[str, PlanarPath] = {}
+        counters_of: dict[str, dict[str, float]] = {}
+        for method in methods:
+            if method in BASELINE_METHODS:
+                report(method, 0.0)
+                paths[method] = planar_by_integral(method, series.t, accel, gyro, BASELINE_METHODS[method](config),
+                                                   estimator.initial_speed)
+                report(method, 1.0)
+            elif method == 'kalman_thesis':
+                report(method, 0.0)
+                paths[method] = planar_kalman_thesis(series.t, accel, gyro, ThesisKalmanConfig(
+                    thesis_noise=config.thesis_noise, seed=config.seed), estimator.initial_speed)
+                report(method, 1.0)
+            elif method in runs:
+                paths[method], counters_of[method] = runs[method]()
+        for method, job in done.items():
+            paths[method], counters_of[method] = job.result()
+    finally:
+        if beside is not None:
+            beside.shutdown(wait=True, cancel_futures=True)
+    counters = {k: v for m in filters for k, v in _named(m, counters_of[m]).items()}
     result = BagResult(name, series, truth, {}, {}, counters)
-    for path in paths.values():
-        add_path(result, path, config.align_distance_m)
+    for method in methods:
+        add_path(result, paths[method], config.align_distance_m)
     return result
+
+
+
+def _strapdown_path(method: str, series: ImuSeries, cfg: EstimatorConfig, times: np.ndarray,
+                    report: Callable[[str, float], None]) -> tuple[PlanarPath, dict[str, float]]:
+    report(method, 0.0)
+    n = max(len(series), 1)
+    run = planar_strapdown_smoothed if method == 'kalman' else planar_strapdown
+    out = run(series, cfg, lambda i: report(method, i / n), times)
+    report(method, 1.0)
+    return out
+
+
+def _named(method: str, counters: dict[str, float]) -> dict[str, float]:
+    return counters if method == 'kalman' else {f'forward_{k}': v for k, v in counters.items()}
 
 
 def add_path(result: BagResult, path: PlanarPath, align_distance: float) -> None:

@@ -39,8 +39,8 @@ def _progress(label: str):
 
 
 def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: EstimatorConfig, out: Path,
-                 figures: bool, odometry_bag: bool,
-                 progress: bool) -> tuple[object | None, dict[str, str], str | None]:
+                 figures: bool, odometry_bag: bool, progress: bool,
+                 threads: int) -> tuple[object | None, dict[str, str], str | None]:
     """One recording, start to finish: (result, its files, None) or (None, {}, the error). Nothing it
     raises stops the other recordings: an error this package does not expect is reported as one."""
     from .analysis import compare_recording
@@ -63,7 +63,7 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
             for line in truth.notes:
                 print(f'warning: {bag}: {line}', file=sys.stderr)
         result = compare_recording(name, series, truth, compare, estimator,
-                                   _watched(_progress(name) if progress else None))
+                                   _watched(_progress(name) if progress else None), threads=threads)
         for line in result.series.skipped[len(series.skipped):]:
             print(f'warning: {bag}: {line}', file=sys.stderr)
         files = write_bag_outputs(result, out) if figures else {}
@@ -237,9 +237,13 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
     then the report and summary of all; returns the exit code."""
     from .report import format_table, write_report, write_summary
 
-    jobs = min(jobs or os.cpu_count() or 1, len(bags))
+    asked = jobs or os.cpu_count() or 1
+    jobs = min(asked, len(bags))
     names = _recording_names(bags)
-    work = [(bag, name, compare, estimator, out, figures, odometry_bag, jobs == 1)
+    # jobs that no recording takes (fewer recordings than jobs): a recording runs its forward filter beside
+    # its other methods
+    threads = max(1, asked // jobs)
+    work = [(bag, name, compare, estimator, out, figures, odometry_bag, jobs == 1, threads)
             for bag, name in zip(bags, names)]
     if jobs == 1:
         outcomes = (_compare_one(*w) for w in work)

@@ -26,7 +26,7 @@ from .strapdown_kernels import all_finite
 __all__ = ['run_in']
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_in(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray, cfg: np.ndarray, t: np.ndarray,
            accel: np.ndarray, gyro: np.ndarray, known_still: np.ndarray, start: int, out: np.ndarray,
            clipped: np.ndarray, share_slot: np.ndarray, shared: np.ndarray, shared_cov: np.ndarray,

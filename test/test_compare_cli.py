@@ -186,6 +186,14 @@ def test_jobs_give_the_same_summary_as_one_job(tmp_path):
     assert [b['bag'] for b in first['bags']] == [CASE2.name, case04.name]
 
 
+def test_the_forward_filter_beside_the_other_methods_changes_nothing(tmp_path):
+    """One recording with two jobs: its forward filter runs in a thread of its own beside the smoother."""
+    one, two = tmp_path / 'one', tmp_path / 'two'
+    assert main(['compare', str(CASE2), '--out', str(one), '--no-figures', '--jobs', '1']) == 0
+    assert main(['compare', str(CASE2), '--out', str(two), '--no-figures', '--jobs', '2']) == 0
+    assert (one / 'summary.json').read_text() == (two / 'summary.json').read_text()
+
+
 @pytest.mark.parametrize('cases, rate, message', [
     ('1-x', '100', "'1-x' is not a case number"), ('-1', '100', "'-1' is not a case number"),
     ('1-2-3', '100', "'1-2-3' is not a case number"), ('', '100', "'' is not a case number"),
