@@ -12,6 +12,7 @@ import functools
 import json
 import math
 import os
+import shutil
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -174,14 +175,22 @@ def write_bag_outputs(result: BagResult, out: Path) -> dict[str, str]:
     """Figures and CSV of one recording; returns their paths relative to ``out``."""
     slug = recording_folder(result.bag)
     folder = out / slug
-    folder.mkdir(parents=True, exist_ok=True)
-    files = {'signals': folder / 'signals.png', 'path': folder / 'path.png', 'speed': folder / 'speed.png',
-             'samples': folder / 'samples.csv'}
-    _figure_signals(result, files['signals'])
-    _figure_path(result, files['path'])
-    _figure_speed(result, files['speed'])
-    _write_samples(result, files['samples'])
-    return {k: str(v.relative_to(out)) for k, v in files.items()}
+    # written beside it first and moved in when all are done: an interrupted run leaves no part of them
+    staging = out / f'.{slug}.partial'
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    names = {'signals': 'signals.png', 'path': 'path.png', 'speed': 'speed.png', 'samples': 'samples.csv'}
+    try:
+        _figure_signals(result, staging / names['signals'])
+        _figure_path(result, staging / names['path'])
+        _figure_speed(result, staging / names['speed'])
+        _write_samples(result, staging / names['samples'])
+        folder.mkdir(parents=True, exist_ok=True)
+        for name in names.values():
+            os.replace(staging / name, folder / name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return {k: str((folder / name).relative_to(out)) for k, name in names.items()}
 
 
 def write_summary(results: Sequence[BagResult], out: Path, complete: bool,
