@@ -145,7 +145,7 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
     """Every method on one recording: 2-D path, velocity, distance, scores. Samples no IMU gives are
     left out and said in the series' ``skipped`` (:meth:`ImuSeries.usable`); bad stamps or fewer than
     three usable samples raise an ImuVelocityError naming the recording. With ``threads`` > 1 the
-    forward filter (``kalman_forward``) runs beside the others (its compiled loop lets go of the GIL);
+    baselines and the forward filter (``kalman_forward``) run in a thread beside the smoother (``kalman``);
     the results are the same either way."""
     series = _with_gaps_said(series.usable(min_samples=3), estimator.max_dt)
     report = progress or (lambda _m, _f: None)
@@ -156,29 +156,36 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
     filters = [m for m in methods if m in ESTIMATOR_METHODS]
     cfg = _with_ranges(estimator, series) if series.accel_range and not estimator.noise.accel_range else estimator
     times = clocked_times(series, cfg) if filters else None  # the stamps through the sample clock, once for both
-    runs: dict[str, Callable[[], tuple[PlanarPath, dict[str, float]]]] = {
-        m: (lambda m=m: _strapdown_path(m, series, cfg, times, report)) for m in filters}
-    beside = ThreadPoolExecutor(1) if threads > 1 and len(filters) > 1 else None
-    done = {'kalman_forward': beside.submit(runs.pop('kalman_forward'))} if beside is not None else {}
-    try:
-        accel, gyro = baseline_inputs(series, config.baseline_calibration, estimator)
-        paths: dict[str, PlanarPath] = {}
-        counters_of: dict[str, dict[str, float]] = {}
-        for method in methods:
-            if method in BASELINE_METHODS:
-                report(method, 0.0)
-                paths[method] = planar_by_integral(method, series.t, accel, gyro, BASELINE_METHODS[method](config),
-                                                   estimator.initial_speed)
-                report(method, 1.0)
-            elif method == 'kalman_thesis':
-                report(method, 0.0)
+    paths: dict[str, PlanarPath] = {}
+    counters_of: dict[str, dict[str, float]] = {}
+
+    def baselines() -> None:
+        others = [m for m in methods if m not in ESTIMATOR_METHODS]
+        accel, gyro = baseline_inputs(series, config.baseline_calibration, estimator) if others else (None, None)
+        for method in others:
+            report(method, 0.0)
+            if method == 'kalman_thesis':
                 paths[method] = planar_kalman_thesis(series.t, accel, gyro, ThesisKalmanConfig(
                     thesis_noise=config.thesis_noise, seed=config.seed), estimator.initial_speed)
-                report(method, 1.0)
-            elif method in runs:
-                paths[method], counters_of[method] = runs[method]()
-        for method, job in done.items():
-            paths[method], counters_of[method] = job.result()
+            else:
+                paths[method] = planar_by_integral(method, series.t, accel, gyro, BASELINE_METHODS[method](config),
+                                                   estimator.initial_speed)
+            report(method, 1.0)
+
+    def strapdown(method: str) -> None:
+        paths[method], counters_of[method] = _strapdown_path(method, series, cfg, times, report)
+
+    # the smoother here; the baselines and the forward filter beside it (the compiled loops let go of the GIL)
+    jobs = [baselines] + [lambda m=m: strapdown(m) for m in filters if m != 'kalman']
+    beside = ThreadPoolExecutor(1) if threads > 1 and 'kalman' in filters else None
+    try:
+        pending = [beside.submit(job) for job in jobs] if beside is not None else []
+        for job in ([] if beside is not None else jobs):
+            job()
+        if 'kalman' in filters:
+            strapdown('kalman')
+        for job in pending:
+            job.result()
     finally:
         if beside is not None:
             beside.shutdown(wait=True, cancel_futures=True)
@@ -187,7 +194,6 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
     for method in methods:
         add_path(result, paths[method], config.align_distance_m)
     return result
-
 
 
 def _strapdown_path(method: str, series: ImuSeries, cfg: EstimatorConfig, times: np.ndarray,
