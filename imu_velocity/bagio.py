@@ -1,19 +1,19 @@
 """Reading recordings: rosbag2 (sqlite3, MCAP) and ROS 1 bags, the thesis logger's text files, CSV.
 
 Any topic name is read. The messages of MCAP and sqlite3 files are read by :mod:`rawbag` (what is
-readable of a damaged file); IMU messages go straight into columns, truth through rosbags' deserialiser.
-Other bags are read by rosbags. Writing is :mod:`bagwriter`.
+readable of a damaged file), IMU and Odometry messages straight into columns. Other bags are read by
+rosbags (imported when one is). Writing is :mod:`bagwriter`.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 
 from . import rawbag
 from .errors import BagError, InputFormatError
@@ -21,6 +21,10 @@ from .mpu6050 import with_pinned_ranges
 from .rawbag import ImuColumns, NotHandled
 from .rotation import yaw_from_quaternion
 from .types import GroundTruth, ImuSeries, check_timestamps
+
+if TYPE_CHECKING:
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys.store import Typestore
 
 __all__ = [
     'IMU_TYPE',
@@ -35,7 +39,16 @@ __all__ = [
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+@functools.cache
+def typestore() -> Typestore:
+    """rosbags' ROS 2 Jazzy message types (imported on first use: a compare of MCAP or sqlite3 bags never needs
+    them)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
 BAG_SUFFIXES = ('.mcap', '.db3', '.bag')
 
 
@@ -63,8 +76,10 @@ def _open(path: Path) -> AnyReader:
     if path.is_dir() and not (path / 'metadata.yaml').exists():
         # a recorder killed before it wrote metadata.yaml: its storage files, read one by one
         paths = _split_files(path) or paths
+    from rosbags.highlevel import AnyReader
+
     try:
-        reader = AnyReader(paths, default_typestore=TYPESTORE)
+        reader = AnyReader(paths, default_typestore=typestore())
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated error types for unreadable files
         raise BagError(f'{path}: cannot read bag: {exc}') from exc
@@ -310,10 +325,26 @@ def read_imu_and_truth(path: Path, imu_topic: str | None = None,
 
 
 def _truth_of_raw(path: Path, raw: list[bytes], notes: list[str]) -> GroundTruth | None:
+    try:
+        columns = rawbag.decode_odometry(raw)
+    except NotHandled:  # none (or none in the layout the columns read: big-endian CDR, say): rosbags', one by one
+        return _truth_of_messages(path, raw, notes)
+    if columns.undecodable:
+        notes.append(f'{columns.undecodable} of {len(raw)} messages do not decode (damaged), left out')
+    sec, nanosec = np.divmod(columns.stamp_ns, 1_000_000_000)
+    t = sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+    q = columns.orientation
+    yaw = np.array([yaw_from_quaternion(*row) for row in q.tolist()])
+    check_timestamps(t, f'{path}: ground truth')
+    return GroundTruth(t, columns.position[:, 0:2].copy(), np.hypot(columns.linear[:, 0], columns.linear[:, 1]), yaw,
+                       notes=tuple(f'ground truth: {note}' for note in notes))
+
+
+def _truth_of_messages(path: Path, raw: list[bytes], notes: list[str]) -> GroundTruth | None:
     messages, undecodable = [], 0
     for data in raw:
         try:
-            messages.append(TYPESTORE.deserialize_cdr(data, ODOM_TYPE))
+            messages.append(typestore().deserialize_cdr(data, ODOM_TYPE))
         except Exception:  # noqa: BLE001 - a damaged message: rosbags' codecs raise many unrelated types
             undecodable += 1
     if undecodable:

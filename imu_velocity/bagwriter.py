@@ -15,11 +15,14 @@ import numpy as np
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 
-from .bagio import IMU_TYPE, ODOM_TYPE, TYPESTORE
+from .bagio import IMU_TYPE, ODOM_TYPE, typestore
 from .errors import BagError
 from .types import GroundTruth, ImuSeries, PlanarPath, split_stamp
 
 __all__ = ['BagWriter', 'imu_message', 'odometry_message', 'write_bag', 'write_odometry_bag']
+
+TYPESTORE = typestore()
+
 
 def _header(stamp: float, frame_id: str):
     std = TYPESTORE.types

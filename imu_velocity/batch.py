@@ -45,7 +45,6 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
     raises stops the other recordings: an error this package does not expect is reported as one."""
     from .analysis import compare_recording
     from .bagio import read_recording, read_recording_imu
-    from .bagwriter import write_odometry_bag
     from .report import recording_folder, write_bag_outputs
     from .types import GroundTruth
     import numpy as np
@@ -68,6 +67,8 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
             print(f'warning: {bag}: {line}', file=sys.stderr)
         files = write_bag_outputs(result, out) if figures else {}
         if odometry_bag:
+            from .bagwriter import write_odometry_bag
+
             target = out / recording_folder(name) / 'odometry'
             if target.exists():  # an earlier run's output, like the figures it sits beside
                 shutil.rmtree(target)

@@ -28,7 +28,8 @@ import numpy as np
 
 from .sqlite_salvage import salvage
 
-__all__ = ['ImuColumns', 'NotHandled', 'RawTopics', 'decode_imu', 'scan', 'scan_mcap', 'scan_sqlite']
+__all__ = ['ImuColumns', 'NotHandled', 'OdometryColumns', 'RawTopics', 'decode_imu', 'decode_odometry', 'scan',
+           'scan_mcap', 'scan_sqlite']
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END, _OP_FOOTER = 0x03, 0x04, 0x05, 0x06, 0x0F, 0x02
@@ -38,6 +39,8 @@ _IMU_DOUBLES = 37
 """orientation (4), its covariance (9), angular velocity (3), its covariance (9), linear acceleration (3),
 its covariance (9)"""
 _CDR_LE = b'\x00\x01'
+_ODOMETRY_DOUBLES = 85
+"""pose (position 3, orientation 4), its covariance (36), twist (linear 3, angular 3), its covariance (36)"""
 
 
 class NotHandled(Exception):
@@ -365,3 +368,49 @@ def decode_imu(messages: list[bytes]) -> ImuColumns:
     stamp_ns = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
     return ImuColumns(stamp_ns[good], values[good, 25:28], values[good, 13:16], frame_id,
                       undecodable=int(n - good.sum()))
+
+
+@dataclass(frozen=True)
+class OdometryColumns:
+    stamp_ns: np.ndarray
+    position: np.ndarray
+    """(N, 3) pose position"""
+    orientation: np.ndarray
+    """(N, 4) pose orientation, x y z w"""
+    linear: np.ndarray
+    """(N, 3) twist linear velocity"""
+    undecodable: int = 0
+    """messages left out as no Odometry's bytes (not little-endian CDR, or too short for the layout)"""
+
+
+def _string_end(message: bytes, at: int) -> int:
+    """Where a CDR string that starts (its uint32 length) at ``at`` of the payload ends."""
+    (length,) = struct.unpack_from('<I', message, 4 + at)
+    return at + 4 + length
+
+
+def decode_odometry(messages: list[bytes]) -> OdometryColumns:
+    """nav_msgs/Odometry messages (little-endian CDR) as columns: the doubles start after the frame_id and
+    child_frame_id strings, 8-aligned. A message that is not little-endian CDR or too short for its layout is
+    left out and counted; NotHandled when none is."""
+    if not messages:
+        raise NotHandled('no messages')
+    stamps, values = [], []
+    for message in messages:
+        try:
+            if message[:2] != _CDR_LE:
+                raise ValueError('not little-endian CDR')
+            sec, nanosec = struct.unpack_from('<iI', message, 4)
+            child_at = (_string_end(message, 8) + 3) // 4 * 4
+            doubles_at = 4 + (_string_end(message, child_at) + 7) // 8 * 8
+            if len(message) < doubles_at + 8 * _ODOMETRY_DOUBLES:
+                raise ValueError('too short')
+        except (ValueError, struct.error):
+            continue
+        stamps.append(sec * 1_000_000_000 + nanosec)
+        values.append(message[doubles_at:doubles_at + 8 * _ODOMETRY_DOUBLES])
+    if not stamps:
+        raise NotHandled('no message is a little-endian CDR Odometry')
+    v = np.frombuffer(b''.join(values), dtype='<f8').reshape(len(stamps), _ODOMETRY_DOUBLES)
+    return OdometryColumns(np.array(stamps, dtype=np.int64), v[:, 0:3].copy(), v[:, 3:7].copy(),
+                           v[:, 43:46].copy(), undecodable=len(messages) - len(stamps))

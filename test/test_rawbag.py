@@ -1,4 +1,4 @@
-"""The columnar IMU reader against rosbags' deserialiser, and what it recovers from damaged files."""
+"""The columnar IMU and Odometry readers against rosbags' deserialiser, and what they recover from damaged files."""
 
 from __future__ import annotations
 
@@ -235,3 +235,29 @@ def test_salvage_of_a_whole_file_gives_what_sqlite_gives(tmp_path):
         sorted((topic, stamp, rowid, bytes(data)) for topic, stamp, rowid, data in rows)
     with pytest.raises(ValueError, match='not an SQLite file'):
         salvage(b'not a database' * 20)
+
+
+def test_odometry_columns_equal_rosbags_for_frame_ids_of_every_length():
+    """Both strings before the doubles shift them: every pair of lengths modulo 8, and a cut message."""
+    from imu_velocity.bagio import ODOM_TYPE, typestore
+    from imu_velocity.bagwriter import odometry_message
+
+    rng = np.random.default_rng(3)
+    messages = []
+    for i in range(64):
+        msg = odometry_message(1_700_000_000.0 + i * 0.2, *rng.normal(size=2), rng.uniform(-3, 3),
+                               rng.uniform(0, 20), 'o' * (i % 8), 'b' * (i // 8))
+        msg.twist.twist.linear.y = float(rng.normal())
+        messages.append(bytes(typestore().serialize_cdr(msg, ODOM_TYPE)))
+    columns = rawbag.decode_odometry(messages + [messages[5][:200]])
+    assert columns.undecodable == 1
+    objects = [typestore().deserialize_cdr(m, ODOM_TYPE) for m in messages]
+    assert np.array_equal(columns.stamp_ns, [o.header.stamp.sec * 10**9 + o.header.stamp.nanosec for o in objects])
+    assert np.array_equal(columns.position, [[o.pose.pose.position.x, o.pose.pose.position.y,
+                                              o.pose.pose.position.z] for o in objects])
+    q = [o.pose.pose.orientation for o in objects]
+    assert np.array_equal(columns.orientation, [[r.x, r.y, r.z, r.w] for r in q])
+    assert np.array_equal(columns.linear, [[o.twist.twist.linear.x, o.twist.twist.linear.y,
+                                            o.twist.twist.linear.z] for o in objects])
+    with pytest.raises(rawbag.NotHandled):
+        rawbag.decode_odometry([b'\x01\x00' + m[2:] for m in messages[:3]])  # big-endian: rosbags reads it
