@@ -50,10 +50,11 @@ def _serve(config: EstimatorConfig, inbox, outbox) -> None:
             outbox.put(smoother.finish())
             outbox.put('finished')
             return
-        for row in item:
-            segment = smoother.add(float(row[0]), row[1:4], row[4:7])
-            if segment is not None:
-                outbox.put(segment)
+        # a batch through the compiled loop, as sample by sample (StopSmoother.add) would take it
+        done = len(smoother.segments)
+        smoother.add_many(item[:, 0], item[:, 1:4], item[:, 4:7])
+        for segment in smoother.segments[done:]:
+            outbox.put(segment)
 
 
 class SmootherWorker:
