@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -48,7 +49,13 @@ def run_publisher(rate: float, seconds: float, warmup: float) -> None:
     rclpy.init()
     node = rclpy.create_node('bench_publisher')
     pub = node.create_publisher(Imu, 'imu/data_raw', qos())
+    # the node under test is up once it subscribes (the estimator loads its compiled code and starts its
+    # smoother process first); then a moment more for discovery to settle
+    deadline = time.monotonic() + 120.0
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
     time.sleep(warmup)
+    print('publishing', flush=True)
     period = 1.0 / rate
     n = int(seconds * rate)
     start = time.perf_counter()
@@ -96,14 +103,17 @@ def run_collector(out: Path, seconds: float) -> None:
     rclpy.init()
     node = rclpy.create_node('bench_collector')
     latencies: list[float] = []
+    last = [math.inf]
 
     def on_odom(msg: Odometry) -> None:
         sent = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         latencies.append(time.time() - sent)
+        last[0] = time.monotonic()
 
     node.create_subscription(Odometry, 'odom', on_odom, qos())
+    # until the stream has ended (2 s without a message), or at most ``seconds``
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while time.monotonic() < end and time.monotonic() - last[0] < 2.0:
         rclpy.spin_once(node, timeout_sec=0.05)
     np.save(out, np.array(latencies))
     node.destroy_node()
@@ -141,13 +151,15 @@ def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
     else:
         node = spawn('echo', env=env)
     out = tmp / f'{subject}.npy'
-    total = args.warmup + args.seconds + 3.0
+    total = args.warmup + args.seconds + 120.0  # the node's start-up (its compiled code loaded) included
     collector = spawn('collector', str(out), str(total), env=env)
     publisher = spawn('publisher', str(args.rate), str(args.seconds), str(args.warmup), env=env)
-    time.sleep(args.warmup)  # the node's start-up is not what is measured
+    # the node's start-up is not what is measured: from the first message on
+    if publisher.stdout.readline().strip() != 'publishing':
+        raise RuntimeError(f'{subject}: the publisher did not start')
     cpu_start = cpu_seconds(node.pid)
-    sent = json.loads(publisher.communicate(timeout=total + 30)[0].strip().splitlines()[-1])['sent']
-    collector.wait(timeout=total + 30)
+    sent = json.loads(publisher.communicate(timeout=total + 150)[0].strip().splitlines()[-1])['sent']
+    collector.wait(timeout=total + 150)
     cpu = cpu_seconds(node.pid) - cpu_start
     node.terminate()
     try:

@@ -22,6 +22,7 @@ __all__ = ['SmootherWorker']
 
 _BATCH = 250
 _NICENESS = 10
+_READY = 'ready'
 
 
 def _serve(config: EstimatorConfig, inbox, outbox) -> None:
@@ -31,7 +32,11 @@ def _serve(config: EstimatorConfig, inbox, outbox) -> None:
     # for the last segment first)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent = multiprocessing.parent_process()
+    from .warm_up import warm_up
+
+    warm_up()  # the compiled code loaded (from numba's cache) before the first batch comes
     smoother = StopSmoother(config)
+    outbox.put(_READY)
     while True:
         try:
             item = inbox.get(timeout=1.0)
@@ -70,6 +75,19 @@ class SmootherWorker:
         self._process = context.Process(target=_serve, args=(copy.deepcopy(config), self._inbox, self._outbox),
                                         name='imu_velocity smoother', daemon=True)
         self._process.start()
+
+    def wait_ready(self, timeout_s: float = 300.0) -> bool:
+        """Wait until the process has loaded the compiled smoother (a few seconds; minutes if it must compile
+        it first), so that its start-up does not compete with the first samples; False if it did not in time
+        (it goes on starting, and the samples wait in its queue meanwhile)."""
+        deadline = time.monotonic() + timeout_s
+        while self.alive and time.monotonic() < deadline:
+            try:
+                if self._outbox.get(timeout=0.2) == _READY:
+                    return True
+            except queue.Empty:
+                continue
+        return False
 
     @property
     def alive(self) -> bool:

@@ -71,6 +71,10 @@ class VelocityEstimatorNode(Node):
         self.still_pub = self.create_publisher(Bool, 'still', QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # the smoother's process up (its compiled code loaded) before the first sample
+        self.smoother = SmootherWorker(self.config) if self.config.smoothing.live else None
+        if self.smoother is not None and not self.smoother.wait_ready():
+            self.get_logger().warning('the smoother process is not ready yet: its first samples wait in its queue')
         self.subscription = self.create_subscription(Imu, self.get_parameter('imu_topic').value,
                                                      self._on_imu, qos)
         if self.config.aiding.speed_topic:
@@ -78,7 +82,6 @@ class VelocityEstimatorNode(Node):
         self.reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         # the smoothed path of the drive so far, a segment at each stop; latched for late subscribers
-        self.smoother = SmootherWorker(self.config) if self.config.smoothing.live else None
         self.path_pub = self.create_publisher(Path, 'smoothed/path', QoSProfile(
             depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._path_msg = Path()
