@@ -1,10 +1,11 @@
 """Offline speed (issue 10): reading, the filter, the thesis filter and whole compare runs, measured in one run.
 
-    python bench/offline.py [--data ../shared/data] [--drive rtklib_drive0708] [--repeat 3]
+    python bench/offline.py [--data ../shared/data] [--drive rtklib_drive0708] [--repeat 5]
 
 On one real drive, in the same run: ``imu-velocity compare DRIVE --no-figures`` as a subprocess
-(process start included, best of ``--repeat``: ``compare_samples_per_s``, and its ``peak_rss_mb``); reading the IMU topic
-with plain rosbags, one deserialised message at a time (``rosbags_samples_per_s``) and with the
+(process start included, best of ``--repeat``: ``compare_samples_per_s``, and its ``peak_rss_mb``) and, each
+in turn after one of those, reading the IMU topic with plain rosbags, one deserialised message at a time
+(``rosbags_samples_per_s``, best of as many; ``compare_vs_rosbags_read``), and with the
 package's columnar reader (``read_samples_per_s``); the strapdown filter per sample over the whole drive,
 batched as ``compare`` runs it (``StrapdownEstimator.run``, ``filter_step_us``) and one ``update`` call at a
 time as the node does (``filter_update_us``); the thesis per-axis filter compiled against filterpy
@@ -132,14 +133,19 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--data', default=str(ROOT.parent / 'shared' / 'data'))
     parser.add_argument('--drive', default='rtklib_drive0708')
-    parser.add_argument('--repeat', type=int, default=3)
+    parser.add_argument('--repeat', type=int, default=5)
     parser.add_argument('--readme', help='fill the offline-bench block of this README with the figures')
     args = parser.parse_args(argv)
     data = Path(args.data)
     bag = data / args.drive
-    compare_s = min(compare_run([bag], 1) for _ in range(args.repeat))
+    # compare and the rosbags read taken in turns, so that both see the machine as it is (shared, noisy)
+    compare_times, rosbags_times = [], []
+    for _ in range(args.repeat):
+        compare_times.append(compare_run([bag], 1))
+        read, objects = best_of(1, lambda: bagio._read_imu_objects(bag, None))
+        rosbags_times.append(read)
+    compare_s, rosbags_s = min(compare_times), min(rosbags_times)
     peak_rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
-    rosbags_s, objects = best_of(args.repeat, lambda: bagio._read_imu_objects(bag, None))
     read_s, series = best_of(args.repeat, lambda: read_recording_imu(bag))
     n = len(series)
     assert len(objects.stamp) == n

@@ -30,7 +30,6 @@ from __future__ import annotations
 from enum import Enum
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
 from .errors import IntegrationInputError
 
@@ -149,6 +148,8 @@ def cumulative_triangles(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_POINTS,
                                     'resolution of their time allows; the interval midpoints coincide')
     if not np.all(np.isfinite(cumulative)):
         raise IntegrationInputError('y: the cumulative integral overflows (values too large to integrate)')
+    from scipy.interpolate import PchipInterpolator  # on first use: compare imports it beside the filter
+
     return PchipInterpolator(midpoints, cumulative, axis=0, extrapolate=True)(x)
 
 
@@ -156,6 +157,8 @@ def cumulative_triangles_pchip(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_P
     """Repeated triangles over a pchip interpolant, accumulated at the interval ends (starts at 0)."""
     x, y = _check_xy(x, y)
     xs = _subdivide(x, n)
+    from scipy.interpolate import PchipInterpolator
+
     ys = PchipInterpolator(x, y, axis=0)(xs)
     areas = _fan_areas(xs, ys, TriangleArea.SIGNED)
     out = np.zeros_like(y, dtype=float)
