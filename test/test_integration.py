@@ -126,3 +126,13 @@ def test_input_errors_as_in_the_original(func):
 
 def test_area_enum_accepts_names():
     assert TriangleArea('listing') is TriangleArea.LISTING
+
+
+def test_cumulative_trapezoid_is_scipys_to_the_bit():
+    """Written out so that compare need not import scipy.integrate: the same sum, term for term."""
+    from scipy.integrate import cumulative_trapezoid as scipy_cumulative
+
+    rng = np.random.default_rng(7)
+    t = np.cumsum(rng.uniform(0.001, 0.02, 500))
+    for y in (rng.normal(size=500), rng.normal(size=(500, 2)), rng.normal(size=(500, 3, 2))):
+        assert np.array_equal(cumulative_trapezoid(t, y), scipy_cumulative(y, t, axis=0, initial=0))
