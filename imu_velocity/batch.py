@@ -241,8 +241,8 @@ def compare_all(bags: Sequence[str], compare: CompareConfig, estimator: Estimato
     asked = jobs or os.cpu_count() or 1
     jobs = min(asked, len(bags))
     names = _recording_names(bags)
-    # jobs that no recording takes (fewer recordings than jobs): a recording runs its forward filter beside
-    # its other methods
+    # jobs that no recording takes (fewer recordings than jobs): a recording runs its baselines and forward
+    # filter beside its smoother
     threads = max(1, asked // jobs)
     work = [(bag, name, compare, estimator, out, figures, odometry_bag, jobs == 1, threads)
             for bag, name in zip(bags, names)]
