@@ -245,10 +245,10 @@ def advance(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro:
         return DONE
     # per-axis std of what the sample may be missing, accel then gyro: a clipped reading hides up to half the
     # range again; a spike the gate cut hides what was cut
-    doubt = np.zeros(6)
+    doubt_removed = np.zeros(9)
+    doubt, removed = doubt_removed[0:6], doubt_removed[6:9]
     if saturation_doubt(accel, gyro, cfg[C_ACCEL_RANGE], cfg[C_GYRO_RANGE], doubt):
         a.counts[K_SATURATED] += 1
-    removed = np.zeros(3)
     if spike_gate_apply(a.scalars, a.spike_mean, a.spike_var, cfg, accel, dt, clipped, removed):
         a.counts[K_SPIKES_CLIPPED] += 1
         for i in range(3):

@@ -32,11 +32,12 @@ def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray, b_transposed: bool) 
 
 
 @njit(cache=True)
-def _transition_rows(cov: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray, d: np.ndarray) -> None:
+def _transition_rows(cov: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray, d: np.ndarray,
+                     new: np.ndarray) -> None:
     """``cov`` = F cov in place, for the strapdown transition F: the identity but for F[P, V] = I dt,
-    F[V, TH] = ``a``, F[V, BA] = ``b``, F[TH, TH] = ``d``, F[TH, BG] = -I dt (rows 0-8 change)."""
+    F[V, TH] = ``a``, F[V, BA] = ``b``, F[TH, TH] = ``d``, F[TH, BG] = -I dt (rows 0-8 change; ``new``: 9 x n
+    scratch)."""
     n = cov.shape[0]
-    new = np.empty((9, n))
     for i in range(3):
         for j in range(n):
             vv = cov[3 + i, j]
@@ -53,10 +54,10 @@ def _transition_rows(cov: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray, d
 
 
 @njit(cache=True)
-def _transition_columns(cov: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray, d: np.ndarray) -> None:
-    """``cov`` = cov F^T in place (columns 0-8 change)."""
+def _transition_columns(cov: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray, d: np.ndarray,
+                        new: np.ndarray) -> None:
+    """``cov`` = cov F^T in place (columns 0-8 change; ``new``: n x 9 scratch)."""
     n = cov.shape[0]
-    new = np.empty((n, 9))
     for j in range(n):
         for i in range(3):
             vv = cov[j, 3 + i]
@@ -80,12 +81,15 @@ def propagate(p: np.ndarray, v: np.ndarray, r: np.ndarray, ba: np.ndarray, bg: n
     (world from sensor) and the error covariance ``cov`` (its diagonal grown by ``q``, and by what a
     clipped or cut sample may hide: ``doubt``, per-axis stds, accel then gyro); ``accel_body`` becomes the
     gravity-free acceleration in the vehicle frame (``mount``: vehicle from sensor)."""
-    f = np.empty(3)
-    omega = np.empty(3)
+    # every temporary in one allocation (each costs ~40 ns, a good part of a step)
+    n = cov.shape[0]
+    work = np.empty(48 + 9 * n)
+    f, omega, a_world, body = work[0:3], work[3:6], work[6:9], work[9:12]
+    d_rot, a, b, d = (work[12:21].reshape((3, 3)), work[21:30].reshape((3, 3)), work[30:39].reshape((3, 3)),
+                      work[39:48].reshape((3, 3)))
     for i in range(3):
         f[i] = accel[i] - ba[i]
         omega[i] = gyro[i] - bg[i]
-    a_world = np.empty(3)
     for i in range(3):
         a_world[i] = r[i, 0] * f[0] + r[i, 1] * f[1] + r[i, 2] * f[2]
     a_world[2] -= gravity
@@ -93,17 +97,12 @@ def propagate(p: np.ndarray, v: np.ndarray, r: np.ndarray, ba: np.ndarray, bg: n
         p[i] += v[i] * dt + 0.5 * dt * dt * a_world[i]
         v[i] += a_world[i] * dt
     # the vehicle-frame acceleration without gravity: mount (f + r^T g_world)
-    body = np.empty(3)
     for i in range(3):
         body[i] = f[i] - r[2, i] * gravity
     for i in range(3):
         accel_body[i] = mount[i, 0] * body[0] + mount[i, 1] * body[1] + mount[i, 2] * body[2]
-    d_rot = np.empty((3, 3))
     rodrigues(omega[0] * dt, omega[1] * dt, omega[2] * dt, d_rot)
     # the transition's blocks, with the attitude before this step
-    a = np.empty((3, 3))
-    b = np.empty((3, 3))
-    d = np.empty((3, 3))
     for i in range(3):
         # -(r skew(f)) dt, row i: skew(f) columns are (0, f2, -f1), (-f2, 0, f0), (f1, -f0, 0)
         a[i, 0] = -(r[i, 1] * f[2] - r[i, 2] * f[1]) * dt
@@ -112,8 +111,8 @@ def propagate(p: np.ndarray, v: np.ndarray, r: np.ndarray, ba: np.ndarray, bg: n
         for k in range(3):
             b[i, k] = -r[i, k] * dt
             d[i, k] = d_rot[k, i]
-    _transition_rows(cov, dt, a, b, d)
-    _transition_columns(cov, dt, a, b, d)
+    _transition_rows(cov, dt, a, b, d, work[48:48 + 9 * n].reshape((9, n)))
+    _transition_columns(cov, dt, a, b, d, work[48:48 + 9 * n].reshape((n, 9)))
     for i in range(cov.shape[0]):
         cov[i, i] += q[i]
     if doubt[0] != 0.0 or doubt[1] != 0.0 or doubt[2] != 0.0:
@@ -125,7 +124,7 @@ def propagate(p: np.ndarray, v: np.ndarray, r: np.ndarray, ba: np.ndarray, bg: n
                 cov[3 + i, 3 + j] += acc
     for i in range(3):
         cov[6 + i, 6 + i] += (doubt[3 + i] * dt) ** 2
-    rotated = np.empty((3, 3))
+    rotated = work[21:30].reshape((3, 3))  # the transition's block a, no longer needed
     _product(r, d_rot, rotated, False)
     r[:, :] = rotated
 
@@ -165,17 +164,20 @@ def joseph_update(cov: np.ndarray, h: np.ndarray, r: np.ndarray, gain: np.ndarra
     n, m = gain.shape
     cols = np.empty(n, dtype=np.int64)
     nz = _nonzero_columns(h, cols)
+    # the temporaries in one allocation
+    work = np.empty(n * n + 3 * m * n)
+    h_cov, left = work[0:m * n].reshape((m, n)), work[m * n:m * n + n * n].reshape((n, n))
+    k_r, gain_t = (work[m * n + n * n:2 * m * n + n * n].reshape((n, m)),
+                   work[2 * m * n + n * n:3 * m * n + n * n].reshape((m, n)))
     # (I - K h) cov = cov - K (h cov)
-    h_cov = np.empty((m, n))
     _h_times(h, cols, nz, cov, False, h_cov)
-    left = cov.copy()
+    left[:, :] = cov
     for i in range(n):
         for a in range(m):
             g = gain[i, a]
             for j in range(n):
                 left[i, j] -= g * h_cov[a, j]
     # left (I - K h)^T = left - (left h^T) K^T
-    k_r = np.empty((n, m))
     _product(gain, r, k_r, False)
     for i in range(n):
         for a in range(m):
@@ -184,7 +186,6 @@ def joseph_update(cov: np.ndarray, h: np.ndarray, r: np.ndarray, gain: np.ndarra
                 k = cols[c]
                 acc += left[i, k] * h[a, k]
             k_r[i, a] -= acc
-    gain_t = np.empty((m, n))
     for i in range(n):
         for a in range(m):
             gain_t[a, i] = gain[i, a]
@@ -238,12 +239,12 @@ def innovation_distance(cov: np.ndarray, h: np.ndarray, r: np.ndarray, innovatio
     m, n = h.shape
     cols = np.empty(n, dtype=np.int64)
     nz = _nonzero_columns(h, cols)
-    p_ht_t = np.empty((m, n))
+    work = np.empty(m * n + m * m)
+    p_ht_t, s = work[0:m * n].reshape((m, n)), work[m * n:m * n + m * m].reshape((m, m))
     _h_times(h, cols, nz, cov, True, p_ht_t)
     for i in range(n):
         for a in range(m):
             p_ht[i, a] = p_ht_t[a, i]
-    s = np.empty((m, m))
     for a in range(m):
         for b in range(m):
             acc = 0.0
@@ -272,8 +273,9 @@ def apply_update(p: np.ndarray, v: np.ndarray, att: np.ndarray, ba: np.ndarray, 
     form) and the nominal state (position, velocity, attitude ``att`` turned by its error on the right, the
     biases, the mount turned on the left). Returns the lever arm's correction."""
     n, m = cov.shape[0], h.shape[0]
-    gain = np.empty((n, m))
-    dx = np.empty(n)
+    work = np.empty(n * m + n + 18)
+    gain, dx = work[0:n * m].reshape((n, m)), work[n * m:n * m + n]
+    turn, turned = work[n * m + n:n * m + n + 9].reshape((3, 3)), work[n * m + n + 9:n * m + n + 18].reshape((3, 3))
     for i in range(n):
         acc_dx = 0.0
         for b in range(m):
@@ -289,8 +291,6 @@ def apply_update(p: np.ndarray, v: np.ndarray, att: np.ndarray, ba: np.ndarray, 
         v[i] += dx[3 + i]
         ba[i] += dx[9 + i]
         bg[i] += dx[12 + i]
-    turn = np.empty((3, 3))
-    turned = np.empty((3, 3))
     rodrigues(dx[6], dx[7], dx[8], turn)
     _product(att, turn, turned, False)
     att[:, :] = turned
