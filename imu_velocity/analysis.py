@@ -175,20 +175,22 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
     def strapdown(method: str) -> None:
         paths[method], counters_of[method] = _strapdown_path(method, series, cfg, times, report)
 
-    # the smoother here; the baselines and the forward filter beside it (the compiled loops let go of the GIL)
-    jobs = [baselines] + [lambda m=m: strapdown(m) for m in filters if m != 'kalman']
-    beside = ThreadPoolExecutor(1) if threads > 1 and 'kalman' in filters else None
-    try:
-        pending = [beside.submit(job) for job in jobs] if beside is not None else []
-        for job in ([] if beside is not None else jobs):
-            job()
+    def the_rest() -> None:
+        baselines()
+        for method in filters:
+            if method != 'kalman':
+                strapdown(method)
+
+    if threads > 1 and 'kalman' in filters:
+        # the smoother here, the rest beside it (the compiled loops let go of the GIL)
+        with ThreadPoolExecutor(1) as beside:
+            rest = beside.submit(the_rest)
+            strapdown('kalman')
+            rest.result()
+    else:
+        the_rest()
         if 'kalman' in filters:
             strapdown('kalman')
-        for job in pending:
-            job.result()
-    finally:
-        if beside is not None:
-            beside.shutdown(wait=True, cancel_futures=True)
     counters = {k: v for m in filters for k, v in _named(m, counters_of[m]).items()}
     result = BagResult(name, series, truth, {}, {}, counters)
     for method in methods:

@@ -331,10 +331,8 @@ def _truth_of_raw(path: Path, raw: list[bytes], notes: list[str]) -> GroundTruth
         return _truth_of_messages(path, raw, notes)
     if columns.undecodable:
         notes.append(f'{columns.undecodable} of {len(raw)} messages do not decode (damaged), left out')
-    sec, nanosec = np.divmod(columns.stamp_ns, 1_000_000_000)
-    t = sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
-    q = columns.orientation
-    yaw = np.array([yaw_from_quaternion(*row) for row in q.tolist()])
+    t = columns.stamp
+    yaw = np.array([yaw_from_quaternion(*row) for row in columns.orientation.tolist()])
     check_timestamps(t, f'{path}: ground truth')
     return GroundTruth(t, columns.position[:, 0:2].copy(), np.hypot(columns.linear[:, 0], columns.linear[:, 1]), yaw,
                        notes=tuple(f'ground truth: {note}' for note in notes))

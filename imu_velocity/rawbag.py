@@ -29,7 +29,7 @@ import numpy as np
 from .sqlite_salvage import salvage
 
 __all__ = ['ImuColumns', 'NotHandled', 'OdometryColumns', 'RawTopics', 'decode_imu', 'decode_odometry', 'scan',
-           'scan_mcap', 'scan_sqlite']
+           'scan_mcap', 'scan_sqlite', 'stamp_seconds']
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END, _OP_FOOTER = 0x03, 0x04, 0x05, 0x06, 0x0F, 0x02
@@ -321,6 +321,12 @@ def scan(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
     raise NotHandled(f'file type {suffix!r}')
 
 
+def stamp_seconds(stamp_ns: np.ndarray) -> np.ndarray:
+    """Header stamps (integer ns) in seconds, as ``sec + nanosec * 1e-9`` (what rosbags' messages give)."""
+    sec, nanosec = np.divmod(stamp_ns, 1_000_000_000)
+    return sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+
+
 @dataclass(frozen=True)
 class ImuColumns:
     stamp_ns: np.ndarray
@@ -333,9 +339,7 @@ class ImuColumns:
 
     @property
     def stamp(self) -> np.ndarray:
-        """The header stamps in seconds, as ``sec + nanosec * 1e-9`` (what rosbags' messages give)."""
-        sec, nanosec = np.divmod(self.stamp_ns, 1_000_000_000)
-        return sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+        return stamp_seconds(self.stamp_ns)
 
 
 def decode_imu(messages: list[bytes]) -> ImuColumns:
@@ -381,6 +385,10 @@ class OdometryColumns:
     """(N, 3) twist linear velocity"""
     undecodable: int = 0
     """messages left out as no Odometry's bytes (not little-endian CDR, or too short for the layout)"""
+
+    @property
+    def stamp(self) -> np.ndarray:
+        return stamp_seconds(self.stamp_ns)
 
 
 def _string_end(message: bytes, at: int) -> int:
