@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile
 
 from imu_velocity.nodes.common import imu_qos
 
@@ -39,7 +40,8 @@ def collect_odometry(node, out: Path, count: int, timeout: float) -> None:
         p = msg.pose.pose.position
         rows.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, p.x, p.y))
 
-    node.create_subscription(Odometry, 'odom', on_odom, imu_qos(True, 100))
+    # the collector keeps everything that arrives (keep 10000): a slow test process must not count as a lost message
+    node.create_subscription(Odometry, 'odom', on_odom, imu_qos(True, 10000))
     tf_rows: list[tuple[float, float, float]] = []
     static: list[str] = []
     try:
@@ -54,7 +56,8 @@ def collect_odometry(node, out: Path, count: int, timeout: float) -> None:
                 tr = t.transform.translation
                 tf_rows.append((t.header.stamp.sec + t.header.stamp.nanosec * 1e-9, tr.x, tr.y))
 
-        node.create_subscription(TFMessage, '/tf', on_tf, TF_QOS)
+        node.create_subscription(TFMessage, '/tf', on_tf, QoSProfile(
+            depth=10000, reliability=TF_QOS.reliability, history=TF_QOS.history))
         node.create_subscription(TFMessage, '/tf_static', lambda m: static.extend(
             f'{t.header.frame_id}>{t.child_frame_id}' for t in m.transforms), TF_STATIC_QOS)
     end = time.monotonic() + timeout

@@ -73,9 +73,10 @@ def test_replay_parity_over_dds(isolated_ros, tmp_path):
     rows = saved['rows']
     assert len(rows) == len(imu), f'{len(rows)} of {len(imu)} odometry messages arrived'
     if saved['tf_available']:  # make test puts the tf2_msgs overlay on the path
-        # /tf is keep-last 100, as tf2_ros has it: a busy machine may lose a few; those that come are the odometry's
+        # /tf is keep-last 100 at the estimator, as tf2_ros has it (the collector keeps all it receives): a busy
+        # machine may lose a few; those that come are the odometry's
         tf = saved['tf']
-        assert len(tf) >= 0.95 * len(rows)
+        assert len(tf) >= 0.95 * len(rows), f"{len(tf)} of {len(rows)} transforms arrived"
         at = {row[0]: tuple(row[1:]) for row in rows}
         assert all(at[stamp] == (x, y) for stamp, x, y in tf)
         assert list(saved['static']) == ['base_link>imu_link']
