@@ -13,7 +13,6 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
-from scipy.special import chdtri
 
 from .config import EstimatorConfig, StillConfig
 from .measurements import frame_velocities
@@ -43,7 +42,12 @@ SPIKE_MEAN_TAU_S = 0.1
 SPIKE_VAR_TAU_S = 5.0
 SPIKE_WARMUP_S = 1.0
 
-_gates: dict[float, tuple[float, ...]] = {}
+_gates: dict[float, tuple[float, ...]] = {
+    0.9999: (15.136705226623606, 18.420680743952584, 21.107513466160444, 23.512742444991076)}
+"""The gates (chi-square quantiles for 1-4 degrees of freedom) by probability, as ``scipy.special.chdtri``
+gives them (a test holds these to it): the default's are known, so a filter does not import scipy.special
+for them (a quarter of a second of every ``compare`` and node start); another probability's are asked of
+scipy on first use."""
 
 
 def pack_still(c: StillConfig) -> np.ndarray:
@@ -53,6 +57,8 @@ def pack_still(c: StillConfig) -> np.ndarray:
 
 def _chi2_gates(probability: float) -> tuple[float, ...]:
     if probability not in _gates:
+        from scipy.special import chdtri
+
         _gates[probability] = tuple(float(chdtri(dof, 1.0 - probability)) for dof in (1, 2, 3, 4))
     return _gates[probability]
 

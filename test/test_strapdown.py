@@ -453,3 +453,18 @@ def test_the_packed_settings_sit_at_their_indices():
     assert packed.size == C_SIZE and np.array_equal(packed[C_STILL:C_STILL_END], pack_still(c.still))
     assert (packed[C_MAX_DT], packed[C_ZUPT_SIGMA], packed[C_HEALTH], packed[C_NIS_WINDOW],
             packed[C_SPIKE_WARMUP]) == (0.123, 0.031, 0.0, 77.0, SPIKE_WARMUP_S)
+
+
+def test_the_known_gates_are_scipys_and_others_are_asked_of_it():
+    """The default probability's gates are kept (no scipy.special import for them): they must be
+    scipy's chi-square quantiles to the bit, and any other probability's come from scipy."""
+    from scipy.special import chdtri
+
+    from imu_velocity.filter_layout import C_GATE1, C_GATE4, _chi2_gates, _gates, pack_config
+
+    for probability in list(_gates) + [0.99, 0.999]:
+        assert _chi2_gates(probability) == tuple(float(chdtri(dof, 1.0 - probability)) for dof in (1, 2, 3, 4))
+    c = EstimatorConfig()
+    assert c.gating.chi2_probability in _gates
+    c.gating.chi2_probability = 0.995
+    assert tuple(pack_config(c)[C_GATE1:C_GATE4 + 1]) == tuple(float(chdtri(d, 1.0 - 0.995)) for d in (1, 2, 3, 4))
