@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .mcap_records import (MESSAGE_HEAD, STOP_NO_RECORD, STOP_PAST_END, STOP_STRAY_BYTES, RecordTable,
+                           record_table)
 from .sqlite_salvage import salvage
 
 __all__ = ['ImuColumns', 'NotHandled', 'OdometryColumns', 'RawTopics', 'decode_imu', 'decode_odometry', 'scan',
@@ -128,33 +130,26 @@ class _McapScan:
     def records(self, buf: memoryview, start: int, in_chunk: bool,
                 messages: bool = True) -> tuple[int, str | None]:
         """Read records from ``start`` (``messages``: keep the messages too, not only the channels);
-        returns where reading stopped and why (None: a clean end)."""
-        at, end = start, len(buf)
-        while at < end:
-            if end - at < 9:
-                return at, f'{end - at} stray bytes where a record should start'
-            op = buf[at]
-            (length,) = struct.unpack_from('<Q', buf, at + 1)
-            body = at + 9
-            if op == 0 or op > _MAX_OPCODE and op < 0x80:
-                return at, f'no MCAP record starts here (opcode {op:#04x})'
-            if body + length > end:
-                if op == _OP_CHUNK and not in_chunk:
-                    self._cut_chunk(buf[body:end])
-                return at, f'a record of {length} bytes runs past the end of the {"chunk" if in_chunk else "file"}'
+        returns where reading stopped and why (None: a clean end). The records are found by a compiled walk
+        (:func:`~imu_velocity.mcap_records.record_table`); runs of message records are taken at once."""
+        table = record_table(buf, start)
+        prev = 0
+        for k in [*np.flatnonzero(table.ops != _OP_MESSAGE).tolist(), table.ops.size]:
+            if k > prev:
+                stopped = self._messages(buf, table, prev, k, messages)
+                if stopped is not None:
+                    return stopped
+            if k == table.ops.size:
+                break
+            prev = k + 1
+            op, body, length = int(table.ops[k]), int(table.bodies[k]), int(table.lengths[k])
             content = buf[body:body + length]
             try:
-                if op == _OP_MESSAGE:
-                    (channel,) = struct.unpack_from('<H', content, 0)
-                    self.counts[channel] = self.counts.get(channel, 0) + 1
-                    if channel in self.keep and messages:
-                        self.keep[channel].append(bytes(content[22:]))
-                        self.log_time[channel].append(struct.unpack_from('<Q', content, 6)[0])
-                elif op == _OP_CHUNK and not in_chunk:
+                if op == _OP_CHUNK and not in_chunk:
                     try:
                         self._chunk(content)
                     except (ValueError, struct.error, UnicodeDecodeError) as exc:
-                        self.damaged.append(f'the chunk at byte {at} is damaged: {exc}')
+                        self.damaged.append(f'the chunk at byte {body - 9} is damaged: {exc}')
                 elif op == _OP_CHANNEL:
                     self._channel(content)
                 elif op == _OP_SCHEMA:
@@ -166,8 +161,57 @@ class _McapScan:
                 elif op == _OP_FOOTER and not in_chunk:
                     return body + length, None
             except (ValueError, struct.error, UnicodeDecodeError) as exc:
-                return at, f'a damaged record (opcode {op:#04x}): {exc}'
-            at = body + length
+                return body - 9, f'a damaged record (opcode {op:#04x}): {exc}'
+        return self._stop(buf, table, in_chunk)
+
+    def _messages(self, buf: memoryview, table: RecordTable, first: int, end: int,
+                  messages: bool) -> tuple[int, str] | None:
+        """The message records ``first`` to ``end`` of the table: counted, and the kept channels' kept. One
+        too short for its header is read alone, as it always was: where its log time is wanted it is a
+        damaged record, and reading stops there (returned: where, and why)."""
+        while first < end:
+            short = np.flatnonzero(table.lengths[first:end] < 14)
+            upto = first + int(short[0]) if short.size else end
+            self._whole_messages(buf, table, first, upto, messages)
+            if upto == end:
+                return None
+            body = int(table.bodies[upto])
+            content = buf[body:body + int(table.lengths[upto])]
+            try:
+                (channel,) = struct.unpack_from('<H', content, 0)
+                self.counts[channel] = self.counts.get(channel, 0) + 1
+                if channel in self.keep and messages:
+                    self.keep[channel].append(bytes(content[MESSAGE_HEAD:]))
+                    self.log_time[channel].append(struct.unpack_from('<Q', content, 6)[0])
+            except struct.error as exc:
+                return body - 9, f'a damaged record (opcode {_OP_MESSAGE:#04x}): {exc}'
+            first = upto + 1
+        return None
+
+    def _whole_messages(self, buf: memoryview, table: RecordTable, first: int, end: int, messages: bool) -> None:
+        channels = table.channels[first:end]
+        found, counts = np.unique(channels, return_counts=True)
+        for channel, n in zip(found.tolist(), counts.tolist()):
+            self.counts[channel] = self.counts.get(channel, 0) + n
+            if messages and channel in self.keep:
+                rows = first + np.flatnonzero(channels == channel)
+                starts = (table.bodies[rows] + MESSAGE_HEAD).tolist()
+                ends = (table.bodies[rows] + table.lengths[rows]).tolist()
+                self.keep[channel].extend([bytes(buf[a:b]) for a, b in zip(starts, ends)])
+                self.log_time[channel].extend(table.log_times[rows].tolist())
+
+    def _stop(self, buf: memoryview, table: RecordTable, in_chunk: bool) -> tuple[int, str | None]:
+        """Where and why the walk stopped (what is left of a chunk the file's end cut off is read first)."""
+        at, end = table.stop, len(buf)
+        if table.why == STOP_STRAY_BYTES:
+            return at, f'{end - at} stray bytes where a record should start'
+        if table.why == STOP_NO_RECORD:
+            return at, f'no MCAP record starts here (opcode {buf[at]:#04x})'
+        if table.why == STOP_PAST_END:
+            (length,) = struct.unpack_from('<Q', buf, at + 1)
+            if buf[at] == _OP_CHUNK and not in_chunk:
+                self._cut_chunk(buf[at + 9:end])
+            return at, f'a record of {length} bytes runs past the end of the {"chunk" if in_chunk else "file"}'
         return at, None
 
     def _read_statistics(self, buf: memoryview, at: int) -> None:

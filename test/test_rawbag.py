@@ -261,3 +261,45 @@ def test_odometry_columns_equal_rosbags_for_frame_ids_of_every_length():
                                             o.twist.twist.linear.z] for o in objects])
     with pytest.raises(rawbag.NotHandled):
         rawbag.decode_odometry([b'\x01\x00' + m[2:] for m in messages[:3]])  # big-endian: rosbags reads it
+
+
+def _record(op: int, content: bytes) -> bytes:
+    return struct.pack('<BQ', op, len(content)) + content
+
+
+def _string(text: str) -> bytes:
+    return struct.pack('<I', len(text)) + text.encode()
+
+
+def _message(channel: int, log_time: int, data: bytes) -> bytes:
+    return _record(0x05, struct.pack('<HIQQ', channel, 0, log_time, log_time) + data)
+
+
+def _mcap(*records: bytes) -> bytes:
+    schema = _record(0x03, struct.pack('<H', 1) + _string(IMU_TYPE) + _string('ros2msg') + _string(''))
+    channels = [_record(0x04, struct.pack('<HH', ch, 1) + _string(topic) + _string('cdr') + struct.pack('<I', 0))
+                for ch, topic in ((1, '/imu'), (2, '/other'))]
+    return (rawbag.MCAP_MAGIC + schema + b''.join(channels) + b''.join(records) + _record(0x02, bytes(20))
+            + rawbag.MCAP_MAGIC)
+
+
+def test_message_records_too_short_for_their_header(tmp_path):
+    """A message record too short to hold its log time is damaged where its messages are wanted: reading stops
+    there and says so, with every message before it. On a channel not wanted it is only counted; one too short
+    to name its channel stops reading anywhere."""
+    wanted = lambda topic, _type: topic == '/imu'  # noqa: E731
+    path = tmp_path / 'x.mcap'
+    whole = [_message(1, 10 + i, bytes([i]) * 7) for i in range(3)]
+    path.write_bytes(_mcap(*whole, struct.pack('<BQ', 0x05, 3) + b'\x02\x00\x00', *whole))
+    found = rawbag.scan(path, wanted)
+    assert found.problem is None and found.counts == {'/imu': 6, '/other': 1}
+    assert found.messages['/imu'] == [bytes([i]) * 7 for i in (0, 0, 1, 1, 2, 2)]  # in log-time order
+    short_kept = struct.pack('<BQ', 0x05, 3) + b'\x01\x00\x00'
+    path.write_bytes(_mcap(*whole, short_kept, *whole))
+    found = rawbag.scan(path, wanted)
+    assert found.counts == {'/imu': 4, '/other': 0}
+    assert 'a damaged record (opcode 0x05)' in found.problem and found.messages['/imu'][:3] == \
+        [bytes([i]) * 7 for i in range(3)]
+    path.write_bytes(_mcap(whole[0], struct.pack('<BQ', 0x05, 1) + b'\x02', *whole))
+    found = rawbag.scan(path, wanted)
+    assert found.counts == {'/imu': 1, '/other': 0} and 'a damaged record (opcode 0x05)' in found.problem
