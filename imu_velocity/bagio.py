@@ -1,7 +1,7 @@
 """Reading recordings: rosbag2 (sqlite3, MCAP) and ROS 1 bags, the thesis logger's text files, CSV.
 
 Any topic name is read. The messages of MCAP and sqlite3 files are read by :mod:`rawbag` (what is
-readable of a damaged file), IMU and Odometry messages straight into columns. Other bags are read by
+readable of a damaged file), IMU and Odometry messages straight into columns (:mod:`cdr_columns`). Other bags are read by
 rosbags (imported when one is). Writing is :mod:`bagwriter`.
 """
 
@@ -18,7 +18,8 @@ import numpy as np
 from . import rawbag
 from .errors import BagError, InputFormatError
 from .mpu6050 import with_pinned_ranges
-from .rawbag import ImuColumns, NotHandled
+from .cdr_columns import ImuColumns, decode_imu, decode_odometry
+from .rawbag import NotHandled
 from .rotation import yaw_from_quaternion
 from .types import GroundTruth, ImuSeries, check_timestamps
 
@@ -241,7 +242,7 @@ def _imu_columns(path: Path, kept: list[bytes], notes: list[str]) -> ImuColumns:
     added to ``notes``)."""
     if not kept:
         raise BagError(f'{path}: the IMU topic has no messages' + (f' ({"; ".join(notes)})' if notes else ''))
-    columns = rawbag.decode_imu(kept)
+    columns = decode_imu(kept)
     if columns.undecodable:
         notes.append(f'{columns.undecodable} of {len(kept)} IMU messages are not sensor_msgs/Imu CDR (damaged), '
                      'left out')
@@ -326,7 +327,7 @@ def read_imu_and_truth(path: Path, imu_topic: str | None = None,
 
 def _truth_of_raw(path: Path, raw: list[bytes], notes: list[str]) -> GroundTruth | None:
     try:
-        columns = rawbag.decode_odometry(raw)
+        columns = decode_odometry(raw)
     except NotHandled:  # none (or none in the layout the columns read: big-endian CDR, say): rosbags', one by one
         return _truth_of_messages(path, raw, notes)
     if columns.undecodable:

@@ -7,7 +7,7 @@ import struct
 import numpy as np
 import pytest
 
-from imu_velocity import bagio, rawbag
+from imu_velocity import bagio, cdr_columns, rawbag
 from imu_velocity.bagio import IMU_TYPE, read_imu
 from imu_velocity.bagwriter import BagWriter, imu_message
 
@@ -118,9 +118,9 @@ def test_a_file_cut_before_any_message_names_the_cut(tmp_path):
 def test_decode_refuses_what_it_does_not_know():
     msg = bytes(imu_message(1.0, (0, 0, 9.8), (0, 0, 0), 'imu_link').__class__.__name__, 'ascii')
     with pytest.raises(rawbag.NotHandled):
-        rawbag.decode_imu([b'\x00\x00\x00\x00' + msg])  # big-endian CDR
+        cdr_columns.decode_imu([b'\x00\x00\x00\x00' + msg])  # big-endian CDR
     with pytest.raises(rawbag.NotHandled):
-        rawbag.decode_imu([b'\x00\x01\x00\x00' + b'\x00' * 20])  # shorter than an Imu
+        cdr_columns.decode_imu([b'\x00\x01\x00\x00' + b'\x00' * 20])  # shorter than an Imu
 
 
 def test_a_message_record_that_is_no_longer_one_is_counted_against_the_statistics(tmp_path):
@@ -145,7 +145,7 @@ def test_a_message_that_is_no_imu_cdr_is_left_out_and_counted():
     damaged = list(good)
     damaged[2] = b'\x07\x01' + good[2][2:]  # its encapsulation header
     damaged[3] = good[3][:40]  # cut short
-    columns = rawbag.decode_imu(damaged)
+    columns = cdr_columns.decode_imu(damaged)
     assert columns.undecodable == 2
     assert np.array_equal(columns.gyro[:, 2], [0, 1, 4])
     assert columns.frame_id == 'imu_link'
@@ -249,7 +249,7 @@ def test_odometry_columns_equal_rosbags_for_frame_ids_of_every_length():
                                rng.uniform(0, 20), 'o' * (i % 8), 'b' * (i // 8))
         msg.twist.twist.linear.y = float(rng.normal())
         messages.append(bytes(typestore().serialize_cdr(msg, ODOM_TYPE)))
-    columns = rawbag.decode_odometry(messages + [messages[5][:200]])
+    columns = cdr_columns.decode_odometry(messages + [messages[5][:200]])
     assert columns.undecodable == 1
     objects = [typestore().deserialize_cdr(m, ODOM_TYPE) for m in messages]
     assert np.array_equal(columns.stamp_ns, [o.header.stamp.sec * 10**9 + o.header.stamp.nanosec for o in objects])
@@ -260,7 +260,7 @@ def test_odometry_columns_equal_rosbags_for_frame_ids_of_every_length():
     assert np.array_equal(columns.linear, [[o.twist.twist.linear.x, o.twist.twist.linear.y,
                                             o.twist.twist.linear.z] for o in objects])
     with pytest.raises(rawbag.NotHandled):
-        rawbag.decode_odometry([b'\x01\x00' + m[2:] for m in messages[:3]])  # big-endian: rosbags reads it
+        cdr_columns.decode_odometry([b'\x01\x00' + m[2:] for m in messages[:3]])  # big-endian: rosbags reads it
 
 
 def _record(op: int, content: bytes) -> bytes:
