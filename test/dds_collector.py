@@ -2,7 +2,8 @@
 
 usage: dds_collector.py OUT.npz COUNT TIMEOUT_S [IMU_TOPIC]
 Writes OUT.npz.ready once an odometry publisher is discovered, then OUT.npz
-with stamps and positions when COUNT messages arrived (or on timeout); with
+with stamps and positions when COUNT messages arrived (or the stream has been quiet for
+QUIET_S, or on timeout); with
 tf2_msgs installed, the same of /tf (``tf``) and the /tf_static frames (``static``).
 With IMU_TOPIC, it collects that topic's sensor_msgs/Imu instead (reliable, keep
 10000) and saves their stamps in nanoseconds (``stamp_ns``).
@@ -19,6 +20,8 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile
 
 from imu_velocity.nodes.common import imu_qos
+
+QUIET_S = 3.0
 
 
 def collect_imu(node, out: Path, topic: str, count: int, timeout: float) -> None:
@@ -62,8 +65,13 @@ def collect_odometry(node, out: Path, count: int, timeout: float) -> None:
             f'{t.header.frame_id}>{t.child_frame_id}' for t in m.transforms), TF_STATIC_QOS)
     end = time.monotonic() + timeout
     ready = False
+    last = [len(rows), time.monotonic()]
     while time.monotonic() < end and len(rows) < count:
         rclpy.spin_once(node, timeout_sec=0.05)
+        if len(rows) != last[0]:
+            last[:] = [len(rows), time.monotonic()]
+        elif rows and time.monotonic() - last[1] > QUIET_S:
+            break  # the stream has ended short of COUNT: what was lost stays lost
         if not ready and node.count_publishers('odom') > 0:
             Path(str(out) + '.ready').write_text('ok')
             ready = True
