@@ -17,6 +17,8 @@ __all__ = ['ImuColumns', 'OdometryColumns', 'decode_imu', 'decode_odometry', 'st
 _IMU_DOUBLES = 37
 """orientation (4), its covariance (9), angular velocity (3), its covariance (9), linear acceleration (3),
 its covariance (9)"""
+_RATE_AT, _ACCEL_END = 13, 28
+"""where the angular velocity starts and the linear acceleration ends, in doubles"""
 _CDR_LE = b'\x00\x01'
 _ODOMETRY_DOUBLES = 85
 """pose (position 3, orientation 4), its covariance (36), twist (linear 3, angular 3), its covariance (36)"""
@@ -62,16 +64,21 @@ def decode_imu(messages: list[bytes]) -> ImuColumns:
         lengths >= doubles_at + 8 * _IMU_DOUBLES)
     if not good.any():
         raise NotHandled('no message is a little-endian CDR Imu')
-    values = np.empty((n, _IMU_DOUBLES))
+    # only angular velocity .. linear acceleration are taken out of the messages (an hour at 1 kHz is
+    # 3.6 M messages: all 37 doubles of each, twice over, were 2 GB)
+    span = _ACCEL_END - _RATE_AT
+    rate_accel = np.empty((n, 6))
     for offset in np.unique(doubles_at[good]):
         rows = np.flatnonzero(good & (doubles_at == offset))
-        end = int(offset) + 8 * _IMU_DOUBLES
-        block = b''.join(messages[i][offset:end] for i in rows)
-        values[rows] = np.frombuffer(block, dtype='<f8').reshape(rows.size, _IMU_DOUBLES)
+        start = int(offset) + 8 * _RATE_AT
+        block = np.frombuffer(b''.join(messages[i][start:start + 8 * span] for i in rows),
+                              dtype='<f8').reshape(rows.size, span)
+        rate_accel[rows, 0:3] = block[:, 0:3]
+        rate_accel[rows, 3:6] = block[:, span - 3:span]
     first = int(np.argmax(good))
     frame_id = bytes(messages[first][16:16 + max(int(name_len[first]) - 1, 0)]).decode(errors='replace')
     stamp_ns = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
-    return ImuColumns(stamp_ns[good], values[good, 25:28], values[good, 13:16], frame_id,
+    return ImuColumns(stamp_ns[good], rate_accel[good, 3:6], rate_accel[good, 0:3], frame_id,
                       undecodable=int(n - good.sum()))
 
 
