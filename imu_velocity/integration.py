@@ -27,6 +27,7 @@ shift and no re-sampling error.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from enum import Enum
 
 import numpy as np
@@ -43,6 +44,8 @@ __all__ = [
 ]
 
 TRIANGLE_POINTS = 10
+BLOCK_INTERVALS = 65536
+"""intervals whose sub-points the triangle integrals hold at a time"""
 """The thesis's n: intermediate points per interval (n + 2 points in all)."""
 
 
@@ -115,19 +118,36 @@ def _fan_areas(xs: np.ndarray, ys: np.ndarray, area: TriangleArea) -> np.ndarray
     return first + middle.sum(axis=1) + last
 
 
-def interval_triangle_areas(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_POINTS,
-                            area: TriangleArea | str = TriangleArea.SIGNED) -> np.ndarray:
-    """``IterIntTriang`` for every interval at once: the area of each [x_i, x_i+1]."""
-    x, y = _check_xy(x, y)
-    if n < 1:
-        raise IntegrationInputError(f'n must be positive, got {n}')
+def _blocks(intervals: int) -> Iterator[slice]:
+    """The intervals in blocks of :data:`BLOCK_INTERVALS`: each interval's sub-points and areas are its own, so a
+    block at a time gives the same numbers with flat memory (an hour at 1 kHz, all at once, was gigabytes of
+    sub-points)."""
+    for start in range(0, intervals, BLOCK_INTERVALS):
+        yield slice(start, min(start + BLOCK_INTERVALS, intervals))
+
+
+def _straight_areas(x: np.ndarray, y: np.ndarray, n: int, area: TriangleArea) -> np.ndarray:
     xs = _subdivide(x, n)
     frac = np.linspace(0.0, 1.0, n + 2)
     if y.ndim == 1:
         ys = y[:-1, None] + frac[None, :] * np.diff(y)[:, None]
     else:
         ys = y[:-1, None, :] + frac[None, :, None] * np.diff(y, axis=0)[:, None, :]
-    return _fan_areas(xs, ys, TriangleArea(area))
+    return _fan_areas(xs, ys, area)
+
+
+def interval_triangle_areas(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_POINTS,
+                            area: TriangleArea | str = TriangleArea.SIGNED) -> np.ndarray:
+    """``IterIntTriang`` for every interval at once: the area of each [x_i, x_i+1]."""
+    x, y = _check_xy(x, y)
+    if n < 1:
+        raise IntegrationInputError(f'n must be positive, got {n}')
+    kind = TriangleArea(area)
+    out = np.empty((x.shape[0] - 1,) + y.shape[1:])
+    for block in _blocks(out.shape[0]):
+        ends = slice(block.start, block.stop + 1)
+        out[block] = _straight_areas(x[ends], y[ends], n, kind)
+    return out
 
 
 def cumulative_triangles(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_POINTS,
@@ -156,11 +176,13 @@ def cumulative_triangles(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_POINTS,
 def cumulative_triangles_pchip(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_POINTS) -> np.ndarray:
     """Repeated triangles over a pchip interpolant, accumulated at the interval ends (starts at 0)."""
     x, y = _check_xy(x, y)
-    xs = _subdivide(x, n)
     from scipy.interpolate import PchipInterpolator
 
-    ys = PchipInterpolator(x, y, axis=0)(xs)
-    areas = _fan_areas(xs, ys, TriangleArea.SIGNED)
+    interpolant = PchipInterpolator(x, y, axis=0)
+    areas = np.empty((x.shape[0] - 1,) + y.shape[1:])
+    for block in _blocks(areas.shape[0]):
+        xs = _subdivide(x[block.start:block.stop + 1], n)
+        areas[block] = _fan_areas(xs, interpolant(xs), TriangleArea.SIGNED)
     out = np.zeros_like(y, dtype=float)
     out[1:] = np.cumsum(areas, axis=0)
     return out

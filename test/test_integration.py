@@ -136,3 +136,21 @@ def test_cumulative_trapezoid_is_scipys_to_the_bit():
     t = np.cumsum(rng.uniform(0.001, 0.02, 500))
     for y in (rng.normal(size=500), rng.normal(size=(500, 2)), rng.normal(size=(500, 3, 2))):
         assert np.array_equal(cumulative_trapezoid(t, y), scipy_cumulative(y, t, axis=0, initial=0))
+
+
+@pytest.mark.parametrize('func', [cumulative_triangles, cumulative_triangles_pchip])
+def test_blocks_of_intervals_give_the_same_bits(func, monkeypatch):
+    """The triangle integrals take their intervals a block at a time (flat memory on long drives): any block
+    size gives the numbers of one block holding them all, and each kind of area too."""
+    import imu_velocity.integration as integration
+
+    rng = np.random.default_rng(3)
+    x = np.cumsum(rng.uniform(0.005, 0.015, 5000))
+    y = rng.normal(size=(5000, 3))
+    whole, column = func(x, y), func(x, y[:, 1])
+    areas = {kind: interval_triangle_areas(x, y, area=kind) for kind in TriangleArea}
+    for size in (1, 7, 1000, 4999):
+        monkeypatch.setattr(integration, 'BLOCK_INTERVALS', size)
+        assert np.array_equal(func(x, y), whole)
+        assert np.array_equal(func(x, y[:, 1]), column)
+        assert all(np.array_equal(interval_triangle_areas(x, y, area=kind), a) for kind, a in areas.items())
