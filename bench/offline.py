@@ -1,6 +1,6 @@
 """Offline speed (issue 10): reading, the filter, the thesis filter and whole compare runs, measured in one run.
 
-    python bench/offline.py [--data ../shared/data] [--drive rtklib_drive0708] [--repeat 5]
+    python bench/offline.py [--data ../shared/data] [--drive rtklib_drive0708] [--repeat 5] [--no-hour]
 
 On one real drive, in the same run: ``imu-velocity compare DRIVE --no-figures`` as a subprocess
 (process start included, best of ``--repeat``: ``compare_samples_per_s``, and its ``peak_rss_mb``) and, each
@@ -14,7 +14,10 @@ time as the node does (``filter_update_us``); the thesis per-axis filter compile
 uncompiled reference (``NUMBA_DISABLE_JIT=1``, ``filter_step_reference_us``), each in a process of its own:
 every estimate and the final state and covariance compared (``filter_max_abs_diff``);
 ``filter_compile_s`` / ``filter_cached_start_s``: a fresh process's :func:`warm_up` with an empty and with a
-filled numba cache. Last line: JSON with issue 10's fields. The one-hour 1 kHz drive is not run.
+filled numba cache. Then the 1-hour 1 kHz simulated drive (:func:`hour_drive`, written once under
+``out/bench``): one ``compare --no-figures`` of it, its wall time and its own peak RSS against its decoded
+t, accel and gyro arrays (``hour_*``; issue 10's memory bar: ``hour_rss_vs_arrays`` ≤ 3). Last line: JSON
+with issue 10's fields and these.
 """
 
 from __future__ import annotations
@@ -23,10 +26,12 @@ import argparse
 import json
 import os
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -42,13 +47,17 @@ from imu_velocity.strapdown import StrapdownEstimator  # noqa: E402
 from imu_velocity.warm_up import warm_up  # noqa: E402
 
 CLI = Path(sys.executable).with_name('imu-velocity')
+HOUR_S = 3600.0
+HOUR_BAG = ROOT / 'out' / 'bench' / 'hour_1khz'
+"""where the 1-hour 1 kHz drive is kept between runs (written on the first, ~3 minutes)"""
 JOBS_DRIVES = ('wid_trial02', 'wid_trial03')
 REFERENCE_SAMPLES = 6000
 """samples the uncompiled reference runs (a minute of driving at 100 Hz: it runs at about a millisecond a sample)"""
 README_START = '<!-- offline-bench:start -->'
 README_END = '<!-- offline-bench:end -->'
 TARGETS = {'compare_samples_per_s': '>= 100,000', 'compare_vs_rosbags_read': '<= 3', 'filter_step_us': '<= 5',
-           'filter_max_abs_diff': '<= 1e-9', 'thesis_kf_vs_filterpy': '>= 50', 'thesis_kf_max_abs_diff': '<= 1e-9'}
+           'filter_max_abs_diff': '<= 1e-9', 'thesis_kf_vs_filterpy': '>= 50', 'thesis_kf_max_abs_diff': '<= 1e-9',
+           'hour_rss_vs_arrays': '<= 3'}
 
 
 def readme_table(figures: dict, drive: str) -> str:
@@ -68,6 +77,54 @@ def best_of(repeat: int, run) -> tuple[float, np.ndarray]:
         out = run()
         best = min(best, time.perf_counter() - start)
     return best, out
+
+
+def hour_drive(path: Path) -> Path:
+    """The 1-hour 1 kHz drive, written once and kept: the urban case (17) simulated at 1 kHz, tiled to an hour
+    (each tile starts and ends standing), with its truth at 10 Hz."""
+    if (path / 'metadata.yaml').exists():
+        return path
+    from imu_velocity.bagwriter import write_bag
+    from imu_velocity.simulator import simulate
+    from imu_velocity.types import GroundTruth
+
+    imu, truth = simulate(17, 1000.0, 1)
+    span = float(imu.t[-1] - imu.t[0]) + 1e-3
+    tiles = range(int(np.ceil(HOUR_S / span)))
+    step = max(1, int(round(0.1 / float(np.median(np.diff(truth.t))))))
+    t = np.concatenate([imu.t + k * span for k in tiles])
+    keep = t < imu.t[0] + HOUR_S
+    drive = replace(imu, t=t[keep], accel=np.concatenate([imu.accel for _ in tiles])[keep],
+                    gyro=np.concatenate([imu.gyro for _ in tiles])[keep], stamp_ns=None)
+    truth_t = np.concatenate([truth.t[::step] + k * span for k in tiles])
+    kept = truth_t < imu.t[0] + HOUR_S
+    reference = GroundTruth(truth_t[kept], np.concatenate([truth.xy[::step] for _ in tiles])[kept],
+                            np.concatenate([truth.speed[::step] for _ in tiles])[kept],
+                            np.concatenate([truth.yaw[::step] for _ in tiles])[kept])
+    staging = path.with_name(f'.{path.name}.partial')
+    shutil.rmtree(staging, ignore_errors=True)
+    write_bag(staging / path.name, drive, reference)
+    (staging / path.name).rename(path)
+    staging.rmdir()
+    return path
+
+
+def hour_run(bag: Path) -> tuple[int, float, float, float]:
+    """(samples, decoded array MB, compare's wall s, its own peak RSS MB) of the hour drive."""
+    series = read_recording_imu(bag)
+    arrays_mb = (series.t.nbytes + series.accel.nbytes + series.gyro.nbytes) / 1e6
+    n = len(series)
+    del series
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        proc = subprocess.Popen([str(CLI), 'compare', str(bag), '--out', out, '--no-figures'],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise RuntimeError(f'{bag}: compare exited with {proc.returncode}')
+    return n, arrays_mb, wall, usage.ru_maxrss / 1024.0
 
 
 def compare_run(bags: list[Path], jobs: int) -> float:
@@ -135,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--drive', default='rtklib_drive0708')
     parser.add_argument('--repeat', type=int, default=5)
     parser.add_argument('--readme', help='fill the offline-bench block of this README with the figures')
+    parser.add_argument('--no-hour', action='store_true', help='leave out the 1-hour 1 kHz drive')
     args = parser.parse_args(argv)
     data = Path(args.data)
     bag = data / args.drive
@@ -166,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     diff = float(np.max(np.abs(fast - ref)))
     pair = [data / d for d in JOBS_DRIVES]
     jobs_speedup = compare_run(pair, 1) / compare_run(pair, 2)
+    hour = None if args.no_hour else hour_run(hour_drive(HOUR_BAG))
     print(f'{args.drive}: {n} samples; compare {compare_s:.1f} s ({n / compare_s:.0f} samples/s, peak RSS '
           f'{peak_rss_mb:.0f} MB), {compare_s / rosbags_s:.1f}x reading it with rosbags ({rosbags_s:.2f} s); '
           f'columnar read {read_s:.3f} s; strapdown step {step_s * 1e6:.1f} us batched, {update_s * 1e6:.0f} us a '
@@ -174,6 +233,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f'thesis filter, 2 axes: compiled {fast_s * 1e3:.1f} ms, filterpy {ref_s:.2f} s ({ref_s / fast_s:.0f}x), '
           f'max |difference| {diff:.2e}; first call {compile_s:.2f} s')
     print(f'{" + ".join(JOBS_DRIVES)}: --jobs 2 is {jobs_speedup:.2f}x --jobs 1')
+    if hour is not None:
+        print(f'the hour at 1 kHz: {hour[0]} samples ({hour[1]:.0f} MB of t, accel, gyro); compare {hour[2]:.0f} s, '
+              f'peak RSS {hour[3]:.0f} MB ({hour[3] / hour[1]:.1f}x the arrays)')
     figures = {'samples': n, 'compare_samples_per_s': round(n / compare_s, 1),
                'rosbags_samples_per_s': round(n / rosbags_s, 1), 'read_samples_per_s': round(n / read_s, 1),
                'filter_step_us': round(step_s * 1e6, 2), 'filter_update_us': round(update_s * 1e6, 2),
@@ -183,6 +245,10 @@ def main(argv: list[str] | None = None) -> int:
                'thesis_kf_max_abs_diff': diff, 'thesis_kf_compile_s': round(compile_s, 3),
                'peak_rss_mb': round(peak_rss_mb, 1), 'jobs_speedup': round(jobs_speedup, 2),
                'compare_vs_rosbags_read': round(compare_s / rosbags_s, 2)}
+    if hour is not None:
+        figures.update({'hour_samples': hour[0], 'hour_arrays_mb': round(hour[1], 1),
+                        'hour_compare_s': round(hour[2], 1), 'hour_peak_rss_mb': round(hour[3], 1),
+                        'hour_rss_vs_arrays': round(hour[3] / hour[1], 2)})
     if args.readme:
         fill_block(Path(args.readme), README_START, README_END, readme_table(figures, args.drive))
     print(json.dumps(figures))
