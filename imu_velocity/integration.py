@@ -27,7 +27,7 @@ shift and no re-sampling error.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable
 from enum import Enum
 
 import numpy as np
@@ -44,9 +44,9 @@ __all__ = [
 ]
 
 TRIANGLE_POINTS = 10
+"""The thesis's n: intermediate points per interval (n + 2 points in all)."""
 BLOCK_INTERVALS = 65536
 """intervals whose sub-points the triangle integrals hold at a time"""
-"""The thesis's n: intermediate points per interval (n + 2 points in all)."""
 
 
 class TriangleArea(str, Enum):
@@ -118,12 +118,16 @@ def _fan_areas(xs: np.ndarray, ys: np.ndarray, area: TriangleArea) -> np.ndarray
     return first + middle.sum(axis=1) + last
 
 
-def _blocks(intervals: int) -> Iterator[slice]:
-    """The intervals in blocks of :data:`BLOCK_INTERVALS`: each interval's sub-points and areas are its own, so a
-    block at a time gives the same numbers with flat memory (an hour at 1 kHz, all at once, was gigabytes of
-    sub-points)."""
-    for start in range(0, intervals, BLOCK_INTERVALS):
-        yield slice(start, min(start + BLOCK_INTERVALS, intervals))
+def _areas_by_block(x: np.ndarray, y: np.ndarray, areas_of: Callable[[np.ndarray, np.ndarray], np.ndarray]
+                    ) -> np.ndarray:
+    """Each interval's area, :data:`BLOCK_INTERVALS` intervals at a time (``areas_of``: the areas of the intervals
+    between consecutive samples of ``x``, ``y``): each interval's sub-points and area are its own, so a block at a
+    time gives the same numbers with flat memory (an hour at 1 kHz, all at once, was gigabytes of sub-points)."""
+    out = np.empty((x.shape[0] - 1,) + y.shape[1:])
+    for start in range(0, out.shape[0], BLOCK_INTERVALS):
+        stop = min(start + BLOCK_INTERVALS, out.shape[0])
+        out[start:stop] = areas_of(x[start:stop + 1], y[start:stop + 1])
+    return out
 
 
 def _straight_areas(x: np.ndarray, y: np.ndarray, n: int, area: TriangleArea) -> np.ndarray:
@@ -143,11 +147,7 @@ def interval_triangle_areas(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_POIN
     if n < 1:
         raise IntegrationInputError(f'n must be positive, got {n}')
     kind = TriangleArea(area)
-    out = np.empty((x.shape[0] - 1,) + y.shape[1:])
-    for block in _blocks(out.shape[0]):
-        ends = slice(block.start, block.stop + 1)
-        out[block] = _straight_areas(x[ends], y[ends], n, kind)
-    return out
+    return _areas_by_block(x, y, lambda xb, yb: _straight_areas(xb, yb, n, kind))
 
 
 def cumulative_triangles(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_POINTS,
@@ -179,10 +179,12 @@ def cumulative_triangles_pchip(x: np.ndarray, y: np.ndarray, n: int = TRIANGLE_P
     from scipy.interpolate import PchipInterpolator
 
     interpolant = PchipInterpolator(x, y, axis=0)
-    areas = np.empty((x.shape[0] - 1,) + y.shape[1:])
-    for block in _blocks(areas.shape[0]):
-        xs = _subdivide(x[block.start:block.stop + 1], n)
-        areas[block] = _fan_areas(xs, interpolant(xs), TriangleArea.SIGNED)
+
+    def pchip_areas(xb: np.ndarray, _yb: np.ndarray) -> np.ndarray:
+        xs = _subdivide(xb, n)
+        return _fan_areas(xs, interpolant(xs), TriangleArea.SIGNED)
+
+    areas = _areas_by_block(x, y, pchip_areas)
     out = np.zeros_like(y, dtype=float)
     out[1:] = np.cumsum(areas, axis=0)
     return out
