@@ -15,17 +15,21 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-__all__ = ['MESSAGE_HEAD', 'RecordTable', 'STOP_CLEAN', 'STOP_NO_RECORD', 'STOP_PAST_END', 'STOP_STRAY_BYTES',
-           'record_table']
+__all__ = ['LOG_TIME_END', 'MESSAGE_HEAD', 'OP_MESSAGE', 'RECORD_HEADER', 'RecordTable', 'STOP_CLEAN', 'STOP_NO_RECORD',
+           'STOP_PAST_END', 'STOP_STRAY_BYTES', 'record_table']
 
 STOP_CLEAN, STOP_STRAY_BYTES, STOP_NO_RECORD, STOP_PAST_END = range(4)
 """why a walk stopped: at the buffer's end; fewer bytes left than a record's header; an opcode no record
 has; a record whose length runs past the buffer's end"""
+RECORD_HEADER = 9
+"""a record's opcode (1) and content length (8)"""
+OP_MESSAGE = 0x05
+_MAX_OPCODE = 0x0F
+"""the highest opcode the format defines (0x80 and above are private records)"""
 MESSAGE_HEAD = 22
 """a message record's content before its data: channel (2), sequence (4), log time (8), publish time (8)"""
-_HEADER = 9
-_OP_MESSAGE = 0x05
-_MAX_OPCODE = 0x0F
+LOG_TIME_END = 14
+"""where a message record's log time ends in its content: a shorter one has none"""
 
 
 class RecordTable(NamedTuple):
@@ -60,12 +64,12 @@ def _walk(buf: np.ndarray, start: int, ops: np.ndarray, bodies: np.ndarray, leng
     fill = ops.size > 0
     at, end, count = start, buf.size, 0
     while at < end:
-        if end - at < _HEADER:
+        if end - at < RECORD_HEADER:
             return count, at, STOP_STRAY_BYTES
         op = buf[at]
         if op == 0 or (op > _MAX_OPCODE and op < 0x80):
             return count, at, STOP_NO_RECORD
-        body = at + _HEADER
+        body = at + RECORD_HEADER
         length = _u64(buf, at + 1)
         if length > np.uint64(end - body):
             return count, at, STOP_PAST_END
@@ -76,10 +80,10 @@ def _walk(buf: np.ndarray, start: int, ops: np.ndarray, bodies: np.ndarray, leng
             lengths[count] = n
             channels[count] = -1
             log_times[count] = 0
-            if op == _OP_MESSAGE:
+            if op == OP_MESSAGE:
                 if n >= 2:
                     channels[count] = np.int64(buf[body]) | (np.int64(buf[body + 1]) << 8)
-                if n >= 14:
+                if n >= LOG_TIME_END:
                     log_times[count] = _u64(buf, body + 6)
         count += 1
         at = body + n

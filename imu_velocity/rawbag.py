@@ -26,16 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .mcap_records import (MESSAGE_HEAD, STOP_NO_RECORD, STOP_PAST_END, STOP_STRAY_BYTES, RecordTable,
-                           record_table)
+from .mcap_records import (LOG_TIME_END, MESSAGE_HEAD, OP_MESSAGE, RECORD_HEADER, STOP_NO_RECORD, STOP_PAST_END,
+                           STOP_STRAY_BYTES, RecordTable, record_table)
 from .sqlite_salvage import salvage
 
 __all__ = ['NotHandled', 'RawTopics', 'scan', 'scan_mcap', 'scan_sqlite']
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
-_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END, _OP_FOOTER = 0x03, 0x04, 0x05, 0x06, 0x0F, 0x02
+_OP_SCHEMA, _OP_CHANNEL, _OP_CHUNK, _OP_DATA_END, _OP_FOOTER = 0x03, 0x04, 0x06, 0x0F, 0x02
 _OP_STATISTICS = 0x0B
-_MAX_OPCODE = 0x0F
 
 
 class NotHandled(Exception):
@@ -127,7 +126,7 @@ class _McapScan:
         (:func:`~imu_velocity.mcap_records.record_table`); runs of message records are taken at once."""
         table = record_table(buf, start)
         prev = 0
-        for k in [*np.flatnonzero(table.ops != _OP_MESSAGE).tolist(), table.ops.size]:
+        for k in [*np.flatnonzero(table.ops != OP_MESSAGE).tolist(), table.ops.size]:
             if k > prev:
                 stopped = self._messages(buf, table, prev, k, messages)
                 if stopped is not None:
@@ -142,7 +141,7 @@ class _McapScan:
                     try:
                         self._chunk(content)
                     except (ValueError, struct.error, UnicodeDecodeError) as exc:
-                        self.damaged.append(f'the chunk at byte {body - 9} is damaged: {exc}')
+                        self.damaged.append(f'the chunk at byte {body - RECORD_HEADER} is damaged: {exc}')
                 elif op == _OP_CHANNEL:
                     self._channel(content)
                 elif op == _OP_SCHEMA:
@@ -154,7 +153,7 @@ class _McapScan:
                 elif op == _OP_FOOTER and not in_chunk:
                     return body + length, None
             except (ValueError, struct.error, UnicodeDecodeError) as exc:
-                return body - 9, f'a damaged record (opcode {op:#04x}): {exc}'
+                return body - RECORD_HEADER, f'a damaged record (opcode {op:#04x}): {exc}'
         return self._stop(buf, table, in_chunk)
 
     def _messages(self, buf: memoryview, table: RecordTable, first: int, end: int,
@@ -163,7 +162,7 @@ class _McapScan:
         too short for its header is read alone, as it always was: where its log time is wanted it is a
         damaged record, and reading stops there (returned: where, and why)."""
         while first < end:
-            short = np.flatnonzero(table.lengths[first:end] < 14)
+            short = np.flatnonzero(table.lengths[first:end] < LOG_TIME_END)
             upto = first + int(short[0]) if short.size else end
             self._whole_messages(buf, table, first, upto, messages)
             if upto == end:
@@ -177,7 +176,7 @@ class _McapScan:
                     self.keep[channel].append(bytes(content[MESSAGE_HEAD:]))
                     self.log_time[channel].append(struct.unpack_from('<Q', content, 6)[0])
             except struct.error as exc:
-                return body - 9, f'a damaged record (opcode {_OP_MESSAGE:#04x}): {exc}'
+                return body - RECORD_HEADER, f'a damaged record (opcode {OP_MESSAGE:#04x}): {exc}'
             first = upto + 1
         return None
 
@@ -203,7 +202,7 @@ class _McapScan:
         if table.why == STOP_PAST_END:
             (length,) = struct.unpack_from('<Q', buf, at + 1)
             if buf[at] == _OP_CHUNK and not in_chunk:
-                self._cut_chunk(buf[at + 9:end])
+                self._cut_chunk(buf[at + RECORD_HEADER:end])
             return at, f'a record of {length} bytes runs past the end of the {"chunk" if in_chunk else "file"}'
         return at, None
 
@@ -212,10 +211,10 @@ class _McapScan:
         damaged message record (its opcode or channel changed) is otherwise lost without a trace. The
         summary is not needed for anything else, so damage in it only means no counts."""
         end = len(buf)
-        while at + 9 <= end:
+        while at + RECORD_HEADER <= end:
             op = buf[at]
             (length,) = struct.unpack_from('<Q', buf, at + 1)
-            body = at + 9
+            body = at + RECORD_HEADER
             if op == _OP_FOOTER or body + length > end:
                 return
             if op == _OP_STATISTICS and length >= 46:
