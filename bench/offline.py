@@ -90,17 +90,18 @@ def hour_drive(path: Path) -> Path:
 
     imu, truth = simulate(17, 1000.0, 1)
     span = float(imu.t[-1] - imu.t[0]) + 1e-3
-    tiles = range(int(np.ceil(HOUR_S / span)))
+    tiles = int(np.ceil(HOUR_S / span))
     step = max(1, int(round(0.1 / float(np.median(np.diff(truth.t))))))
-    t = np.concatenate([imu.t + k * span for k in tiles])
-    keep = t < imu.t[0] + HOUR_S
-    drive = replace(imu, t=t[keep], accel=np.concatenate([imu.accel for _ in tiles])[keep],
-                    gyro=np.concatenate([imu.gyro for _ in tiles])[keep], stamp_ns=None)
-    truth_t = np.concatenate([truth.t[::step] + k * span for k in tiles])
-    kept = truth_t < imu.t[0] + HOUR_S
-    reference = GroundTruth(truth_t[kept], np.concatenate([truth.xy[::step] for _ in tiles])[kept],
-                            np.concatenate([truth.speed[::step] for _ in tiles])[kept],
-                            np.concatenate([truth.yaw[::step] for _ in tiles])[kept])
+
+    def tiled(t: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
+        """the stamps, each tile a span later, and the columns repeated, cut at the hour"""
+        stamps = np.concatenate([t + k * span for k in range(tiles)])
+        keep = stamps < imu.t[0] + HOUR_S
+        return (stamps[keep], *(np.concatenate([c] * tiles)[keep] for c in columns))
+
+    t, accel, gyro = tiled(imu.t, imu.accel, imu.gyro)
+    drive = replace(imu, t=t, accel=accel, gyro=gyro, stamp_ns=None)
+    reference = GroundTruth(*tiled(truth.t[::step], truth.xy[::step], truth.speed[::step], truth.yaw[::step]))
     staging = path.with_name(f'.{path.name}.partial')
     shutil.rmtree(staging, ignore_errors=True)
     write_bag(staging / path.name, drive, reference)
@@ -110,21 +111,19 @@ def hour_drive(path: Path) -> Path:
 
 
 def hour_run(bag: Path) -> tuple[int, float, float, float]:
-    """(samples, decoded array MB, compare's wall s, its own peak RSS MB) of the hour drive."""
-    series = read_recording_imu(bag)
-    arrays_mb = (series.t.nbytes + series.accel.nbytes + series.gyro.nbytes) / 1e6
-    n = len(series)
-    del series
+    """(samples, decoded array MB, compare's wall s, its own peak RSS MB) of the hour drive. The decoded arrays
+    are what the reader gives: t, accel and gyro as float64, 7 doubles a sample of the ones compare scored."""
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
         proc = subprocess.Popen([str(CLI), 'compare', str(bag), '--out', out, '--no-figures'],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - start
-        proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode != 0:
-        raise RuntimeError(f'{bag}: compare exited with {proc.returncode}')
-    return n, arrays_mb, wall, usage.ru_maxrss / 1024.0
+        code = os.waitstatus_to_exitcode(status)
+        if code != 0:
+            raise RuntimeError(f'{bag}: compare exited with {code}')
+        n = json.loads((Path(out) / 'summary.json').read_text())['bags'][0]['samples']
+    return n, n * 7 * 8 / 1e6, wall, usage.ru_maxrss / 1024.0
 
 
 def compare_run(bags: list[Path], jobs: int) -> float:
