@@ -88,8 +88,11 @@ def test_replay_parity_over_dds(isolated_ros, tmp_path):
         assert list(saved['static']) == ['base_link>imu_link']
     else:
         assert os.environ.get('IMU_VELOCITY_REQUIRE_TF2') != '1', 'tf2_msgs not importable in the collector'
+    def sample_of(stamps: np.ndarray) -> np.ndarray:
+        return np.searchsorted(imu.t, stamps - 1e-6)
+
     # every odometry message answers one IMU sample, in order
-    matched = np.searchsorted(imu.t, rows[:, 0] - 1e-6)
+    matched = sample_of(rows[:, 0])
     assert np.all(np.diff(matched) > 0) and matched[-1] < len(imu)
     np.testing.assert_allclose(rows[:, 0], imu.t[matched], atol=1e-6)
     # the offline filter over the samples the estimator took (a sample lost on the way changes the path by
@@ -97,7 +100,7 @@ def test_replay_parity_over_dds(isolated_ros, tmp_path):
     taken = np.zeros(len(imu), dtype=bool)
     taken[matched] = True
     if saved['tf_available'] and len(saved['tf']):
-        taken[np.searchsorted(imu.t, saved['tf'][:, 0] - 1e-6)] = True
+        taken[sample_of(saved['tf'][:, 0])] = True
     offline, _ = planar_strapdown(replace(imu, t=imu.t[taken], accel=imu.accel[taken], gyro=imu.gyro[taken],
                                           stamp_ns=None if imu.stamp_ns is None else imu.stamp_ns[taken]),
                                   EstimatorConfig())
