@@ -27,10 +27,10 @@ L = 18
 N_ERR = 19
 _I3 = np.eye(3)
 
-SHARED_SIZE = 11
-SHARED_TIME_REVERSAL = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
+SHARED_SIZE = 15
+SHARED_TIME_REVERSAL = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0])
 """Signs of the shared state in a pass over the time-reversed recording: velocity and rates
-change sign, gravity and the accelerometer bias do not."""
+change sign; gravity, the accelerometer bias, the mount and the lever arm do not."""
 
 
 def initial_covariance(config: EstimatorConfig, still: bool, gyro_var: np.ndarray, samples: int,
@@ -81,10 +81,11 @@ def _add_tilt_or_bias(cov: np.ndarray, accel_mean: np.ndarray, sigma: float, sen
 
 @njit(cache=True)
 def shared_state(r: np.ndarray, v: np.ndarray, mount: np.ndarray, ba: np.ndarray,
-                 bg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 bg: np.ndarray, lever: float) -> tuple[np.ndarray, np.ndarray]:
     """What a forward and a time-reversed pass over one recording can be combined on, and its derivative
     by the error state: vehicle-frame velocity (3), the gravity direction's x and y in the sensor frame,
-    the accelerometer bias (3) and the gyro bias (3). Position and heading are left out: the two passes
+    the accelerometer bias (3), the gyro bias (3), the sensor's mount in the vehicle (3) and its lever arm
+    (what both passes learn of one sensor in one car). Position and heading are left out: the two passes
     start from different places. Compiled (numba), as the filter's batch loop computes it."""
     w, body = vehicle_velocity(r, v, mount)
     q = np.empty(SHARED_SIZE)
@@ -102,6 +103,17 @@ def shared_state(r: np.ndarray, v: np.ndarray, mount: np.ndarray, ba: np.ndarray
     for i in range(3):
         j[5 + i, 9 + i] = 1.0
         j[8 + i, 12 + i] = 1.0
+    # the mount as the axis-angle vector's sin-scaled form, vee((C - C^T) / 2); under C <- (I + [e]) C it
+    # moves by (tr(C) I - C) e / 2
+    q[11] = 0.5 * (mount[2, 1] - mount[1, 2])
+    q[12] = 0.5 * (mount[0, 2] - mount[2, 0])
+    q[13] = 0.5 * (mount[1, 0] - mount[0, 1])
+    trace = mount[0, 0] + mount[1, 1] + mount[2, 2]
+    for i in range(3):
+        for k in range(3):
+            j[11 + i, 15 + k] = 0.5 * ((trace if i == k else 0.0) - mount[i, k])
+    q[14] = lever
+    j[14, 18] = 1.0
     return q, j
 
 

@@ -19,7 +19,7 @@ from numba import njit
 
 from .error_state import shared_covariance, shared_state
 from .filter_core import DONE, NEEDS_PYTHON, advance, has_room_for_a_sample, write_row
-from .filter_layout import K_SAMPLES, X_INITIALISED, X_T, arrays_view
+from .filter_layout import K_SAMPLES, X_INITIALISED, X_LEVER, X_T, arrays_view
 from .stop_finder import NO_EVENT, segment_step, share_due, share_into
 from .strapdown_kernels import all_finite
 
@@ -56,7 +56,7 @@ def run_in(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray, cfg: np.nda
             return i, code
         write_row(a, cfg, gyro[i], out[i])
         if share_slot.size and share_slot[i] >= 0:
-            q, j = shared_state(a.R, a.v, a.mount, a.ba, a.bg)
+            q, j = shared_state(a.R, a.v, a.mount, a.ba, a.bg, a.scalars[X_LEVER])
             shared[share_slot[i]] = q
             shared_cov_row = shared_cov[share_slot[i]]
             shared_covariance(j, a.P, shared_cov_row)

@@ -6,7 +6,7 @@ stretch of the samples, as the still-start calibration sees one), the samples
 since the previous stop, up to the last still one, are run once more,
 time-reversed (time and rates negated, specific force unchanged: the vehicle
 drives backwards from this stop), by a fresh filter that calibrates on the stop. At each sample the two
-passes' estimates of what they share (vehicle-frame velocity, tilt, biases:
+passes' estimates of what they share (vehicle-frame velocity, tilt, biases, mount, lever arm:
 :meth:`StrapdownEstimator.shared_state`), each built from the samples on its
 side only, are combined by their covariances. Heading is the forward pass's;
 the path is the integral of the combined velocity, continued from the end of

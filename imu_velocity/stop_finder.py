@@ -20,7 +20,7 @@ from numba import njit
 
 from .error_state import shared_covariance, shared_state
 from .filter_core import R_CALIBRATING, R_STILL, R_T, R_VB
-from .filter_layout import (C_STILL, C_STILL_END, X_FAULT, X_HAS_FLOOR, X_STARTED_STILL, FilterArrays, arrays_view,
+from .filter_layout import (C_STILL, C_STILL_END, X_FAULT, X_HAS_FLOOR, X_LEVER, X_STARTED_STILL, FilterArrays, arrays_view,
                             turn_tolerance_of)
 from .standstill_kernels import BROKEN, STRETCH, STRETCH_SIZE, stretch_add, stretch_still_span
 
@@ -104,7 +104,7 @@ def share_due(seg: np.ndarray, row: np.ndarray) -> bool:
 @njit(cache=True, inline='always')
 def share_into(a: FilterArrays, shared: np.ndarray, shared_cov: np.ndarray, flags: np.ndarray) -> None:
     """The pass's shared state, its covariance and its flags (``SHARE_SIZE``) into these rows."""
-    q, j = shared_state(a.R, a.v, a.mount, a.ba, a.bg)
+    q, j = shared_state(a.R, a.v, a.mount, a.ba, a.bg, a.scalars[X_LEVER])
     shared[:] = q
     shared_covariance(j, a.P, shared_cov)
     flags[0] = 1.0 if a.scalars[X_FAULT] else 0.0

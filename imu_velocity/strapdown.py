@@ -454,7 +454,7 @@ class StrapdownEstimator:
         return q, covariance
 
     def _shared_jacobian(self) -> tuple[np.ndarray, np.ndarray]:
-        return shared_state(self.R, self.v, self.mount, self.ba, self.bg)
+        return shared_state(self.R, self.v, self.mount, self.ba, self.bg, self.lever)
 
     # ------------------------------------------------------------ output
 
