@@ -99,15 +99,21 @@ moving-starts: venv
 # (~7 min each on 2 cores; the other settings as configured), then the README's table of left-out
 # against in-sample scores. `make loo` chooses the gyro bias random walk;
 # `make loo LOO_PARAM=health.standstill_s LOO_VALUES="8 15 30"` another setting
+comma := ,
 LOO_PARAM ?= noise.gyro_bias_random_walk
 LOO_VALUES ?= 1.5e-5 3e-5 6e-5
+# LOO_MOVING_STARTS=1: each value also on the moving starts (bench/moving_starts.py), their rows scored with the suite's
 loo: venv
 	mkdir -p out/loo
 	for v in $(LOO_VALUES); do \
 	  $(BIN)/python bench/robustness.py --data $(DATA) --set $(LOO_PARAM)=$$v \
 	    --json-rows out/loo/$(LOO_PARAM)__$$v.json > out/loo/$(LOO_PARAM)__$$v.log || exit 1; \
-	  tail -1 out/loo/$(LOO_PARAM)__$$v.log; done
-	$(BIN)/python bench/loo.py $(foreach v,$(LOO_VALUES),$(v)=out/loo/$(LOO_PARAM)__$(v).json) \
+	  tail -1 out/loo/$(LOO_PARAM)__$$v.log; \
+	  if [ -n "$(LOO_MOVING_STARTS)" ]; then \
+	    $(BIN)/python bench/moving_starts.py --data $(DATA) --set $(LOO_PARAM)=$$v \
+	      --json-rows out/loo/$(LOO_PARAM)__$$v.moving.json > out/loo/$(LOO_PARAM)__$$v.moving.log || exit 1; \
+	    tail -1 out/loo/$(LOO_PARAM)__$$v.moving.log; fi; done
+	$(BIN)/python bench/loo.py $(foreach v,$(LOO_VALUES),$(v)=out/loo/$(LOO_PARAM)__$(v).json$(if $(LOO_MOVING_STARTS),$(comma)out/loo/$(LOO_PARAM)__$(v).moving.json)) \
 	  --method both --readme README.md --block $(LOO_PARAM)
 
 # numba's cache follows each module's own source only: after editing a compiled module, drop it all

@@ -1,9 +1,10 @@
 """Leave-one-drive-out choice of a setting, from robustness runs (bench/robustness.py --json-rows).
 
-    python bench/loo.py NAME=rows.json [NAME=rows.json ...] [--method kalman|kalman_forward|both]
+    python bench/loo.py NAME=rows.json[,more.json] [NAME=rows.json ...] [--method kalman|kalman_forward|both]
                         [--readme README.md [--block NAME]]
 
-Each file holds one setting's rows (every drive × change). For each drive left out, the setting with the
+Each file holds one setting's rows (every drive × change); files joined by commas are one setting's rows
+together (the robustness suite's and the moving starts', say). For each drive left out, the setting with the
 lowest score on the *other* drives is chosen, and the left-out drive's score under that choice is
 reported beside its in-sample score (under the setting chosen on all drives). A drive's score is the
 median |distance error| over its cases; a diverged case counts as 100 % (``both``: the mean of the two
@@ -109,15 +110,16 @@ def loo_table(settings: dict[str, dict[str, float]]) -> tuple[str, dict]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('runs', nargs='+', metavar='NAME=ROWS.json')
+    parser.add_argument('runs', nargs='+', metavar='NAME=ROWS.json[,ROWS.json]')
     parser.add_argument('--method', default='both', choices=('kalman', 'kalman_forward', 'both'))
     parser.add_argument('--readme', default=None, help=f'fill the {TABLE_START} block of this file')
     parser.add_argument('--block', default=None, help='fill <!-- loo:NAME:start --> instead (one block per setting)')
     args = parser.parse_args(argv)
     settings: dict[str, dict[str, float]] = {}
     for item in args.runs:
-        name, _, path = item.rpartition('=')
-        settings[name] = drive_scores(json.loads(Path(path).read_text()), args.method)
+        name, _, paths = item.rpartition('=')
+        rows = [row for path in paths.split(',') for row in json.loads(Path(path).read_text())]
+        settings[name] = drive_scores(rows, args.method)
     text, summary = loo_table(settings)
     print(text)
     if args.readme:

@@ -26,6 +26,7 @@ velocity_estimator:
       period_s: 0.5
       lever_arm_m: 1.0
       mount_tilt_sigma_deg: 2.0
+      moving_start_level_tilt_sigma_deg: 15.0
     smoothing:
       nhc_lateral_sigma: 0.2
       nhc_vertical_sigma: 1.0

@@ -139,6 +139,10 @@ class NhcConfig:
         1.0, 'prior std of that distance, m (0 = take it as given)', low=0.0, high=20.0)
     level_tilt_sigma_deg: float = param(
         0.0, 'std of a prior that the vehicle stays as level as at the start (0 = off), deg', low=0.0, high=90.0)
+    moving_start_level_tilt_sigma_deg: float = param(
+        15.0, 'the same prior for a start already moving, until its first standstill: its gyro bias is not known '
+        'until then, and nothing else holds the tilt it drifts into (the smoother\'s passes, which know the '
+        'bias from a stop, go without; 0 = off; chosen leave-one-drive-out, make loo), deg', low=0.0, high=90.0)
     min_speed: float = param(0.5, 'apply only above this speed, m/s', low=0.0, high=100.0)
     period_s: float = param(
         0.5, 'apply at most this often: the constraint errors are correlated, not white per sample, s (chosen '

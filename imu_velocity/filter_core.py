@@ -20,12 +20,14 @@ from numba import njit
 
 from .filter_layout import (C_ACCEL_DENSITY, C_ACCEL_RANGE, C_ACCEL_WALK, C_GATE1, C_GATING, C_GYRO_DENSITY,
                             C_GYRO_RANGE, C_GYRO_WALK, C_HEALTH, C_MAX_DT, C_MAX_REJECTIONS, C_NHC, C_NHC_LATERAL,
-                            C_NHC_LEVEL_TILT_DEG, C_NHC_MIN_SPEED, C_NHC_PERIOD, C_NHC_VERTICAL, C_NIS_WINDOW,
+                            C_NHC_LEVEL_TILT_DEG, C_NHC_MIN_SPEED, C_NHC_MOVING_LEVEL_TILT_DEG, C_NHC_PERIOD,
+                            C_NHC_VERTICAL, C_NIS_WINDOW,
                             C_STILL, C_STILL_END, C_STILL_MAX_SPEED, C_ZUPT, C_ZUPT_SIGMA, K_GAPS, K_GATED,
                             K_NHC_UPDATES, K_REJECTIONS, K_SATURATED, K_SPIKES_CLIPPED, K_STILL,
                             K_ZUPT_ROLLBACKS, K_ZUPT_UPDATES, N_ERR, U_NHC, U_ZARU, U_ZUPT, X_ACCEL_DENSITY,
                             X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC, X_LAST_STILL, X_LEVER,
-                            X_FAULT, X_MOVING_SINCE, X_NHC_COUNT, X_REPLAYING, X_T, FilterArrays, arrays_view, detector_window_of,
+                            X_FAULT, X_MOVING_SINCE, X_NHC_COUNT, X_REPLAYING, X_SMOOTHER_PASS, X_STARTED_STILL, X_T,
+                            FilterArrays, arrays_view, detector_window_of,
                             late_window_of, speed_of, vehicle_velocity_of)
 from .health import health_innovation
 from .kernels import window_push
@@ -117,11 +119,23 @@ def _zupt(a: FilterArrays, cfg: np.ndarray, gyro: np.ndarray) -> None:
 def _nhc(a: FilterArrays, cfg: np.ndarray, mean_body_velocity: np.ndarray, yaw_rate: float) -> None:
     """Mean vehicle-frame (lateral, vertical) velocity and yaw rate over the last period."""
     innovation, h, r = nhc_measurement(a.R, a.v, a.mount, a.scalars[X_LEVER], mean_body_velocity, yaw_rate,
-                                       cfg[C_NHC_LATERAL], cfg[C_NHC_VERTICAL], cfg[C_NHC_LEVEL_TILT_DEG])
+                                       cfg[C_NHC_LATERAL], cfg[C_NHC_VERTICAL], _level_tilt_sigma_deg(a, cfg))
     # a car cannot slide sideways or fly: an innovation past the gate means the filter is off, and dropping
     # the constraint would let it drift further, so it is weakened, not dropped
     if correct(a, cfg, U_NHC, innovation, h, r, True):
         a.counts[K_NHC_UPDATES] += 1
+
+
+@njit(cache=True, inline='always')
+def _level_tilt_sigma_deg(a: FilterArrays, cfg: np.ndarray) -> float:
+    """The level prior's std: a start already moving has its own until the first standstill tells it the
+    gyro bias (not in a smoother's pass, which is told it from a stop); 0: none."""
+    sigma = cfg[C_NHC_LEVEL_TILT_DEG]
+    moving = cfg[C_NHC_MOVING_LEVEL_TILT_DEG]
+    s = a.scalars
+    if moving > 0.0 and not s[X_STARTED_STILL] and not s[X_SMOOTHER_PASS] and a.counts[K_ZUPT_UPDATES] == 0:
+        return moving if sigma <= 0.0 else min(sigma, moving)
+    return sigma
 
 
 @njit(cache=True, inline='always')

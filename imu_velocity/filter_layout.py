@@ -29,11 +29,12 @@ N_ERR = 19
  C_GATING, C_SPIKE_SIGMA, C_MAX_REJECTIONS, C_GATE1, C_GATE2, C_GATE3, C_GATE4,
  C_STILL, _S1, _S2, _S3, _S4, _S5, C_STILL_MAX_SPEED,
  C_ZUPT, C_ZUPT_SIGMA,
- C_NHC, C_NHC_LATERAL, C_NHC_VERTICAL, C_NHC_LEVEL_TILT_DEG, C_NHC_MIN_SPEED, C_NHC_PERIOD,
+ C_NHC, C_NHC_LATERAL, C_NHC_VERTICAL, C_NHC_LEVEL_TILT_DEG, C_NHC_MOVING_LEVEL_TILT_DEG, C_NHC_MIN_SPEED,
+ C_NHC_PERIOD,
  C_HEALTH, C_MAX_SPEED, C_MAX_REVERSE, C_MAX_MOUNT_SHIFT_DEG, C_MAX_BIAS_SHIFT_DPS, C_STANDSTILL_S,
  C_CLEAR_STANDSTILL_S, C_HEALTH_CAUTIOUS, C_NIS_WINDOW, C_MAX_MEAN_NIS,
  C_SMOOTHING_CAUTIOUS, C_REVERSE_LIMIT, C_CALIBRATION_S,
- C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(47)
+ C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(48)
 C_STILL_END = C_STILL + STILL_SIZE
 
 SPIKE_FLOOR = 1.5
@@ -72,7 +73,8 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
                      g.enabled, g.spike_sigma, g.max_consecutive_rejections, *_chi2_gates(g.chi2_probability),
                      s.window_s, s.max_window_s, s.accel_std, s.gyro_rate, s.linear_accel, s.max_vibration, s.max_speed,
                      z.enabled, z.velocity_sigma,
-                     h.enabled, h.lateral_sigma, h.vertical_sigma, h.level_tilt_sigma_deg, h.min_speed, h.period_s,
+                     h.enabled, h.lateral_sigma, h.vertical_sigma, h.level_tilt_sigma_deg,
+                     h.moving_start_level_tilt_sigma_deg, h.min_speed, h.period_s,
                      a.enabled, a.max_speed, a.max_reverse_speed, a.max_mount_shift_deg, a.max_gyro_bias_shift_dps,
                      a.standstill_s, a.clear_standstill_s, a.cautious_reinit, a.nis_window, a.max_mean_nis,
                      c.smoothing.cautious_reinit, c.smoothing.reverse_limit, c.calibration.duration_s,

@@ -181,6 +181,25 @@ def test_level_prior_bounds_tilt_drift():
     assert abs(held.distance_error_pct) < abs(free.distance_error_pct) / 2
 
 
+def test_a_moving_start_holds_its_tilt_until_the_first_stop():
+    """A start already moving on a gyro whose bias no stop has shown (0.5 deg/s about pitch): the level
+    prior of a moving start halves the runaway; a still start, whose bias is measured, goes without it."""
+    from imu_velocity.perturbations import start_at
+
+    imu, truth = simulate(1)
+    moving, moving_truth = start_at(imu, truth, float(imu.t[0] + 0.3 * (imu.t[-1] - imu.t[0])))
+    gyro = moving.gyro.copy()
+    gyro[:, 1] += np.radians(0.5)
+    biased = ImuSeries(moving.t, moving.accel, gyro)
+    v0 = round(float(moving_truth.speed[0]), 2)
+    free, _, free_path = run(biased, moving_truth, initial_speed=v0, nhc__moving_start_level_tilt_sigma_deg=0.0)
+    held, _, held_path = run(biased, moving_truth, initial_speed=v0, nhc__moving_start_level_tilt_sigma_deg=15.0)
+    assert abs(held.distance_error_pct) < 0.6 * abs(free.distance_error_pct)
+    assert held_path.speed.max() < 0.7 * free_path.speed.max()
+    still_start = [run(imu, truth, nhc__moving_start_level_tilt_sigma_deg=sigma)[2] for sigma in (0.0, 15.0)]
+    np.testing.assert_array_equal(still_start[0].xy, still_start[1].xy)
+
+
 def test_still_start_found_on_an_idling_engine():
     """Engine shake makes single gyro samples noisy (0.05 rad/s rms, as on rtklib_drive0708); the block
     means still agree, so the start calibrates instead of waiting out max_wait_s."""
