@@ -20,7 +20,7 @@ from numba import njit
 
 from .error_state import shared_covariance, shared_state
 from .filter_core import R_CALIBRATING, R_STILL, R_T, R_VB
-from .filter_layout import (C_STILL, C_STILL_END, X_FAULT, X_HAS_FLOOR, X_LEVER, X_STARTED_STILL, FilterArrays, arrays_view,
+from .filter_layout import (C_CALIBRATION_S, C_STILL, C_STILL_END, X_FAULT, X_HAS_FLOOR, X_LEVER, X_STARTED_STILL, FilterArrays, arrays_view,
                             turn_tolerance_of)
 from .standstill_kernels import BROKEN, STRETCH, STRETCH_SIZE, stretch_add, stretch_still_span
 
@@ -32,11 +32,12 @@ SHARED_PERIOD_S = 0.02
 MOVING_SPEED = 0.2
 """m/s: a segment ends at a stop only if the vehicle moved faster than this since the last one"""
 
-(SEG_MOVED, SEG_BROKEN_AT_START, SEG_STOP0, SEG_STOP1, SEG_START_T, SEG_SHARE_LAST,
- SEG_SIZE) = range(STRETCH_SIZE, STRETCH_SIZE + 7)
+(SEG_MOVED, SEG_BROKEN_AT_START, SEG_STOP0, SEG_STOP1, SEG_START_T, SEG_SHARE_LAST, SEG_STOP_STRETCH,
+ SEG_STILL_SINCE, SEG_SIZE) = range(STRETCH_SIZE, STRETCH_SIZE + 9)
 """the state: the still stretch of the samples (``STRETCH_SIZE`` values), whether the vehicle moved since the
 segment began, the stretch's breaks then, the stop that will end the segment (first, last sample time; NaN:
-none yet), the segment's first sample time (NaN: none yet), the last shared state's time"""
+none yet), the segment's first sample time (NaN: none yet), the last shared state's time, the first sample time
+of the still stretch the stop lies in, since when the forward pass has said standing (NaN: it does not)"""
 NO_EVENT, CLOSE_AT_STOP, CLOSE_LONG = 0, 5, 6
 """:func:`segment_step`'s verdicts (numbered after :mod:`imu_velocity.filter_core`'s codes)"""
 SHARE_SIZE = 2
@@ -45,7 +46,7 @@ SHARE_SIZE = 2
 
 def new_segmenter() -> np.ndarray:
     seg = np.zeros(SEG_SIZE)
-    seg[SEG_STOP0] = seg[SEG_STOP1] = seg[SEG_START_T] = np.nan
+    seg[SEG_STOP0] = seg[SEG_STOP1] = seg[SEG_START_T] = seg[SEG_STOP_STRETCH] = seg[SEG_STILL_SINCE] = np.nan
     seg[SEG_SHARE_LAST] = -np.inf
     return seg
 
@@ -55,7 +56,7 @@ def start_segment(seg: np.ndarray, first_t: float) -> None:
     """A new segment, its first row at ``first_t`` (NaN: the next sample)."""
     seg[SEG_MOVED] = 0.0
     seg[SEG_BROKEN_AT_START] = seg[BROKEN]
-    seg[SEG_STOP0] = seg[SEG_STOP1] = np.nan
+    seg[SEG_STOP0] = seg[SEG_STOP1] = seg[SEG_STOP_STRETCH] = np.nan
     seg[SEG_START_T] = first_t
 
 
@@ -72,7 +73,11 @@ def segment_step(seg: np.ndarray, a: FilterArrays, cfg: np.ndarray, stop_duratio
     if math.isnan(row[R_T]) or row[R_CALIBRATING] == 1.0:
         return NO_EVENT
     n, t0, t1 = seg[STRETCH], seg[STRETCH + 1], seg[STRETCH + 2]
-    if not math.isnan(seg[SEG_STOP0]) and (n == 0 or t0 != seg[SEG_STOP0]):
+    if row[R_STILL] != 1.0:
+        seg[SEG_STILL_SINCE] = np.nan
+    elif math.isnan(seg[SEG_STILL_SINCE]):
+        seg[SEG_STILL_SINCE] = t
+    if not math.isnan(seg[SEG_STOP0]) and (n == 0 or t0 != seg[SEG_STOP_STRETCH]):
         # driving off: the segment ends with the stop's last still sample, so its backward pass calibrates on
         # the whole stop
         return CLOSE_AT_STOP
@@ -80,11 +85,13 @@ def segment_step(seg: np.ndarray, a: FilterArrays, cfg: np.ndarray, stop_duratio
     speed = math.sqrt(row[R_VB] ** 2 + row[R_VB + 1] ** 2 + row[R_VB + 2] ** 2)
     if not seg[SEG_MOVED] and seg[BROKEN] > seg[SEG_BROKEN_AT_START] and speed > MOVING_SPEED:
         seg[SEG_MOVED] = 1.0
-    # the forward pass must agree it stands: on a noisy or averaged sensor a steady cruise looks like standing
-    # to the samples, not to a filter that knows its speed
+    # the forward pass must agree it stands, and the stop begins where it does: on a noisy or averaged sensor
+    # a steady cruise, or steady braking before the halt, looks like standing to the samples, not to a filter
+    # that knows its speed and its tilt
     standing = stretch_still_span(seg[0:STRETCH_SIZE], a.bg, turn_tolerance_of(a, cfg[C_STILL + 3]))
-    if seg[SEG_MOVED] and standing >= stop_duration_s and row[R_STILL] == 1.0:
-        seg[SEG_STOP0], seg[SEG_STOP1] = t0, t1
+    agreed = t1 - max(t0, seg[SEG_STILL_SINCE]) if row[R_STILL] == 1.0 else 0.0
+    if seg[SEG_MOVED] and standing >= stop_duration_s and agreed >= min(stop_duration_s, cfg[C_CALIBRATION_S]):
+        seg[SEG_STOP0], seg[SEG_STOP1], seg[SEG_STOP_STRETCH] = max(t0, seg[SEG_STILL_SINCE]), t1, t0
     elif math.isnan(seg[SEG_STOP0]) and t - seg[SEG_START_T] > max_segment_s:
         # no stop for too long: what is held so far goes as the forward pass alone (as a drive that ends
         # moving does), and the next segment starts here

@@ -235,3 +235,39 @@ def test_a_faulty_pass_lends_the_combination_no_extrapolation():
     fused = combine(q_f, np.stack([c_f, c_f]), backward, True, np.array([False, True]))
     assert not 0.7 <= fused[0, 0] <= 3.0  # healthy: the full combination, outside both
     assert 0.7 <= fused[1, 0] <= 3.0
+
+
+def stop_found(forward_still_from: float) -> float:
+    """When the stop finder has a stop begin, fed 5 s of driving, then 6 s the samples alone show as one still
+    stretch (steady braking looks so on a noisy sensor), of which the forward pass says standing only from
+    ``forward_still_from`` on (NaN: no stop found)."""
+    from imu_velocity.filter_core import R_STILL, R_T, R_VB, ROW_SIZE
+    from imu_velocity.filter_layout import pack_config
+    from imu_velocity.error_state import SHARED_SIZE
+    from imu_velocity.stop_finder import SEG_STOP0, SHARE_SIZE, new_segmenter, segment_step_in, start_segment
+    from imu_velocity.strapdown import StrapdownEstimator
+
+    config = EstimatorConfig()
+    estimator = StrapdownEstimator(config, smoother_pass=True)
+    seg = new_segmenter()
+    start_segment(seg, np.nan)
+    rng = np.random.default_rng(2)
+    shared, covariance, flags = np.empty(SHARED_SIZE), np.empty((SHARED_SIZE, SHARED_SIZE)), np.empty(SHARE_SIZE)
+    for t in np.arange(0.0, 11.0, 0.01):
+        driving = t < 5.0
+        accel = np.array([2.0 * (-1) ** int(t / 0.5) if driving else 0.0, 0.0, 9.81]) + rng.normal(0, 0.01, 3)
+        row = np.full(ROW_SIZE, 0.0)
+        row[R_T], row[R_VB] = t, 5.0 if driving else 0.0
+        row[R_STILL] = 1.0 if t >= forward_still_from else 0.0
+        segment_step_in(*estimator._arena, seg, pack_config(config), config.smoothing.stop_duration_s,
+                        config.smoothing.max_segment_s, float(t), accel, np.zeros(3), row, shared, covariance, flags)
+    return float(seg[SEG_STOP0])
+
+
+def test_a_stop_begins_where_the_forward_pass_agrees_it_stands():
+    """Steady braking before the halt is one still stretch to the samples of a noisy sensor: the stop (which the
+    backward pass calibrates on) begins where the forward pass, knowing its speed and tilt, says standing, and
+    needs the still start's calibration time of it."""
+    assert np.isnan(stop_found(10.5))  # the forward pass agrees for 0.5 s: no stop to calibrate on
+    assert stop_found(8.0) == pytest.approx(8.0, abs=0.011)
+    assert stop_found(5.0) > 5.0  # the samples' stretch starts after the driving's last block
