@@ -21,6 +21,8 @@ from .strapdown import StrapdownEstimator
 
 __all__ = ['FAULTED_DOUBT', 'BackwardPass', 'Rows', 'SharedTrack', 'combine', 'weighed', 'without_late_ends']
 
+FUSE_BLOCK = 4096
+"""shared states :func:`combine` combines at a time"""
 FAULTED_DOUBT = 100.0
 """a faulty pass's shared covariance is taken this many times wider in the combination"""
 
@@ -132,15 +134,20 @@ def weighed(covariances: np.ndarray, faulted: np.ndarray) -> np.ndarray:
 def combine(q_f: np.ndarray, c_f: np.ndarray, backward: BackwardPass, forward_started_still: bool,
              faulted_f: np.ndarray) -> np.ndarray:
     """Vehicle-frame (forward, lateral) velocity at the shared-state instants: the two passes'
-    shared states combined by their covariances (NaN where neither pass has one)."""
+    shared states combined by their covariances (NaN where neither pass has one). The rows are combined
+    :data:`FUSE_BLOCK` at a time: a segment's covariances, and each temporary of them, are tens of MB."""
     flip = SHARED_TIME_REVERSAL
+    signs = np.outer(flip, flip)
     q_b = backward.shared * flip
-    c_b = backward.covariance * np.outer(flip, flip)
     fused = np.full((q_f.shape[0], 2), np.nan)
     known_f, known_b = np.isfinite(q_f[:, 0]), np.isfinite(q_b[:, 0])
     both = known_f & known_b
-    fused[both] = _fuse(q_f[both], c_f[both], q_b[both], c_b[both])[:, 0:2]
-    _velocities_alone(fused, both & (faulted_f | backward.faulted), q_f, c_f, q_b, c_b)
+    rows = np.flatnonzero(both)
+    for start in range(0, rows.size, FUSE_BLOCK):
+        block = rows[start:start + FUSE_BLOCK]
+        fused[block] = _fuse(q_f[block], c_f[block], q_b[block], backward.covariance[block] * signs)[:, 0:2]
+    # the velocities' own block of the covariance is the same in either time direction
+    _velocities_alone(fused, both & (faulted_f | backward.faulted), q_f, c_f, q_b, backward.covariance)
     # where one pass is still calibrating it knows the vehicle stands (if its start was still);
     # otherwise the other pass is all there is
     only_f = known_f & ~known_b
@@ -162,7 +169,7 @@ def _velocities_alone(fused: np.ndarray, where: np.ndarray, q_f: np.ndarray, c_f
     if not outside.any():
         return
     idx = np.flatnonzero(where)[outside]
-    fused[idx] = _fuse(q_f[idx][:, 0:2], c_f[idx][:, 0:2, 0:2], q_b[idx][:, 0:2], c_b[idx][:, 0:2, 0:2])
+    fused[idx] = _fuse(q_f[idx, 0:2], c_f[idx, 0:2, 0:2], q_b[idx, 0:2], c_b[idx, 0:2, 0:2])
 
 
 def _fuse(q_f: np.ndarray, c_f: np.ndarray, q_b: np.ndarray, c_b: np.ndarray) -> np.ndarray:
