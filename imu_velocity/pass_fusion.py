@@ -2,8 +2,8 @@
 
 A forward pass keeps its shared state (:meth:`~imu_velocity.strapdown.StrapdownEstimator.shared_state`:
 vehicle-frame velocity, tilt, biases, mount, lever arm) at most every
-:data:`~imu_velocity.stop_finder.SHARED_PERIOD_S` (:class:`SharedTrack`); the time-reversed pass from the stop gives its own at the same samples
-(:class:`BackwardPass`); :func:`combine` weighs the two by their covariances. Also the growing row table
+:data:`~imu_velocity.stop_finder.SHARED_PERIOD_S` (:class:`SharedTrack`); the time-reversed pass from the stop
+gives its own at the same samples (:class:`BackwardPass`); :func:`combine` weighs the two by their covariances. Also the growing row table
 the smoother holds a segment in (:class:`Rows`). ROS-free.
 """
 

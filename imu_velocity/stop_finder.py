@@ -2,7 +2,8 @@
 
 :class:`~imu_velocity.smoothing.StopSmoother` ends a segment when the vehicle drives off after a stop of
 ``smoothing.stop_duration_s`` (a still stretch of the samples alone, as the backward pass's still-start
-calibration will see one, that the forward filter agrees is standing, after the vehicle has moved), or
+calibration will see one, after the vehicle has moved, of which the forward filter has said standing for the
+calibration time: the stop begins there), or
 when a drive has gone ``smoothing.max_segment_s`` without one. :func:`segment_step` is that test for one
 sample (``SEG_*`` state: the still stretch, whether the vehicle moved, the stop found), and
 :func:`share_due` the forward pass's shared state every :data:`SHARED_PERIOD_S`; the batch loop
@@ -20,8 +21,8 @@ from numba import njit
 
 from .error_state import shared_covariance, shared_state
 from .filter_core import R_CALIBRATING, R_STILL, R_T, R_VB
-from .filter_layout import (C_CALIBRATION_S, C_STILL, C_STILL_END, X_FAULT, X_HAS_FLOOR, X_LEVER, X_STARTED_STILL, FilterArrays, arrays_view,
-                            turn_tolerance_of)
+from .filter_layout import (C_CALIBRATION_S, C_STILL, C_STILL_END, X_FAULT, X_HAS_FLOOR, X_LEVER, X_STARTED_STILL,
+                            FilterArrays, arrays_view, turn_tolerance_of)
 from .standstill_kernels import BROKEN, STRETCH, STRETCH_SIZE, stretch_add, stretch_still_span
 
 __all__ = ['CLOSE_AT_STOP', 'CLOSE_LONG', 'NO_EVENT', 'SEG_SIZE', 'SHARED_PERIOD_S', 'new_segmenter', 'segment_step',
@@ -89,9 +90,9 @@ def segment_step(seg: np.ndarray, a: FilterArrays, cfg: np.ndarray, stop_duratio
     # a steady cruise, or steady braking before the halt, looks like standing to the samples, not to a filter
     # that knows its speed and its tilt
     standing = stretch_still_span(seg[0:STRETCH_SIZE], a.bg, turn_tolerance_of(a, cfg[C_STILL + 3]))
-    agreed = t1 - max(t0, seg[SEG_STILL_SINCE]) if row[R_STILL] == 1.0 else 0.0
-    if seg[SEG_MOVED] and standing >= stop_duration_s and agreed >= min(stop_duration_s, cfg[C_CALIBRATION_S]):
-        seg[SEG_STOP0], seg[SEG_STOP1], seg[SEG_STOP_STRETCH] = max(t0, seg[SEG_STILL_SINCE]), t1, t0
+    first = max(t0, seg[SEG_STILL_SINCE]) if row[R_STILL] == 1.0 else t1
+    if seg[SEG_MOVED] and standing >= stop_duration_s and t1 - first >= min(stop_duration_s, cfg[C_CALIBRATION_S]):
+        seg[SEG_STOP0], seg[SEG_STOP1], seg[SEG_STOP_STRETCH] = first, t1, t0
     elif math.isnan(seg[SEG_STOP0]) and t - seg[SEG_START_T] > max_segment_s:
         # no stop for too long: what is held so far goes as the forward pass alone (as a drive that ends
         # moving does), and the next segment starts here
