@@ -61,14 +61,14 @@ def run_case(args: tuple[str, str, str, int, str | None, dict]) -> dict:
     initial = float(truth.speed[0]) if truth.speed is not None and truth.speed.size else 0.0
     if initial > 0.3:
         estimator = replace(estimator, initial_speed=round(initial, 2))
-    result = compare_recording(f'{drive}/{change}', series, truth, CompareConfig(), estimator, methods=FILTERS)
+    result = compare_recording(f'{drive}/{change}', series, truth, CompareConfig(), estimator, methods=FILTERS,
+                               keep_paths=False)
     limit = 2.0 * float(np.max(truth.speed)) + 5.0 if truth.speed is not None else float('inf')
     row = {'drive': drive, 'change': change, 'rate_hz': round(series.rate_hz, 1),
            'initial_speed': estimator.initial_speed}
     for method in FILTERS:
-        path = result.paths[method]
         row[method] = result.scores[method].distance_error_pct
-        row[f'{method}_max_speed'] = float(np.max(path.speed)) if path.speed.size else 0.0
+        row[f'{method}_max_speed'] = result.scores[method].max_speed_mps
     row['diverged'] = any(row[f'{m}_max_speed'] > limit for m in FILTERS)
     return row
 

@@ -18,8 +18,8 @@ import numpy as np
 from . import rawbag
 from .errors import BagError, InputFormatError
 from .mpu6050 import with_pinned_ranges
-from .cdr_columns import ImuColumns, decode_imu, decode_odometry
-from .rawbag import NotHandled
+from .cdr_columns import ImuColumns, ImuColumnsBuilder, decode_odometry
+from .rawbag import MessageKeeper, NotHandled, RawMessages
 from .rotation import yaw_from_quaternion
 from .types import GroundTruth, ImuSeries, check_timestamps
 
@@ -203,13 +203,20 @@ class _Wanted:
         return name in _topic_names(self.topic) if self.topic else kind == self.msgtype
 
 
-def _raw_messages(path: Path, wants: list[_Wanted]) -> list[tuple[list[bytes], list[str]]]:
+def _raw_messages(path: Path, wants: list[_Wanted]) -> list[tuple[list[MessageKeeper], list[str]]]:
     """The fast path's messages, every wanted topic in one pass over the files: for each of ``wants``
-    the raw CDR of its topic (:func:`_choose_topic`) and what was lost (a file cut off: what comes
+    the keepers of its topic's messages (:func:`_choose_topic`; an IMU topic's decoded into columns as they
+    are found, :class:`ImuColumnsBuilder`, another's bytes) and what was lost (a file cut off: what comes
     before the cut is read). NotHandled for what :mod:`rawbag` does not read."""
     files, stated = _storage_files(path)
-    scans = [(file, rawbag.scan(file, lambda name, kind: any(w.matches(name, kind) for w in wants)))
-             for file in files]
+    keepers: dict[str, MessageKeeper] = {}
+
+    def keep(name: str, kind: str) -> MessageKeeper | None:
+        if not any(w.matches(name, kind) for w in wants):
+            return None
+        return keepers.setdefault(name, ImuColumnsBuilder() if kind == IMU_TYPE else RawMessages())
+
+    scans = [(file, rawbag.scan(file, keep)) for file in files]
     types: dict[str, str] = {}
     counts: dict[str, int] = {}
     for _, raw in scans:
@@ -223,28 +230,32 @@ def _raw_messages(path: Path, wants: list[_Wanted]) -> list[tuple[list[bytes], l
         notes = []
         for file, raw in scans:
             if raw.problem is not None:
-                n = sum(len(kept) for name, kept in raw.messages.items() if want.matches(name, types.get(name, '')))
+                n = sum(kept for name, kept in raw.kept.items() if want.matches(name, types.get(name, '')))
                 notes.append(f'{file.name}: {raw.problem}; {n} {what} messages read from it')
         try:
-            chosen = _choose_topic(path, topics, want.topic, want.msgtype, want.required)
+            chosen = [t for t in _choose_topic(path, topics, want.topic, want.msgtype, want.required)
+                      if t.name in keepers]
         except BagError as exc:
             raise BagError(f'{exc}' + (f' ({"; ".join(notes)})' if notes else '')) from None
-        messages = {t.name: [m for _, raw in scans for m in raw.messages.get(t.name, [])] for t in chosen}
-        notes += [f'{stated[t.name] - len(messages[t.name])} of the {stated[t.name]} messages metadata.yaml '
+        notes += [f'{stated[t.name] - len(keepers[t.name])} of the {stated[t.name]} messages metadata.yaml '
                   f'states on {t.name} are not in the file' for t in chosen
-                  if len(messages[t.name]) < stated.get(t.name, 0)]
-        out.append(([m for t in chosen for m in messages[t.name]], notes))
+                  if len(keepers[t.name]) < stated.get(t.name, 0)]
+        out.append(([keepers[t.name] for t in chosen], notes))
     return out
 
 
-def _imu_columns(path: Path, kept: list[bytes], notes: list[str]) -> ImuColumns:
-    """The fast path of :func:`read_imu`: the IMU topic's raw messages decoded as columns (what was lost
-    added to ``notes``)."""
-    if not kept:
+def _imu_columns(path: Path, kept: list[MessageKeeper], notes: list[str]) -> ImuColumns:
+    """The fast path of :func:`read_imu`: the IMU topic's messages as columns (what was lost added to
+    ``notes``); NotHandled when none is a little-endian CDR Imu."""
+    total = sum(map(len, kept))
+    if not total:
         raise BagError(f'{path}: the IMU topic has no messages' + (f' ({"; ".join(notes)})' if notes else ''))
-    columns = decode_imu(kept)
+    parts = [k.columns() for k in kept if len(k)]
+    columns = parts[0] if len(parts) == 1 else ImuColumns(
+        np.concatenate([p.stamp_ns for p in parts]), np.concatenate([p.accel for p in parts]),
+        np.concatenate([p.gyro for p in parts]), parts[0].frame_id, sum(p.undecodable for p in parts))
     if columns.undecodable:
-        notes.append(f'{columns.undecodable} of {len(kept)} IMU messages are not sensor_msgs/Imu CDR (damaged), '
+        notes.append(f'{columns.undecodable} of {total} IMU messages are not sensor_msgs/Imu CDR (damaged), '
                      'left out')
     return columns
 
@@ -310,7 +321,7 @@ def read_truth(path: Path, topic: str | None = None) -> GroundTruth | None:
         [(raw, notes)] = _raw_messages(path, [_Wanted(topic, ODOM_TYPE, bool(topic))])
     except NotHandled:
         return _truth_of(path, _truth_objects(path, topic))
-    return _truth_of_raw(path, raw, notes)
+    return _truth_of_raw(path, _bytes_of(raw), notes)
 
 
 def read_imu_and_truth(path: Path, imu_topic: str | None = None,
@@ -322,7 +333,12 @@ def read_imu_and_truth(path: Path, imu_topic: str | None = None,
             path, [_Wanted(imu_topic, IMU_TYPE, True), _Wanted(truth_topic, ODOM_TYPE, bool(truth_topic))])
     except NotHandled:
         return read_imu(path, imu_topic), read_truth(path, truth_topic)
-    return _imu_series(path, _imu_columns(path, kept, imu_notes), imu_notes), _truth_of_raw(path, raw, truth_notes)
+    return (_imu_series(path, _imu_columns(path, kept, imu_notes), imu_notes),
+            _truth_of_raw(path, _bytes_of(raw), truth_notes))
+
+
+def _bytes_of(kept: list[MessageKeeper]) -> list[bytes]:
+    return [m for keeper in kept for m in keeper.messages]
 
 
 def _truth_of_raw(path: Path, raw: list[bytes], notes: list[str]) -> GroundTruth | None:

@@ -62,7 +62,8 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
             for line in truth.notes:
                 print(f'warning: {bag}: {line}', file=sys.stderr)
         result = compare_recording(name, series, truth, compare, estimator,
-                                   _watched(_progress(name) if progress else None), threads=threads)
+                                   _watched(_progress(name) if progress else None), threads=threads,
+                                   keep_paths=figures or odometry_bag)
         for line in result.series.skipped[len(series.skipped):]:
             print(f'warning: {bag}: {line}', file=sys.stderr)
         files = write_bag_outputs(result, out) if figures else {}

@@ -10,15 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .imu_cdr_kernel import gather_imu
 from .rawbag import NotHandled
 
-__all__ = ['ImuColumns', 'OdometryColumns', 'decode_imu', 'decode_odometry', 'stamp_seconds']
+__all__ = ['ImuColumns', 'ImuColumnsBuilder', 'OdometryColumns', 'decode_imu', 'decode_odometry', 'stamp_seconds']
 
-_IMU_DOUBLES = 37
-"""orientation (4), its covariance (9), angular velocity (3), its covariance (9), linear acceleration (3),
-its covariance (9)"""
-_RATE_AT, _ACCEL_END = 13, 28
-"""where the angular velocity starts and the linear acceleration ends, in doubles"""
 _CDR_LE = b'\x00\x01'
 _ODOMETRY_DOUBLES = 85
 """pose (position 3, orientation 4), its covariance (36), twist (linear 3, angular 3), its covariance (36)"""
@@ -45,41 +41,83 @@ class ImuColumns:
         return stamp_seconds(self.stamp_ns)
 
 
+class ImuColumnsBuilder:
+    """sensor_msgs/Imu messages (little-endian CDR) decoded into columns as a bag's reader finds them, a
+    batch at a time (:class:`~imu_velocity.rawbag.MessageKeeper`): only the stamp and the six doubles of
+    each are kept (:func:`~imu_velocity.imu_cdr_kernel.gather_imu`), in arrays sized by what the bag states
+    (:meth:`reserve`) or grown. A message that is not little-endian CDR or too short for its layout (a
+    damaged record's bytes) is left out and counted."""
+
+    def __init__(self) -> None:
+        self.added = 0
+        """messages given, decodable or not"""
+        self._kept = 0
+        self._reserved = 0
+        self._stamp_ns = np.empty(0, np.int64)
+        self._rate = np.empty((0, 24), np.uint8)
+        self._accel = np.empty((0, 24), np.uint8)
+        self._log_times = np.empty(0, np.uint64)
+        self._frame: tuple[int, str] | None = None
+        """(log time, frame_id) of the earliest message kept"""
+
+    def __len__(self) -> int:
+        return self.added
+
+    def reserve(self, more: int) -> None:
+        """Room for ``more`` messages beyond those reserved so far (a channel's stated count)."""
+        self._reserved += more
+        self._grow(max(self._reserved, self._kept))
+
+    def _grow(self, size: int) -> None:
+        if size <= self._stamp_ns.size:
+            return
+        arrays = []
+        for old in (self._stamp_ns, self._rate, self._accel, self._log_times):
+            new = np.empty((size, *old.shape[1:]), old.dtype)
+            new[:self._kept] = old[:self._kept]
+            arrays.append(new)
+        self._stamp_ns, self._rate, self._accel, self._log_times = arrays
+
+    def add(self, buf: memoryview | bytes, starts: np.ndarray, ends: np.ndarray, log_times: np.ndarray) -> None:
+        """The messages ``buf[starts[i]:ends[i]]``, logged at ``log_times``."""
+        self.added += len(starts)
+        if self._kept + len(starts) > self._stamp_ns.size:
+            self._grow(max(self._kept + len(starts), 2 * self._stamp_ns.size))
+        data = np.frombuffer(buf, dtype=np.uint8)
+        kept, first = gather_imu(data, starts, ends, log_times, self._kept, self._stamp_ns, self._rate,
+                                 self._accel, self._log_times)
+        if first >= 0 and (self._frame is None or int(log_times[first]) < self._frame[0]):
+            at = int(starts[first])
+            (name_len,) = struct.unpack_from('<I', data, at + 12)
+            self._frame = (int(log_times[first]), bytes(data[at + 16:at + 16 + max(name_len - 1, 0)]).decode(
+                errors='replace'))
+        self._kept += kept
+
+    def columns(self) -> ImuColumns:
+        """What was added, in log-time order; NotHandled when no message is a little-endian CDR Imu."""
+        if self.added == 0:
+            raise NotHandled('no messages')
+        if self._kept == 0:
+            raise NotHandled('no message is a little-endian CDR Imu')
+        n = self._kept
+        stamp_ns, log_times = self._stamp_ns[:n], self._log_times[:n]
+        rate, accel = self._rate[:n].view(np.float64), self._accel[:n].view(np.float64)
+        order = None if np.all(log_times[1:] >= log_times[:-1]) else np.argsort(log_times, kind='stable')
+        if order is not None or n < 0.9 * self._stamp_ns.size:  # out of order, or a grown array's spare room
+            order = np.arange(n) if order is None else order
+            stamp_ns, rate, accel = stamp_ns[order], rate[order], accel[order]
+        return ImuColumns(stamp_ns, accel, rate, self._frame[1] if self._frame else '', undecodable=self.added - n)
+
+
 def decode_imu(messages: list[bytes]) -> ImuColumns:
-    """sensor_msgs/Imu messages (little-endian CDR) as columns. The doubles start after the frame_id
-    string, 8-aligned; messages are grouped by that offset, each group decoded in one numpy view. A
-    message that is not little-endian CDR or too short for its layout (a damaged record's bytes) is left
-    out and counted (:attr:`ImuColumns.undecodable`); NotHandled when none is (big-endian CDR, say)."""
-    n = len(messages)
-    if n == 0:
-        raise NotHandled('no messages')
-    head = np.frombuffer(b''.join(m[:16].ljust(16, b'\xff') for m in messages), dtype=np.uint8).reshape(n, 16)
-    sec = head[:, 4:8].copy().view('<i4').ravel()
-    nanosec = head[:, 8:12].copy().view('<u4').ravel()
-    name_len = head[:, 12:16].copy().view('<u4').ravel().astype(np.int64)
-    # offsets count from after the 4-byte encapsulation header
-    doubles_at = 4 + ((12 + name_len + 7) // 8) * 8
-    lengths = np.fromiter(map(len, messages), dtype=np.int64, count=n)
-    good = np.all(head[:, :2] == np.frombuffer(_CDR_LE, dtype=np.uint8), axis=1) & (
-        lengths >= doubles_at + 8 * _IMU_DOUBLES)
-    if not good.any():
-        raise NotHandled('no message is a little-endian CDR Imu')
-    # only angular velocity .. linear acceleration are taken out of the messages (an hour at 1 kHz is
-    # 3.6 M messages: all 37 doubles of each, twice over, were 2 GB)
-    span = _ACCEL_END - _RATE_AT
-    rate_accel = np.empty((n, 6))
-    for offset in np.unique(doubles_at[good]):
-        rows = np.flatnonzero(good & (doubles_at == offset))
-        start = int(offset) + 8 * _RATE_AT
-        block = np.frombuffer(b''.join(messages[i][start:start + 8 * span] for i in rows),
-                              dtype='<f8').reshape(rows.size, span)
-        rate_accel[rows, 0:3] = block[:, 0:3]
-        rate_accel[rows, 3:6] = block[:, span - 3:span]
-    first = int(np.argmax(good))
-    frame_id = bytes(messages[first][16:16 + max(int(name_len[first]) - 1, 0)]).decode(errors='replace')
-    stamp_ns = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
-    return ImuColumns(stamp_ns[good], rate_accel[good, 3:6], rate_accel[good, 0:3], frame_id,
-                      undecodable=int(n - good.sum()))
+    """sensor_msgs/Imu messages (little-endian CDR) as columns (:class:`ImuColumnsBuilder`, in the given
+    order); NotHandled when none is one (big-endian CDR, say)."""
+    builder = ImuColumnsBuilder()
+    builder.reserve(len(messages))
+    lengths = np.fromiter(map(len, messages), dtype=np.int64, count=len(messages))
+    ends = np.cumsum(lengths)
+    builder.add(b''.join(messages), ends - lengths, ends, np.arange(len(messages), dtype=np.uint64))
+    return builder.columns()
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,8 @@ from .integration import TriangleArea, cumulative_trapezoid, cumulative_triangle
 from .kalman import ThesisKalmanConfig, filter_axes
 from .rotation import rotate_planar
 from .sample_clock import sample_times
-from .smoothing import smooth_samples
+from .path_score import PathSink
+from .smoothing import SmoothedSegment, smooth_samples
 from .filter_core import R_ACCEL, R_HEADING, R_P, R_STILL, R_T, R_VW
 from .strapdown import StrapdownEstimator
 from .types import ImuSeries, PlanarPath
@@ -30,7 +31,12 @@ __all__ = [
     'planar_kalman_thesis',
     'planar_strapdown',
     'planar_strapdown_smoothed',
+    'smoothed_into',
+    'strapdown_into',
 ]
+
+PIECE = 1 << 16
+"""samples the forward filter runs, and gives its sink, at a time"""
 
 Integral = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -85,20 +91,31 @@ def planar_strapdown(series: ImuSeries, config: EstimatorConfig,
     """The estimator node's filter, run over a recording as it runs live (:meth:`StrapdownEstimator.run`, the
     same path compiled): method ``kalman_forward``. Rejected samples are left out. ``times``:
     :func:`clocked_times` of the series, when already known."""
+    sink = PathSink('kalman_forward')
+    counters = strapdown_into(sink, series, config, progress, times)
+    return sink.finish()[0], counters
+
+
+def strapdown_into(sink: PathSink, series: ImuSeries, config: EstimatorConfig,
+                   progress: Callable[[int], None] | None = None, times: np.ndarray | None = None) -> dict[str, float]:
+    """:func:`planar_strapdown`'s path into ``sink``, :data:`PIECE` samples at a time (the filter's rows of an
+    hour at 1 kHz are half a gigabyte); returns the filter's counters."""
     estimator = StrapdownEstimator(config)
     t = clocked_times(series, config) if times is None else times
-    rows = estimator.run(t, series.accel, series.gyro)
-    if progress is not None:
-        progress(t.size)
-    rows = rows[np.isfinite(rows[:, R_T])]
-    if not len(rows):
+    for a in range(0, t.size, PIECE):
+        rows = estimator.run(t[a:a + PIECE], series.accel[a:a + PIECE], series.gyro[a:a + PIECE])
+        rows = rows[np.isfinite(rows[:, R_T])]
+        sink.add(PlanarPath(sink.method, rows[:, R_T], rows[:, R_P:R_P + 2], rows[:, R_VW:R_VW + 2],
+                            rows[:, R_HEADING], accel_filtered=rows[:, R_ACCEL:R_ACCEL + 3],
+                            extras={'still': rows[:, R_STILL] == 1.0}))
+        if progress is not None:
+            progress(min(a + PIECE, t.size))
+    if sink.empty:
         raise ValueError(f'{series.source or "recording"}: the filter accepted none of its samples')
-    path = PlanarPath('kalman_forward', rows[:, R_T], rows[:, R_P:R_P + 2], rows[:, R_VW:R_VW + 2], rows[:, R_HEADING],
-                      accel_filtered=rows[:, R_ACCEL:R_ACCEL + 3], extras={'still': rows[:, R_STILL] == 1.0})
     counters = estimator.counters.as_dict()
     counters['mount_yaw_deg'] = float(np.degrees(estimator.mount_yaw))
     counters['lever_arm_m'] = float(estimator.lever)
-    return path, counters
+    return counters
 
 
 def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
@@ -106,22 +123,29 @@ def planar_strapdown_smoothed(series: ImuSeries, config: EstimatorConfig,
                               times: np.ndarray | None = None) -> tuple[PlanarPath, dict[str, float]]:
     """The filter smoothed stop by stop (:mod:`imu_velocity.smoothing`, offline, IMU only): method ``kalman``.
     ``times``: :func:`clocked_times` of the series, when already known."""
+    sink = PathSink('kalman')
+    counters = smoothed_into(sink, series, config, progress, times)
+    return sink.finish()[0], counters
+
+
+def smoothed_into(sink: PathSink, series: ImuSeries, config: EstimatorConfig,
+                  progress: Callable[[int], None] | None = None, times: np.ndarray | None = None) -> dict[str, float]:
+    """:func:`planar_strapdown_smoothed`'s path into ``sink``, a segment at a time as each closes; returns the
+    counters (the forward pass's, and the backward passes' summed)."""
     t = clocked_times(series, config) if times is None else times
-    smoother = smooth_samples(t, series.accel, series.gyro, config, progress)
-    segments = smoother.segments
-    if not segments:
-        raise ValueError(f'{series.source or "recording"}: no samples to smooth')
-    t = np.concatenate([s.t for s in segments])
-    path = PlanarPath('kalman', t, np.concatenate([s.xy for s in segments]),
-                      np.concatenate([s.velocity for s in segments]), np.concatenate([s.heading for s in segments]),
-                      accel_filtered=np.concatenate([s.accel for s in segments]),
-                      extras={'still': np.concatenate([s.still for s in segments])})
-    counters = smoother.forward.counters.as_dict()
-    counters['segments'] = len(segments)
-    for segment in segments:
+    counters: dict[str, float] = {'segments': 0}
+
+    def take(segment: SmoothedSegment) -> None:
+        counters['segments'] += 1
         for name, value in segment.counters.items():
             counters[f'backward_{name}'] = counters.get(f'backward_{name}', 0) + value
-    return path, counters
+        sink.add(PlanarPath(sink.method, segment.t, segment.xy, segment.velocity, segment.heading,
+                            accel_filtered=segment.accel, extras={'still': segment.still}))
+
+    smoother = smooth_samples(t, series.accel, series.gyro, config, progress, on_segment=take)
+    if sink.empty:
+        raise ValueError(f'{series.source or "recording"}: no samples to smooth')
+    return {**smoother.forward.counters.as_dict(), **counters}
 
 
 BASELINE_METHODS: dict[str, Callable[[CompareConfig], Integral]] = {

@@ -17,12 +17,15 @@ ROS-free: no rclpy, no rosbags.
 
 from __future__ import annotations
 
+import mmap
+import os
 import sqlite3
 import struct
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -30,26 +33,81 @@ from .mcap_records import (LOG_TIME_END, MESSAGE_HEAD, OP_MESSAGE, RECORD_HEADER
                            STOP_STRAY_BYTES, RecordTable, record_table)
 from .sqlite_salvage import salvage
 
-__all__ = ['NotHandled', 'RawTopics', 'scan', 'scan_mcap', 'scan_sqlite']
+__all__ = ['Keep', 'MessageKeeper', 'NotHandled', 'RawMessages', 'RawTopics', 'keep_raw', 'scan', 'scan_mcap',
+           'scan_sqlite']
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 _OP_SCHEMA, _OP_CHANNEL, _OP_CHUNK, _OP_DATA_END, _OP_FOOTER = 0x03, 0x04, 0x06, 0x0F, 0x02
 _OP_STATISTICS = 0x0B
+_FOOTER_RECORD = RECORD_HEADER + 20
+"""the footer: summary start (8), summary offset start (8), summary CRC (4)"""
+_SQLITE_BATCH = 65536
+"""messages fetched from a sqlite3 file at a time"""
 
 
 class NotHandled(Exception):
     """The fast reader does not handle this file or message layout; read it with rosbags."""
 
 
+class MessageKeeper(Protocol):
+    """What a scan gives a wanted topic's messages to, a batch at a time as it finds them (the messages'
+    bytes, or columns decoded from them: :class:`~imu_velocity.cdr_columns.ImuColumnsBuilder`)."""
+
+    def __len__(self) -> int:
+        """messages added"""
+
+    def reserve(self, more: int) -> None:
+        """``more`` messages are to come (what the file states), beyond those reserved before."""
+
+    def add(self, buf: memoryview | bytes, starts: np.ndarray, ends: np.ndarray, log_times: np.ndarray) -> None:
+        """The messages ``buf[starts[i]:ends[i]]`` (int64 arrays), logged at ``log_times`` (uint64 ns); ``buf``
+        is only valid during the call."""
+
+
+Keep = Callable[[str, str], 'MessageKeeper | None']
+"""the keeper of a topic's messages (topic name, message type), None for a topic not wanted"""
+
+
+class RawMessages:
+    """A :class:`MessageKeeper` of the messages' bytes."""
+
+    def __init__(self) -> None:
+        self._messages: list[bytes] = []
+        self._log_times: list[int] = []
+
+    def __len__(self) -> int:
+        return len(self._messages)
+
+    def reserve(self, more: int) -> None:
+        pass
+
+    def add(self, buf: memoryview | bytes, starts: np.ndarray, ends: np.ndarray, log_times: np.ndarray) -> None:
+        view = memoryview(buf)
+        self._messages.extend(bytes(view[a:b]) for a, b in zip(starts.tolist(), ends.tolist()))
+        self._log_times.extend(log_times.tolist())
+
+    @property
+    def messages(self) -> list[bytes]:
+        """in log-time order (the order rosbags reads them in)"""
+        order = np.argsort(np.asarray(self._log_times, dtype=np.uint64), kind='stable')
+        return [self._messages[i] for i in order]
+
+
+def keep_raw(wanted: Callable[[str, str], bool]) -> Keep:
+    """The bytes (:class:`RawMessages`) of each topic ``wanted(topic, msgtype)`` keeps."""
+    return lambda topic, msgtype: RawMessages() if wanted(topic, msgtype) else None
+
+
 @dataclass
 class RawTopics:
-    """What a scan found: topic name → message type, and the raw CDR messages of the wanted topics."""
+    """What a scan found: topic name → message type, and the keepers of the wanted topics' messages."""
 
     types: dict[str, str]
     counts: dict[str, int]
     """messages per topic"""
-    messages: dict[str, list[bytes]] = field(default_factory=dict)
-    """in log-time order (the order rosbags reads them in)"""
+    messages: dict[str, MessageKeeper] = field(default_factory=dict)
+    kept: dict[str, int] = field(default_factory=dict)
+    """messages per wanted topic this file gave its keeper"""
     problem: str | None = None
     """what of the file could not be read, and why (None: it read all of it)"""
 
@@ -99,12 +157,15 @@ def _decompressed_prefix(name: str, data: bytes, piece: int = 4096) -> bytes:
 class _McapScan:
     """One pass over the records of an MCAP file (and of the chunks in it)."""
 
-    def __init__(self, wanted: Callable[[str, str], bool]) -> None:
-        self.wanted = wanted
+    def __init__(self, keep: Keep, release: Callable[[int], None] = lambda _upto: None) -> None:
+        self.keep_of = keep
+        self.release = release
+        """called with a file offset all before which is read (an mmap'd file's pages let go)"""
         self.schemas: dict[int, str] = {}
         self.channels: dict[int, tuple[str, str]] = {}
-        self.keep: dict[int, list[bytes]] = {}
-        self.log_time: dict[int, list[int]] = {}
+        self.keepers: dict[str, MessageKeeper] = {}
+        self.keep: dict[int, MessageKeeper] = {}
+        self.kept: dict[int, int] = {}
         self.counts: dict[int, int] = {}
         self.damaged: list[str] = []
         """chunks that could not be read to their end (the file's records go on after them)"""
@@ -131,6 +192,8 @@ class _McapScan:
                 stopped = self._messages(buf, table, prev, k, messages)
                 if stopped is not None:
                     return stopped
+                if not in_chunk:
+                    self.release(int(table.bodies[k - 1] + table.lengths[k - 1]))
             if k == table.ops.size:
                 break
             prev = k + 1
@@ -142,6 +205,7 @@ class _McapScan:
                         self._chunk(content)
                     except (ValueError, struct.error, UnicodeDecodeError) as exc:
                         self.damaged.append(f'the chunk at byte {body - RECORD_HEADER} is damaged: {exc}')
+                    self.release(body + length)
                 elif op == _OP_CHANNEL:
                     self._channel(content)
                 elif op == _OP_SCHEMA:
@@ -173,8 +237,8 @@ class _McapScan:
                 (channel,) = struct.unpack_from('<H', content, 0)
                 self.counts[channel] = self.counts.get(channel, 0) + 1
                 if channel in self.keep and messages:
-                    self.keep[channel].append(bytes(content[MESSAGE_HEAD:]))
-                    self.log_time[channel].append(struct.unpack_from('<Q', content, 6)[0])
+                    self._keep(channel, buf, np.array([body + MESSAGE_HEAD]), np.array([body + len(content)]),
+                               np.array([struct.unpack_from('<Q', content, 6)[0]], dtype=np.uint64))
             except struct.error as exc:
                 return body - RECORD_HEADER, f'a damaged record (opcode {OP_MESSAGE:#04x}): {exc}'
             first = upto + 1
@@ -187,10 +251,13 @@ class _McapScan:
             self.counts[channel] = self.counts.get(channel, 0) + n
             if messages and channel in self.keep:
                 rows = first + np.flatnonzero(channels == channel)
-                starts = (table.bodies[rows] + MESSAGE_HEAD).tolist()
-                ends = (table.bodies[rows] + table.lengths[rows]).tolist()
-                self.keep[channel].extend([bytes(buf[a:b]) for a, b in zip(starts, ends)])
-                self.log_time[channel].extend(table.log_times[rows].tolist())
+                self._keep(channel, buf, table.bodies[rows] + MESSAGE_HEAD, table.bodies[rows] + table.lengths[rows],
+                           table.log_times[rows])
+
+    def _keep(self, channel: int, buf: memoryview, starts: np.ndarray, ends: np.ndarray,
+              log_times: np.ndarray) -> None:
+        self.keep[channel].add(buf, starts, ends, log_times)
+        self.kept[channel] = self.kept.get(channel, 0) + len(starts)
 
     def _stop(self, buf: memoryview, table: RecordTable, in_chunk: bool) -> tuple[int, str | None]:
         """Where and why the walk stopped (what is left of a chunk the file's end cut off is read first)."""
@@ -230,9 +297,12 @@ class _McapScan:
         encoding, _ = self._string(content, at)
         msgtype = self.schemas.get(schema, '')
         self.channels[channel] = (topic, msgtype)
-        if encoding == 'cdr' and self.wanted(topic, msgtype):
-            self.keep.setdefault(channel, [])
-            self.log_time.setdefault(channel, [])
+        if encoding != 'cdr' or channel in self.keep:
+            return
+        keeper = self.keepers[topic] if topic in self.keepers else self.keep_of(topic, msgtype)
+        if keeper is not None:
+            self.keepers[topic] = self.keep[channel] = keeper
+            keeper.reserve(self.stated_counts.get(channel, 0))
 
     def _chunk(self, content: memoryview) -> None:
         compression, at = self._string(content, 28)
@@ -269,13 +339,49 @@ class _McapScan:
         self.records(memoryview(records), 0, in_chunk=True)
 
 
-def scan_mcap(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
-    """Every channel's type, and the raw messages of the channels ``wanted(topic, msgtype)`` keeps."""
-    data = Path(path).read_bytes()
-    if not data.startswith(MCAP_MAGIC):
+def _stated_counts(buf: memoryview) -> dict[int, int]:
+    """The message count per channel the summary of a whole file states (read before its records, so what
+    keeps them can be sized); none for a file without a footer or Statistics record."""
+    end = len(buf) - len(MCAP_MAGIC)
+    at = end - _FOOTER_RECORD
+    if at < len(MCAP_MAGIC) or bytes(buf[end:]) != MCAP_MAGIC or buf[at] != _OP_FOOTER:
+        return {}
+    (summary,) = struct.unpack_from('<Q', buf, at + RECORD_HEADER)
+    scan = _McapScan(lambda _topic, _msgtype: None)
+    if len(MCAP_MAGIC) < summary < at:
+        scan._read_statistics(buf, summary)
+    return scan.stated_counts
+
+
+class _MappedFile:
+    """A file's bytes, mapped read-only; pages read are let go (:meth:`release`), so a file of gigabytes is not
+    held in memory while its messages are decoded."""
+
+    def __init__(self, path: Path) -> None:
+        with open(path, 'rb') as f:
+            size = os.fstat(f.fileno()).st_size
+            self.map = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) if size else None
+        self.released = 0
+
+    def view(self) -> memoryview:
+        return memoryview(self.map if self.map is not None else b'')
+
+    def release(self, upto: int) -> None:
+        upto -= upto % mmap.PAGESIZE
+        if self.map is not None and upto > self.released and hasattr(self.map, 'madvise'):
+            self.map.madvise(mmap.MADV_DONTNEED, self.released, upto - self.released)
+            self.released = upto
+
+
+def scan_mcap(path: Path, keep: Keep) -> RawTopics:
+    """Every channel's type, and the messages of the channels ``keep(topic, msgtype)`` gives a keeper."""
+    mapped = _MappedFile(path)
+    data = mapped.view()
+    if bytes(data[:len(MCAP_MAGIC)]) != MCAP_MAGIC:
         raise NotHandled('not an MCAP file')
-    scan = _McapScan(wanted)
-    stopped, problem = scan.records(memoryview(data), len(MCAP_MAGIC), in_chunk=False)
+    scan = _McapScan(keep, mapped.release)
+    scan.stated_counts = _stated_counts(data)
+    stopped, problem = scan.records(data, len(MCAP_MAGIC), in_chunk=False)
     if problem is None and stopped >= len(data):
         problem = 'the file ends without an MCAP footer (a recording that was cut off)'
     if problem is not None:
@@ -290,15 +396,22 @@ def scan_mcap(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
     for channel, n in scan.counts.items():
         if channel in scan.channels:
             counts[scan.channels[channel][0]] += n
-    messages: dict[str, list[bytes]] = {}
-    for channel, kept in scan.keep.items():
-        order = np.argsort(np.asarray(scan.log_time[channel], dtype=np.uint64), kind='stable')
-        messages.setdefault(scan.channels[channel][0], []).extend(kept[i] for i in order)
-    return RawTopics(types, counts, messages, problem)
+    kept: dict[str, int] = {}
+    for channel, n in scan.kept.items():
+        kept[scan.channels[channel][0]] = kept.get(scan.channels[channel][0], 0) + n
+    return RawTopics(types, counts, scan.keepers, kept, problem)
 
 
-def scan_sqlite(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
-    """The same from a rosbag2 sqlite3 file (messages in timestamp order)."""
+def _add_in_order(keeper: MessageKeeper, messages: list[bytes], before: int) -> None:
+    """``messages`` as one batch, in their order after the ``before`` messages the keeper has (no log times:
+    a sqlite3 file gives its messages in order)."""
+    lengths = np.fromiter(map(len, messages), dtype=np.int64, count=len(messages))
+    ends = np.cumsum(lengths)
+    keeper.add(b''.join(messages), ends - lengths, ends, np.arange(before, before + len(messages), dtype=np.uint64))
+
+
+def scan_sqlite(path: Path, keep: Keep) -> RawTopics:
+    """The same from a rosbag2 sqlite3 file (messages in timestamp order, fetched a batch at a time)."""
     try:
         db = sqlite3.connect(f'file:{Path(path)}?mode=ro', uri=True)
         try:
@@ -307,22 +420,30 @@ def scan_sqlite(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
             counts = {name: n for name, n in db.execute(
                 'SELECT name, COUNT(messages.id) FROM topics LEFT JOIN messages ON messages.topic_id = topics.id '
                 'GROUP BY topics.id')}
-            messages = {}
+            keepers: dict[str, MessageKeeper] = {}
+            kept: dict[str, int] = {}
             for topic_id, name, msgtype, encoding in rows:
-                if encoding == 'cdr' and wanted(name, msgtype):
-                    messages[name] = [bytes(r[0]) for r in db.execute(
-                        'SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp, id', (topic_id,))]
+                keeper = (keepers[name] if name in keepers else keep(name, msgtype)) if encoding == 'cdr' else None
+                if keeper is None:
+                    continue
+                keepers[name] = keeper
+                keeper.reserve(counts.get(name, 0))
+                cursor = db.execute('SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp, id',
+                                    (topic_id,))
+                while batch := cursor.fetchmany(_SQLITE_BATCH):
+                    _add_in_order(keeper, [bytes(data) for (data,) in batch], len(keeper))
+                    kept[name] = kept.get(name, 0) + len(batch)
         finally:
             db.close()
     except sqlite3.OperationalError as exc:  # not a rosbag2 file (no such table, say)
         raise NotHandled(f'sqlite3: {exc}') from exc
     except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
         # damaged: "database disk image is malformed", a file cut short, a topic name no longer text
-        return _salvaged(Path(path), wanted, exc)
-    return RawTopics(types, counts, messages)
+        return _salvaged(Path(path), keep, exc)
+    return RawTopics(types, counts, keepers, kept)
 
 
-def _salvaged(path: Path, wanted: Callable[[str, str], bool], exc: Exception) -> RawTopics:
+def _salvaged(path: Path, keep: Keep, exc: Exception) -> RawTopics:
     """A damaged sqlite3 file read page by page (:mod:`sqlite_salvage`), and what that could not read."""
     try:
         found = salvage(path.read_bytes())
@@ -330,9 +451,16 @@ def _salvaged(path: Path, wanted: Callable[[str, str], bool], exc: Exception) ->
         raise NotHandled(f'sqlite3: {exc} ({not_sqlite})') from exc
     types = {name: msgtype for name, msgtype, _ in found.topics.values()}
     counts = {name: len(found.messages.get(topic_id, [])) for topic_id, (name, _, _) in found.topics.items()}
-    messages = {name: [data for _, _, data in sorted(found.messages.get(topic_id, []))]
-                for topic_id, (name, msgtype, encoding) in found.topics.items()
-                if encoding == 'cdr' and wanted(name, msgtype)}
+    keepers: dict[str, MessageKeeper] = {}
+    kept: dict[str, int] = {}
+    for topic_id, (name, msgtype, encoding) in found.topics.items():
+        keeper = (keepers[name] if name in keepers else keep(name, msgtype)) if encoding == 'cdr' else None
+        if keeper is None:
+            continue
+        keepers[name] = keeper
+        rows = sorted(found.messages.get(topic_id, []))
+        _add_in_order(keeper, [data for _, _, data in rows], len(keeper))
+        kept[name] = kept.get(name, 0) + len(rows)
     rowids = [rowid for rows in found.messages.values() for _, rowid, _ in rows]
     unknown = sum(len(rows) for topic_id, rows in found.messages.items() if topic_id not in found.topics)
     problem = [f'SQLite cannot read it ({exc}), so it was read page by page: {len(rowids)} messages in its whole pages']
@@ -344,14 +472,14 @@ def _salvaged(path: Path, wanted: Callable[[str, str], bool], exc: Exception) ->
         problem.append(f'{found.lost_rows} rows and {found.damaged_pages} pages do not parse')
     if unknown:
         problem.append(f'{unknown} messages of topics whose definition is lost')
-    return RawTopics(types, counts, messages, '; '.join(problem))
+    return RawTopics(types, counts, keepers, kept, '; '.join(problem))
 
 
-def scan(path: Path, wanted: Callable[[str, str], bool]) -> RawTopics:
+def scan(path: Path, keep: Keep) -> RawTopics:
     """:func:`scan_mcap` or :func:`scan_sqlite` by the file's suffix; :class:`NotHandled` for any other."""
     suffix = Path(path).suffix.lower()
     if suffix == '.mcap':
-        return scan_mcap(path, wanted)
+        return scan_mcap(path, keep)
     if suffix == '.db3':
-        return scan_sqlite(path, wanted)
+        return scan_sqlite(path, keep)
     raise NotHandled(f'file type {suffix!r}')

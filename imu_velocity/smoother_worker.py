@@ -35,7 +35,7 @@ def _serve(config: EstimatorConfig, inbox, outbox) -> None:
     from .warm_up import warm_up
 
     warm_up()  # the compiled code loaded (from numba's cache) before the first batch comes
-    smoother = StopSmoother(config)
+    smoother = StopSmoother(config, outbox.put)
     outbox.put(_READY)
     while True:
         try:
@@ -50,16 +50,13 @@ def _serve(config: EstimatorConfig, inbox, outbox) -> None:
             continue
         if isinstance(item, str):
             if item == 'reset':
-                smoother = StopSmoother(config)
+                smoother = StopSmoother(config, outbox.put)
                 continue
-            outbox.put(smoother.finish())
+            smoother.finish()
             outbox.put('finished')
             return
         # a batch through the compiled loop, as sample by sample (StopSmoother.add) would take it
-        done = len(smoother.segments)
         smoother.add_many(item[:, 0], item[:, 1:4], item[:, 4:7])
-        for segment in smoother.segments[done:]:
-            outbox.put(segment)
 
 
 class SmootherWorker:

@@ -103,12 +103,18 @@ def _assign_in_place(target: object, source: object) -> None:
 
 
 class StopSmoother:
-    """Feed samples with :meth:`add`; each stop returns the smoothed segment since the previous one."""
+    """Feed samples with :meth:`add`; each stop returns the smoothed segment since the previous one. The
+    segments are kept in ``segments``, or given to ``on_segment`` as each closes (and not kept: an hour's
+    path is hundreds of megabytes)."""
 
-    def __init__(self, config: EstimatorConfig) -> None:
+    def __init__(self, config: EstimatorConfig,
+                 on_segment: Callable[[SmoothedSegment], None] | None = None) -> None:
         self.config = smoothing_config(config)
         self.forward = StrapdownEstimator(self.config, smoother_pass=True)
         self.segments: list[SmoothedSegment] = []
+        self.closed = 0
+        """segments closed so far"""
+        self._on_segment = on_segment if on_segment is not None else self.segments.append
         self._end: tuple[float, np.ndarray, np.ndarray] | None = None
         # stops are found the way the backward pass's still-start calibration will see them, from the
         # samples alone: the forward filter's own detector misses a stop it reaches with a tilt error
@@ -157,7 +163,7 @@ class StopSmoother:
     def add_many(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> None:
         """A whole recording, as :meth:`add` sample by sample would take it, through the compiled loop
         (:func:`imu_velocity.filter_loop.run_in` with the stop finder) wherever the samples let it; the segments go to
-        ``segments``."""
+        ``segments`` (or ``on_segment``)."""
         f, c = self.forward, self.config
         t, accel, gyro = (np.ascontiguousarray(x, dtype=float) for x in (t, accel, gyro))
         capacity = int(c.smoothing.max_segment_s / SHARED_PERIOD_S) + 64
@@ -223,7 +229,7 @@ class StopSmoother:
         rows = everything[:upto]
         track, after = self._track.split(upto)
         started_still = self.forward.started_still
-        if ends_at_stop and not self.segments and track.started_still is False:
+        if ends_at_stop and not self.closed and track.started_still is False:
             rows, track = self._rerun_knowing_the_stop(rows)
             started_still = track.started_still
         at, q_f, c_f, faulted_f = track.arrays()
@@ -235,7 +241,8 @@ class StopSmoother:
                                  np.zeros(at.size, dtype=bool))
         fused = combine(q_f, c_f, backward, started_still, faulted_f)
         segment = self._path(rows, at, fused, ends_at_stop, backward.counters)
-        self.segments.append(segment)
+        self.closed += 1
+        self._on_segment(segment)
         self._carry_over(everything[upto:].copy(), after)
         return segment
 
@@ -336,10 +343,11 @@ def _row(t: float, accel: np.ndarray, gyro: np.ndarray, estimate: Estimate | Non
 
 
 def smooth_samples(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: EstimatorConfig,
-                   progress: Callable[[int], None] | None = None) -> StopSmoother:
+                   progress: Callable[[int], None] | None = None,
+                   on_segment: Callable[[SmoothedSegment], None] | None = None) -> StopSmoother:
     """A whole recording through a :class:`StopSmoother` (:meth:`StopSmoother.add_many`), finished: its
-    ``segments`` are the path."""
-    smoother = StopSmoother(config)
+    ``segments`` (or what it gave ``on_segment``) are the path."""
+    smoother = StopSmoother(config, on_segment)
     smoother.add_many(t, accel, gyro)
     if progress is not None:
         progress(len(t))

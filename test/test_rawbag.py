@@ -287,18 +287,18 @@ def test_message_records_too_short_for_their_header(tmp_path):
     """A message record too short to hold its log time is damaged where its messages are wanted: reading stops
     there and says so, with every message before it. On a channel not wanted it is only counted; one too short
     to name its channel stops reading anywhere."""
-    wanted = lambda topic, _type: topic == '/imu'  # noqa: E731
+    wanted = rawbag.keep_raw(lambda topic, _type: topic == '/imu')
     path = tmp_path / 'x.mcap'
     whole = [_message(1, 10 + i, bytes([i]) * 7) for i in range(3)]
     path.write_bytes(_mcap(*whole, struct.pack('<BQ', 0x05, 3) + b'\x02\x00\x00', *whole))
     found = rawbag.scan(path, wanted)
     assert found.problem is None and found.counts == {'/imu': 6, '/other': 1}
-    assert found.messages['/imu'] == [bytes([i]) * 7 for i in (0, 0, 1, 1, 2, 2)]  # in log-time order
+    assert found.messages['/imu'].messages == [bytes([i]) * 7 for i in (0, 0, 1, 1, 2, 2)]  # in log-time order
     short_kept = struct.pack('<BQ', 0x05, 3) + b'\x01\x00\x00'
     path.write_bytes(_mcap(*whole, short_kept, *whole))
     found = rawbag.scan(path, wanted)
     assert found.counts == {'/imu': 4, '/other': 0}
-    assert 'a damaged record (opcode 0x05)' in found.problem and found.messages['/imu'][:3] == \
+    assert 'a damaged record (opcode 0x05)' in found.problem and found.messages['/imu'].messages[:3] == \
         [bytes([i]) * 7 for i in range(3)]
     path.write_bytes(_mcap(whole[0], struct.pack('<BQ', 0x05, 1) + b'\x02', *whole))
     found = rawbag.scan(path, wanted)
