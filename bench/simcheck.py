@@ -27,7 +27,7 @@ sys.path.insert(0, str(REPO))
 
 from imu_velocity.bagio import read_recording_imu, read_recording_truth  # noqa: E402
 from imu_velocity.deadreckoning import baseline_inputs, planar_by_integral  # noqa: E402
-from imu_velocity.integration import cumulative_trapezoid  # noqa: E402
+from imu_velocity.integration import RunningTrapezoid  # noqa: E402
 from imu_velocity.noise import allan_deviation  # noqa: E402
 from imu_velocity.simulator import CASES, simulate  # noqa: E402
 from imu_velocity.types import path_length  # noqa: E402
@@ -76,7 +76,7 @@ def profile(args: tuple[str, str | None, int]) -> Profile:
     speed = np.interp(imu.t, truth.t, truth.speed)
     still, driving = speed < STILL_SPEED, speed > DRIVING_SPEED
     accel, gyro = baseline_inputs(imu, True)
-    path = planar_by_integral('trapezoidal', imu.t, accel, gyro, cumulative_trapezoid)
+    path = planar_by_integral('trapezoidal', imu.t, accel, gyro, RunningTrapezoid)
     psd = {}
     for label, mask in (('still', still), ('driving', driving)):
         part = _longest(mask)

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .config import CompareConfig, EstimatorConfig
-from .deadreckoning import (BASELINE_METHODS, baseline_inputs, clocked_times, planar_by_integral,
-                            planar_kalman_thesis, smoothed_into, strapdown_into)
+from .deadreckoning import (BASELINE_METHODS, baseline_offsets, clocked_times, integral_into, smoothed_into,
+                            strapdown_into, thesis_into)
 from .kalman import ThesisKalmanConfig
 from .path_score import MethodScore, PathSink, align_to_truth, finite_or_none, score_path
 from .types import GroundTruth, ImuSeries, PlanarPath
@@ -93,22 +93,19 @@ def compare_recording(name: str, series: ImuSeries, truth: GroundTruth | None, c
     def sink(method: str) -> PathSink:
         return PathSink(method, truth, config.align_distance_m, keep_paths)
 
-    def whole(path: PlanarPath) -> tuple[PlanarPath, MethodScore]:
-        into = sink(path.method)
-        into.add(path)
-        return into.finish()
-
     def baselines() -> None:
         others = [m for m in methods if m not in ESTIMATOR_METHODS]
-        accel, gyro = baseline_inputs(series, config.baseline_calibration, estimator) if others else (None, None)
+        offsets = baseline_offsets(series, config.baseline_calibration, estimator) if others else None
         for method in others:
             report(method, 0.0)
+            into = sink(method)
             if method == 'kalman_thesis':
-                made[method] = whole(planar_kalman_thesis(series.t, accel, gyro, ThesisKalmanConfig(
-                    thesis_noise=config.thesis_noise, seed=config.seed), estimator.initial_speed))
+                thesis_into(into, series.t, series.accel, series.gyro, ThesisKalmanConfig(
+                    thesis_noise=config.thesis_noise, seed=config.seed), estimator.initial_speed, offsets)
             else:
-                made[method] = whole(planar_by_integral(method, series.t, accel, gyro,
-                                                        BASELINE_METHODS[method](config), estimator.initial_speed))
+                integral_into(into, series.t, series.accel, series.gyro, BASELINE_METHODS[method](config),
+                              estimator.initial_speed, offsets)
+            made[method] = into.finish()
             report(method, 1.0)
 
     def strapdown(method: str) -> None:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from .config import CompareConfig, EstimatorConfig
 from .errors import ImuVelocityError, interruption
+from .freed_memory import give_back_freed_memory
 
 __all__ = ['DEBUG_ENV', 'OutLock', 'compare_all', 'writable_folder']
 
@@ -55,6 +56,8 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
             truth = GroundTruth(np.zeros(0), np.zeros((0, 2)), distance_m=compare.truth_distance)
         else:
             series, truth = read_recording(Path(bag), compare.imu_topic or None, compare.truth_topic or None)
+        series = replace(series, stamp_ns=None)  # compare works in seconds; the exact stamps are for replays
+        give_back_freed_memory()  # what reading the bag's chunks left
         for line in series.skipped:
             print(f'warning: {bag}: {line}', file=sys.stderr)
         if truth is not None and truth.notes:

@@ -16,14 +16,18 @@ from .rawbag import NotHandled
 __all__ = ['ImuColumns', 'ImuColumnsBuilder', 'OdometryColumns', 'decode_imu', 'decode_odometry', 'stamp_seconds']
 
 _CDR_LE = b'\x00\x01'
+_STAMP_BLOCK = 1 << 16
 _ODOMETRY_DOUBLES = 85
 """pose (position 3, orientation 4), its covariance (36), twist (linear 3, angular 3), its covariance (36)"""
 
 
 def stamp_seconds(stamp_ns: np.ndarray) -> np.ndarray:
     """Header stamps (integer ns) in seconds, as ``sec + nanosec * 1e-9`` (what rosbags' messages give)."""
-    sec, nanosec = np.divmod(stamp_ns, 1_000_000_000)
-    return sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+    out = np.empty(stamp_ns.shape)
+    for a in range(0, stamp_ns.size, _STAMP_BLOCK):  # a block at a time: the temporaries of an hour at 1 kHz
+        sec, nanosec = np.divmod(stamp_ns[a:a + _STAMP_BLOCK], 1_000_000_000)
+        out[a:a + _STAMP_BLOCK] = sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+    return out
 
 
 @dataclass(frozen=True)

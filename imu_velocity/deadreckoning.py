@@ -13,8 +13,8 @@ import numpy as np
 
 from .calibration import find_still_start, still_calibration
 from .config import CompareConfig, EstimatorConfig
-from .integration import TriangleArea, cumulative_trapezoid, cumulative_triangles, cumulative_triangles_pchip
-from .kalman import ThesisKalmanConfig, filter_axes
+from .integration import RunningIntegral, RunningTrapezoid, RunningTriangles, RunningTrianglesPchip, TriangleArea
+from .kalman import RunningThesisKalman, ThesisKalmanConfig
 from .rotation import rotate_planar
 from .sample_clock import sample_times
 from .path_score import PathSink
@@ -26,58 +26,140 @@ from .types import ImuSeries, PlanarPath
 __all__ = [
     'BASELINE_METHODS',
     'baseline_inputs',
+    'baseline_offsets',
     'clocked_times',
+    'integral_into',
     'planar_by_integral',
     'planar_kalman_thesis',
     'planar_strapdown',
     'planar_strapdown_smoothed',
     'smoothed_into',
     'strapdown_into',
+    'thesis_into',
 ]
 
-PIECE = 1 << 16
+PIECE = 1 << 14
 """samples the forward filter runs, and gives its sink, at a time"""
+BASELINE_PIECE = 1 << 13
+"""samples the baselines integrate at a time (the triangles' sub-points are a dozen doubles a sample per axis)"""
 
-Integral = Callable[[np.ndarray, np.ndarray], np.ndarray]
+def baseline_offsets(series: ImuSeries, calibrate: bool,
+                     estimator: EstimatorConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The still-start offsets (accel, gyro) the baselines take off (zero when not calibrating, or when the
+    recording does not start still)."""
+    estimator = estimator or EstimatorConfig()
+    still = find_still_start(series.t, series.accel, series.gyro, estimator.calibration.duration_s,
+                             estimator.still) if calibrate else None
+    if still is None:
+        return np.zeros(3), np.zeros(3)
+    calibration = still_calibration(series.accel[still], series.gyro[still])
+    return calibration.accel_offset, calibration.gyro_bias
 
 
 def baseline_inputs(series: ImuSeries, calibrate: bool,
                     estimator: EstimatorConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Accel and gyro with the still-start offsets removed (when the recording starts still)."""
-    estimator = estimator or EstimatorConfig()
-    if not calibrate:
-        return series.accel, series.gyro
-    still = find_still_start(series.t, series.accel, series.gyro, estimator.calibration.duration_s,
-                             estimator.still)
-    if still is None:
-        return series.accel, series.gyro
-    return still_calibration(series.accel[still], series.gyro[still]).apply(series.accel, series.gyro)
+    accel_offset, gyro_bias = baseline_offsets(series, calibrate, estimator)
+    return series.accel - accel_offset, series.gyro - gyro_bias
 
 
 def planar_by_integral(method: str, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
-                       integral: Integral, initial_speed: float = 0.0) -> PlanarPath:
-    """Heading = ∫gz, ground accel = R(heading)·(ax, ay), velocity = ∫accel, position = ∫velocity."""
-    tr = t - t[0]
-    heading = integral(tr, gyro[:, 2])
-    a_ground = rotate_planar(heading, accel[:, 0:2])
-    velocity = integral(tr, a_ground) + np.array([initial_speed, 0.0])
-    xy = integral(tr, velocity)
-    return PlanarPath(method, t, xy, velocity, heading, accel_filtered=a_ground)
+                       integral: Callable[[], RunningIntegral], initial_speed: float = 0.0) -> PlanarPath:
+    """Heading = ∫gz, ground accel = R(heading)·(ax, ay), velocity = ∫accel, position = ∫velocity
+    (:func:`integral_into`; ``integral``: a fresh running integral, ``BASELINE_METHODS``)."""
+    sink = PathSink(method)
+    integral_into(sink, t, accel, gyro, integral, initial_speed)
+    return sink.finish()[0]
+
+
+NO_OFFSETS = (np.zeros(3), np.zeros(3))
+
+
+def integral_into(sink: PathSink, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                  integral: Callable[[], RunningIntegral], initial_speed: float = 0.0,
+                  offsets: tuple[np.ndarray, np.ndarray] = NO_OFFSETS) -> None:
+    """:func:`planar_by_integral`'s path into ``sink`` (``offsets``: accel and gyro offsets taken off first),
+    :data:`BASELINE_PIECE` samples at a time: each of the three integrals passes what it settles on to the next, and
+    the samples all three have settled go to the sink."""
+    _PlanarChain(sink, t, accel, gyro, integral, initial_speed, offsets).run()
+
+
+class _PlanarChain:
+    """Heading → ground acceleration → velocity → position through three running integrals, a block at a time."""
+
+    def __init__(self, sink: PathSink, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                 integral: Callable[[], RunningIntegral], initial_speed: float,
+                 offsets: tuple[np.ndarray, np.ndarray]) -> None:
+        self.sink, self.t, self.accel, self.gyro, self.offsets = sink, t, accel, gyro, offsets
+        self.start_velocity = np.array([initial_speed, 0.0])
+        self.heading_of, self.velocity_of, self.position_of = integral(), integral(), integral()
+        self.settled = {'heading': 0, 'velocity': 0, 'position': 0}
+        self.waiting = {'heading': np.zeros(0), 'accel': np.zeros((0, 2)), 'velocity': np.zeros((0, 2))}
+        """the values of the samples from the first one without a position"""
+
+    def run(self) -> None:
+        for a in range(0, self.t.size, BASELINE_PIECE):
+            b = min(a + BASELINE_PIECE, self.t.size)
+            self._headings(self.heading_of.feed(self._since_start(a, b), self.gyro[a:b, 2] - self.offsets[1][2]))
+        self._headings(self.heading_of.finish())
+        self._velocities(self.velocity_of.finish())
+        self._positions(self.position_of.finish())
+
+    def _since_start(self, a: int, b: int) -> np.ndarray:
+        return self.t[a:b] - self.t[0]
+
+    def _settled(self, stage: str, count: int) -> tuple[int, int]:
+        """The samples a stage has just settled ``count`` more of."""
+        a = self.settled[stage]
+        self.settled[stage] = a + count
+        return a, a + count
+
+    def _wait(self, name: str, values: np.ndarray) -> None:
+        self.waiting[name] = np.concatenate([self.waiting[name], values])
+
+    def _headings(self, heading: np.ndarray) -> None:
+        a, b = self._settled('heading', heading.shape[0])
+        ground = rotate_planar(heading, self.accel[a:b, 0:2] - self.offsets[0][0:2])
+        self._wait('heading', heading)
+        self._wait('accel', ground)
+        self._velocities(self.velocity_of.feed(self._since_start(a, b), ground))
+
+    def _velocities(self, velocity: np.ndarray) -> None:
+        velocity = velocity + self.start_velocity
+        a, b = self._settled('velocity', velocity.shape[0])
+        self._wait('velocity', velocity)
+        self._positions(self.position_of.feed(self._since_start(a, b), velocity))
+
+    def _positions(self, xy: np.ndarray) -> None:
+        k = xy.shape[0]
+        a, b = self._settled('position', k)
+        heading, accel, velocity = (self.waiting[name][:k] for name in ('heading', 'accel', 'velocity'))
+        self.waiting = {name: values[k:] for name, values in self.waiting.items()}
+        self.sink.add(PlanarPath(self.sink.method, self.t[a:b], xy, velocity, heading, accel_filtered=accel))
 
 
 def planar_kalman_thesis(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
                          config: ThesisKalmanConfig, initial_speed: float = 0.0) -> PlanarPath:
-    """The thesis filter per ground axis: its [a, v, p] states give the path directly."""
-    tr = t - t[0]
-    heading = cumulative_trapezoid(tr, gyro[:, 2])
-    a_ground = rotate_planar(heading, accel[:, 0:2])
-    states = filter_axes(tr, a_ground, config)
-    velocity = states[:, :, 1] + np.array([initial_speed, 0.0])
-    xy = states[:, :, 2] + np.outer(tr, [initial_speed, 0.0])
-    return PlanarPath('kalman_thesis', t, xy, velocity, heading, accel_filtered=states[:, :, 0],
-                      extras={'accel_ground_raw': a_ground})
+    """The thesis filter per ground axis: its [a, v, p] states give the path directly (:func:`thesis_into`)."""
+    sink = PathSink('kalman_thesis')
+    thesis_into(sink, t, accel, gyro, config, initial_speed)
+    return sink.finish()[0]
 
 
+def thesis_into(sink: PathSink, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, config: ThesisKalmanConfig,
+                initial_speed: float = 0.0, offsets: tuple[np.ndarray, np.ndarray] = NO_OFFSETS) -> None:
+    """:func:`planar_kalman_thesis`'s path into ``sink``, :data:`BASELINE_PIECE` samples at a time."""
+    heading_of, axes = RunningTrapezoid(), RunningThesisKalman(config)
+    start = np.array([initial_speed, 0.0])
+    for a in range(0, t.size, BASELINE_PIECE):
+        b = a + BASELINE_PIECE
+        tr = t[a:b] - t[0]
+        heading = heading_of.feed(tr, gyro[a:b, 2] - offsets[1][2])
+        ground = rotate_planar(heading, accel[a:b, 0:2] - offsets[0][0:2])
+        states = axes.feed(tr, ground)
+        sink.add(PlanarPath('kalman_thesis', t[a:b], states[:, :, 2] + np.outer(tr, start),
+                            states[:, :, 1] + start, heading, accel_filtered=states[:, :, 0],
+                            extras={'accel_ground_raw': ground}))
 
 
 def clocked_times(series: ImuSeries, config: EstimatorConfig) -> np.ndarray:
@@ -148,9 +230,9 @@ def smoothed_into(sink: PathSink, series: ImuSeries, config: EstimatorConfig,
     return {**smoother.forward.counters.as_dict(), **counters}
 
 
-BASELINE_METHODS: dict[str, Callable[[CompareConfig], Integral]] = {
-    'trapezoidal': lambda cfg: cumulative_trapezoid,
-    'triangles': lambda cfg: (lambda x, y: cumulative_triangles(x, y, cfg.triangle_points,
-                                                                TriangleArea(cfg.triangle_area))),
-    'triangles_pchip': lambda cfg: (lambda x, y: cumulative_triangles_pchip(x, y, cfg.triangle_points)),
+BASELINE_METHODS: dict[str, Callable[[CompareConfig], Callable[[], RunningIntegral]]] = {
+    'trapezoidal': lambda cfg: RunningTrapezoid,
+    'triangles': lambda cfg: (lambda: RunningTriangles(cfg.triangle_points, TriangleArea(cfg.triangle_area))),
+    'triangles_pchip': lambda cfg: (lambda: RunningTrianglesPchip(cfg.triangle_points)),
 }
+"""each baseline's running integral (a fresh one per call), by its compare settings"""

@@ -14,7 +14,8 @@ import numpy as np
 
 from .errors import IntegrationInputError
 
-__all__ = ['AxisKalman', 'ThesisKalmanConfig', 'filter_axes', 'filter_axes_reference', 'thesis_sigma']
+__all__ = ['AxisKalman', 'RunningThesisKalman', 'ThesisKalmanConfig', 'filter_axes', 'filter_axes_reference',
+           'thesis_sigma']
 
 THESIS_ACCEL_NOISE = 400e-6 * 9.81
 """400 µg/√Hz with the thesis's g = 9.81 (Listing A.2: vvar = 400*9.81*1e-6*sqrt(dT))."""
@@ -90,34 +91,57 @@ class AxisKalman:
         return self.x.copy()
 
 
+class RunningThesisKalman:
+    """:func:`filter_axes` fed consecutive blocks of samples (:meth:`feed`): each axis's state, covariance
+    and the noise draws carried from one block to the next, so the blocks give the numbers of one call."""
+
+    def __init__(self, config: ThesisKalmanConfig | None = None) -> None:
+        self.config = config or ThesisKalmanConfig()
+        self._x: np.ndarray | None = None
+        self._p: np.ndarray | None = None
+        self._last_t: float | None = None
+        self._rng = np.random.default_rng(self.config.seed) if self.config.thesis_noise else None
+
+    def feed(self, t: np.ndarray, accel: np.ndarray) -> np.ndarray:
+        """The next samples (times ``t``, accelerations (N,) or (N, axes)); their (N, axes, 3) [a, v, p]."""
+        from .kernels import thesis_kalman_axes
+
+        c = self.config
+        accel = np.asarray(accel, dtype=float)
+        if accel.ndim == 1:
+            accel = accel[:, None]
+        t = np.asarray(t, dtype=float)
+        first = self._last_t is None
+        if first:
+            self._x = np.zeros((accel.shape[1], 3))
+            self._p = np.repeat(np.eye(3)[None], accel.shape[1], axis=0)
+        if not t.size:
+            return np.zeros((0, accel.shape[1], 3))
+        dt = np.diff(t, prepend=t[0] if first else self._last_t)
+        bad = np.flatnonzero(~(dt[1 if first else 0:] > 0))
+        if bad.size:
+            raise IntegrationInputError(f'dt must be positive, got {dt[bad[0] + (1 if first else 0)]}')
+        if self._rng is not None:
+            # the reference's order of draws: per sample, per axis, w (3) then v; none for the first sample
+            noise = self._rng.standard_normal((t.size - (1 if first else 0), accel.shape[1], 4))
+            noise = np.concatenate([np.zeros((1, accel.shape[1], 4)), noise]) if first else noise
+        else:
+            noise = np.zeros((0, 0, 4))
+        self._last_t = float(t[-1])
+        return thesis_kalman_axes(dt, np.ascontiguousarray(accel), noise, c.accel_noise_density,
+                                  thesis_sigma(1e-2, c.accel_noise_density), c.max_dt, self._x, self._p, first)
+
+
 def filter_axes(t: np.ndarray, accel: np.ndarray,
                 config: ThesisKalmanConfig | None = None) -> np.ndarray:
     """Run an independent filter per column of ``accel``; returns (N, axes, 3) of [a, v, p].
 
     x₀ = 0 and P₀ = I as in the thesis; the first sample is an update only,
     every later one predicts over its own Δt first. The compiled loop
-    (:func:`imu_velocity.kernels.thesis_kalman_axes`); :func:`filter_axes_reference` is the same
-    filter, sample by sample on filterpy.
+    (:func:`imu_velocity.kernels.thesis_kalman_axes`, :class:`RunningThesisKalman`); :func:`filter_axes_reference`
+    is the same filter, sample by sample on filterpy.
     """
-    from .kernels import thesis_kalman_axes
-
-    config = config or ThesisKalmanConfig()
-    accel = np.asarray(accel, dtype=float)
-    if accel.ndim == 1:
-        accel = accel[:, None]
-    t = np.asarray(t, dtype=float)
-    dt = np.concatenate([[0.0], np.diff(t)])
-    bad = np.flatnonzero(~(dt[1:] > 0))
-    if bad.size:
-        raise IntegrationInputError(f'dt must be positive, got {dt[bad[0] + 1]}')
-    if config.thesis_noise:
-        # the reference's order of draws: per sample, per axis, w (3) then v
-        noise = np.random.default_rng(config.seed).standard_normal((max(accel.shape[0] - 1, 0), accel.shape[1], 4))
-        noise = np.concatenate([np.zeros((1, accel.shape[1], 4)), noise]) if accel.shape[0] else noise
-    else:
-        noise = np.zeros((0, 0, 4))
-    return thesis_kalman_axes(dt, np.ascontiguousarray(accel), noise, config.accel_noise_density,
-                              thesis_sigma(1e-2, config.accel_noise_density), config.max_dt)
+    return RunningThesisKalman(config).feed(t, accel)
 
 
 def filter_axes_reference(t: np.ndarray, accel: np.ndarray,

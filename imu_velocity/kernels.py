@@ -17,13 +17,15 @@ __all__ = ['accumulate_moments', 'decaying_sum', 'rodrigues', 'thesis_kalman_axe
 
 @njit(cache=True)
 def thesis_kalman_axes(dt: np.ndarray, z: np.ndarray, noise: np.ndarray, density: float, first_sigma: float,
-                       max_dt: float) -> np.ndarray:
-    """The thesis's per-axis [a, v, p] Kalman filter (Listing A.2) over a whole recording.
+                       max_dt: float, x_axes: np.ndarray, p_axes: np.ndarray, first: bool) -> np.ndarray:
+    """The thesis's per-axis [a, v, p] Kalman filter (Listing A.2) over consecutive samples.
 
-    ``dt``: (N,) sample intervals, ``dt[0]`` unused (the first sample is an update only, with the
-    measurement std ``first_sigma``); ``z``: (N, axes) accelerations; ``noise``: (N, axes, 4) standard
-    normal draws for the listing's w (3) and v (1), or shape (0, 0, 4) for the deterministic filter.
-    Returns (N, axes, 3). x0 = 0, P0 = I; the update is filterpy's (Joseph form).
+    ``dt``: (N,) sample intervals, ``dt[0]`` unused when ``first`` (the recording's first sample is an update
+    only, with the measurement std ``first_sigma``); ``z``: (N, axes) accelerations; ``noise``: (N, axes, 4)
+    standard normal draws for the listing's w (3) and v (1), or shape (0, 0, 4) for the deterministic filter;
+    ``x_axes`` (axes, 3), ``p_axes`` (axes, 3, 3): each axis's state and covariance before these samples,
+    updated in place (x0 = 0, P0 = I at the start). Returns (N, axes, 3); the update is filterpy's (Joseph
+    form).
     """
     n, axes = z.shape
     out = np.empty((n, axes, 3))
@@ -35,14 +37,12 @@ def thesis_kalman_axes(dt: np.ndarray, z: np.ndarray, noise: np.ndarray, density
     w = np.zeros(3)
     k = np.zeros(3)
     for j in range(axes):
-        x[:] = 0.0
-        p[:, :] = 0.0
-        for a in range(3):
-            p[a, a] = 1.0
+        x[:] = x_axes[j]
+        p[:, :] = p_axes[j]
         for i in range(n):
             r = first_sigma * first_sigma
             v_draw = 0.0
-            if i > 0:
+            if i > 0 or not first:
                 d = min(dt[i], max_dt)
                 sigma = density * np.sqrt(d)
                 w[0], w[1], w[2] = sigma, sigma * d, sigma * d * d / 2.0
@@ -76,6 +76,8 @@ def thesis_kalman_axes(dt: np.ndarray, z: np.ndarray, noise: np.ndarray, density
                 for b in range(3):
                     p[a, b] += k[a] * r * k[b]
             out[i, j, 0], out[i, j, 1], out[i, j, 2] = x[0], x[1], x[2]
+        x_axes[j] = x
+        p_axes[j] = p
     return out
 
 

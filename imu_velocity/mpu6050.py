@@ -120,11 +120,13 @@ def pinned_range(values: np.ndarray, ranges: Sequence[float]) -> tuple[float | N
     """The full-scale range that readings ``values`` (any shape, SI units) are pinned at — the smallest
     of ``ranges`` that at least :data:`MIN_PINNED` readings reach and none exceeds — and how many sit
     there; (None, 0) when there is none. A recording that does not say its range shows it this way."""
-    peak = float(np.max(np.abs(values))) if np.size(values) else 0.0
+    # maxima and comparisons, not |values| (an hour at 1 kHz: a copy of (N, 3) readings is 86 MB)
+    peak = max(float(np.max(values)), -float(np.min(values))) if np.size(values) else 0.0
     for r in sorted(ranges):
         if peak > r * (1.0 + PINNED_TOLERANCE):
             continue
-        pinned = int(np.count_nonzero(np.abs(values) >= r * (1.0 - PINNED_TOLERANCE)))
+        edge = r * (1.0 - PINNED_TOLERANCE)
+        pinned = int(np.count_nonzero(values >= edge)) + int(np.count_nonzero(values <= -edge))
         return (r, pinned) if pinned >= MIN_PINNED else (None, 0)
     return None, 0
 

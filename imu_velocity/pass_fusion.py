@@ -27,6 +27,14 @@ FAULTED_DOUBT = 100.0
 """a faulty pass's shared covariance is taken this many times wider in the combination"""
 
 
+def _grown(array: np.ndarray, used: int, size: int) -> np.ndarray:
+    """``array`` with room for ``size`` rows, its first ``used`` kept: the new rows are left unwritten, so
+    their memory is not touched until they are filled (a segment at 1 kHz is a few hundred megabytes)."""
+    out = np.empty((size, *array.shape[1:]), dtype=array.dtype)
+    out[:used] = array[:used]
+    return out
+
+
 class Rows:
     """An append-only float table kept in one growing array (a long drive is millions of rows)."""
 
@@ -35,14 +43,11 @@ class Rows:
         self.n = 0
 
     def append(self, row: np.ndarray) -> None:
-        if self.n == len(self._data):
-            self._data = np.concatenate([self._data, np.empty_like(self._data)])
-        self._data[self.n] = row
-        self.n += 1
+        self.extend(row[None])
 
     def extend(self, block: np.ndarray) -> None:
-        while self.n + len(block) > len(self._data):
-            self._data = np.concatenate([self._data, np.empty_like(self._data)])
+        if self.n + len(block) > len(self._data):
+            self._data = _grown(self._data, self.n, max(2 * len(self._data), self.n + len(block)))
         self._data[self.n:self.n + len(block)] = block
         self.n += len(block)
 
@@ -94,8 +99,7 @@ class SharedTrack:
         if self.n + k > len(self._index):
             size = max(2 * len(self._index), self.n + k, 64)
             self._index, self._state, self._covariance, self._faulted = (
-                np.concatenate([x[:self.n], np.zeros((size - self.n, *x.shape[1:]), dtype=x.dtype)])
-                for x in (self._index, self._state, self._covariance, self._faulted))
+                _grown(x, self.n, size) for x in (self._index, self._state, self._covariance, self._faulted))
         faulted = flags[:, 0] == 1.0
         end = self.n + k
         self._index[self.n:end], self._state[self.n:end] = rows, states

@@ -177,7 +177,8 @@ class PathSink:
         slot = np.floor((piece.t - self._t0) / THIN_PERIOD_S)
         first = np.flatnonzero(slot > np.concatenate([[self._slot], slot[:-1]]))
         self._slot = float(slot[-1])
-        self._pieces.append(_rows(piece, first))
+        if first.size:
+            self._pieces.append(_rows(piece, first))
         self._last = _rows(piece, np.array([piece.t.size - 1]))
 
     def finish(self) -> tuple[PlanarPath, MethodScore]:

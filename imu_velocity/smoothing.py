@@ -50,8 +50,9 @@ _E = 7
 _T, _VB, _HEADING, _ACCEL = _E + R_T, slice(_E + R_VB, _E + R_VB + 2), _E + R_HEADING, slice(_E + R_ACCEL, _E + R_ACCEL + 3)
 _STILL, _CALIBRATING = _E + R_STILL, _E + R_CALIBRATING
 _ROW = _E + ROW_SIZE
-CHUNK = 1 << 16
-"""samples the batch path (:meth:`StopSmoother.add_many`) runs through the compiled loop at a time"""
+CHUNK = 1 << 14
+"""samples the batch path (:meth:`StopSmoother.add_many`) and a backward pass run through the compiled loop at a
+time (each chunk's rows are a few megabytes)"""
 
 
 @dataclass
@@ -296,7 +297,7 @@ class StopSmoother:
         n = len(rows)
         t = rows[:, 0]
         t_back = t[0] + (t[-1] - t[::-1])
-        accel, gyro = rows[::-1, 1:4], -rows[::-1, 4:7]
+        accel, gyro = rows[::-1, 1:4], rows[::-1, 4:7]
         still_back = known_still[::-1]
         # calibrating on the stop at the end of the segment, or not at all (the still stretch grows in
         # whole detector windows, so it needs up to two more to span the calibration time)
@@ -304,9 +305,19 @@ class StopSmoother:
         config = replace(c, initial_speed=0.0, calibration=replace(
             c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._stop_block_s))
         estimator = StrapdownEstimator(config, time_reversed=True, smoother_pass=True)
-        at_back = n - 1 - at
-        out, shared, covariance = estimator.run(t_back, accel, gyro, still_back, share_at=at_back)
-        faulted = (out[at_back, R_FAULT] == 1.0) & np.isfinite(shared[:, 0])
+        at_back = (n - 1 - at)[::-1]  # the shared states' samples in the reversed order, increasing
+        shared, covariance = np.empty((at.size, SHARED_SIZE)), np.empty((at.size, SHARED_SIZE, SHARED_SIZE))
+        faulted = np.zeros(at.size, dtype=bool)
+        # a chunk at a time: the pass's rows of a long segment at 1 kHz are hundreds of megabytes, and only
+        # the shared states and their fault flags are wanted
+        for a in range(0, n, CHUNK):
+            b = min(a + CHUNK, n)
+            lo, hi = np.searchsorted(at_back, [a, b])
+            out, shared[lo:hi], covariance[lo:hi] = estimator.run(
+                t_back[a:b], accel[a:b], -gyro[a:b], still_back[a:b], share_at=at_back[lo:hi] - a)
+            faulted[lo:hi] = out[at_back[lo:hi] - a, R_FAULT] == 1.0
+        shared, covariance, faulted = shared[::-1], covariance[::-1], faulted[::-1]
+        faulted &= np.isfinite(shared[:, 0])
         covariance = weighed(covariance, faulted)
         return BackwardPass(shared, covariance, estimator.started_still, estimator.counters.as_dict(), faulted)
 

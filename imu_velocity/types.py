@@ -139,11 +139,14 @@ class ImuSeries:
         ``min_samples`` are left."""
         where = self.source or 'IMU series'
         bad = ~(np.isfinite(self.t) & np.all(np.isfinite(self.accel), axis=1) & np.all(np.isfinite(self.gyro), axis=1))
-        wild = ~bad & ((np.max(np.abs(np.nan_to_num(self.accel)), axis=1) > MAX_ACCEL)
-                       | (np.max(np.abs(np.nan_to_num(self.gyro)), axis=1) > MAX_RATE))
+        # comparisons, not |values| (an hour at 1 kHz: each (N, 3) copy is 86 MB); a NaN compares false
+        wild = ~bad & (_any_beyond(self.accel, MAX_ACCEL) | _any_beyond(self.gyro, MAX_RATE))
         misplaced = np.zeros_like(bad)
-        kept = np.flatnonzero(~(bad | wild))
-        misplaced[kept] = out_of_order(self.t[kept])
+        if bad.any() or wild.any():
+            kept = np.flatnonzero(~(bad | wild))
+            misplaced[kept] = out_of_order(self.t[kept])
+        else:
+            misplaced = out_of_order(self.t)
         skipped = self.skipped
         for mask, what in ((bad, 'a NaN or infinite value'),
                            (wild, f'a reading past {MAX_ACCEL:g} m/s^2 or {MAX_RATE:g} rad/s'),
@@ -162,6 +165,11 @@ class ImuSeries:
                                    f'{max(min_samples, 1)} needed')
         series.validate()
         return series
+
+
+def _any_beyond(values: np.ndarray, limit: float) -> np.ndarray:
+    """Per row, whether any value lies beyond +-``limit``."""
+    return np.any(values > limit, axis=1) | np.any(values < -limit, axis=1)
 
 
 MAX_OUT_OF_ORDER = 0.01

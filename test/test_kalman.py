@@ -99,5 +99,25 @@ def test_compiled_loop_is_the_filterpy_filter(thesis_noise):
     assert np.max(np.abs(fast - reference)) <= 1e-9 * max(1.0, np.max(np.abs(reference)))
     dt = np.concatenate([[0.0], np.diff(t)])
     z = np.ascontiguousarray(imu.accel[:500, :2])
-    args = (dt[:500], z, np.zeros((0, 0, 4)), cfg.accel_noise_density, thesis_sigma(1e-2), cfg.max_dt)
-    np.testing.assert_allclose(thesis_kalman_axes(*args), thesis_kalman_axes.py_func(*args), atol=1e-12)
+
+    def args():
+        return (dt[:500], z, np.zeros((0, 0, 4)), cfg.accel_noise_density, thesis_sigma(1e-2), cfg.max_dt,
+                np.zeros((2, 3)), np.repeat(np.eye(3)[None], 2, axis=0), True)
+
+    np.testing.assert_allclose(thesis_kalman_axes(*args()), thesis_kalman_axes.py_func(*args()), atol=1e-12)
+
+
+@pytest.mark.parametrize('thesis_noise', [False, True])
+def test_blocks_of_samples_give_the_numbers_of_one_call(thesis_noise):
+    """compare runs the thesis filter a block at a time (flat memory on long drives): the state, covariance
+    and noise draws carried across blocks give every block size the numbers of one call, to the bit."""
+    from imu_velocity.kalman import RunningThesisKalman
+    from imu_velocity.simulator import simulate
+
+    imu, _ = simulate(4)
+    cfg = ThesisKalmanConfig(thesis_noise=thesis_noise, seed=3)
+    whole = filter_axes(imu.t, imu.accel[:, :2], cfg)
+    for size in (1, 7, 1000):
+        running = RunningThesisKalman(cfg)
+        parts = [running.feed(imu.t[a:a + size], imu.accel[a:a + size, :2]) for a in range(0, imu.t.size, size)]
+        assert np.array_equal(np.concatenate(parts), whole)

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from imu_velocity.integration import cumulative_trapezoid
+from imu_velocity.integration import RunningTrapezoid, cumulative_trapezoid
 from imu_velocity.mpu6050 import accel_scale
 from imu_velocity.sensor_model import LoggerTiming, Mpu6050Unit, dlpf_for_rate, logger_times
 from imu_velocity.simulator import ALL_CASES, CASES, URBAN_CASE, drawn, scenario, simulate
@@ -76,7 +76,7 @@ def test_the_road_and_the_sensor_make_double_integration_run_away():
     for sc in CASES:
         imu, truth = simulate(sc, rate_hz=50.0, seed=23)
         accel, gyro = baseline_inputs(imu, True)
-        path = planar_by_integral('trapezoidal', imu.t, accel, gyro, cumulative_trapezoid)
+        path = planar_by_integral('trapezoidal', imu.t, accel, gyro, RunningTrapezoid)
         distance = float(np.sum(np.linalg.norm(np.diff(path.xy, axis=0), axis=1)))
         errors.append(100.0 * (distance / truth.distance - 1.0))
     errors = np.array(errors)
