@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .config import CompareConfig, EstimatorConfig
 from .errors import ImuVelocityError, interruption
-from .freed_memory import give_back_freed_memory
+from .freed_memory import give_back_freed_memory, return_large_blocks
 
 __all__ = ['DEBUG_ENV', 'OutLock', 'compare_all', 'writable_folder']
 
@@ -50,6 +50,7 @@ def _compare_one(bag: str, name: str, compare: CompareConfig, estimator: Estimat
     from .types import GroundTruth
     import numpy as np
 
+    return_large_blocks()  # an hour at 1 kHz frees arrays of megabytes by the thousand
     try:
         if compare.truth_distance > 0:
             series = read_recording_imu(Path(bag), compare.imu_topic or None)

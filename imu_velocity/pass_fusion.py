@@ -111,11 +111,11 @@ class SharedTrack:
         before, after = SharedTrack(self.last), SharedTrack(self.last)
         before.started_still = self.started_still
         index, state, covariance, faulted = self.arrays()
-        first = index < upto
-        for part, keep, shift in ((before, first, 0), (after, ~first, upto)):
+        k = int(np.searchsorted(index, upto))  # the rows are in order: the parts are views, not copies
+        for part, keep, shift in ((before, slice(0, k), 0), (after, slice(k, None), upto)):
             part._index, part._state, part._covariance, part._faulted = (index[keep] - shift, state[keep],
                                                                          covariance[keep], faulted[keep])
-            part.n = int(keep.sum())
+            part.n = part._index.size
         return before, after
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -124,13 +124,14 @@ class SharedTrack:
         return self._index[:n], self._state[:n], self._covariance[:n], self._faulted[:n]
 
 
-def weighed(covariances: np.ndarray, faulted: np.ndarray) -> np.ndarray:
+def weighed(covariances: np.ndarray, faulted: np.ndarray, in_place: bool = False) -> np.ndarray:
     """The covariances the combination weighs shared states by. A pass its health monitor has found faulty
     counts for little: its covariance no longer describes its error, so it is widened by
-    :data:`FAULTED_DOUBT` (tilt and biases as well as velocity, which the fault itself widens)."""
+    :data:`FAULTED_DOUBT` (tilt and biases as well as velocity, which the fault itself widens). A copy
+    unless ``in_place``."""
     if not faulted.any():
         return covariances
-    out = covariances.copy()
+    out = covariances if in_place else covariances.copy()
     out[faulted] *= FAULTED_DOUBT
     return out
 

@@ -318,7 +318,7 @@ class StopSmoother:
             faulted[lo:hi] = out[at_back[lo:hi] - a, R_FAULT] == 1.0
         shared, covariance, faulted = shared[::-1], covariance[::-1], faulted[::-1]
         faulted &= np.isfinite(shared[:, 0])
-        covariance = weighed(covariance, faulted)
+        covariance = weighed(covariance, faulted, in_place=True)
         return BackwardPass(shared, covariance, estimator.started_still, estimator.counters.as_dict(), faulted)
 
     def _path(self, rows: np.ndarray, at: np.ndarray, fused: np.ndarray, ends_at_stop: bool,
