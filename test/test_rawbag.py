@@ -303,3 +303,26 @@ def test_message_records_too_short_for_their_header(tmp_path):
     path.write_bytes(_mcap(whole[0], struct.pack('<BQ', 0x05, 1) + b'\x02', *whole))
     found = rawbag.scan(path, wanted)
     assert found.counts == {'/imu': 1, '/other': 0} and 'a damaged record (opcode 0x05)' in found.problem
+
+
+def test_imu_columns_built_batch_by_batch_equal_one_decode():
+    """The reader decodes each chunk's messages as it finds them: arrays sized by the stated count or grown,
+    batches out of log-time order put back in order, a damaged message left out and counted."""
+    rng = np.random.default_rng(4)
+    messages = [bytes(_serialize(imu_message(1_700_000_000.0 + i * 0.01, rng.normal(size=3), rng.normal(size=3),
+                                             FRAMES[i % len(FRAMES)]))) for i in range(500)]
+    messages[17] = b'\x00\x01\x00\x00' + b'\x00' * 20
+    whole = cdr_columns.decode_imu(messages)
+    for reserve in (0, 500):
+        builder = cdr_columns.ImuColumnsBuilder()
+        builder.reserve(reserve)
+        for a, b in ((300, 450), (0, 123), (123, 300), (450, 500)):  # out of order; their log times sort them
+            batch = messages[a:b]
+            lengths = np.array([len(m) for m in batch])
+            ends = np.cumsum(lengths)
+            builder.add(b''.join(batch), ends - lengths, ends, np.arange(a, a + len(batch), dtype=np.uint64))
+        built = builder.columns()
+        assert len(builder) == 500 and built.undecodable == whole.undecodable == 1
+        for name in ('stamp_ns', 'accel', 'gyro'):
+            assert np.array_equal(getattr(built, name), getattr(whole, name))
+        assert built.frame_id == whole.frame_id == 'a'
