@@ -1,15 +1,16 @@
 """Raw message bytes from a bag file, read the fast way.
 
-rosbags builds one Python object per message; a drive is hundreds of thousands of IMU messages. Here the
-messages of the wanted topics come out of the file as bytes (:func:`scan`), which
-:mod:`imu_velocity.cdr_columns` turns into numpy columns at once.
+rosbags builds one Python object per message; a drive is hundreds of thousands of IMU messages, an hour at
+1 kHz millions. Here the messages of the wanted topics come out of the file a chunk at a time (:func:`scan`),
+to each topic's keeper: an IMU topic's decoded into numpy columns as they come
+(:class:`~imu_velocity.cdr_columns.ImuColumnsBuilder`), another's kept as bytes.
 
 An MCAP file is read record by record from the start, not through its summary at the end: a file
 a killed recorder left (no summary, a cut last chunk) gives every message before the cut, and the
 scan says where and why it stopped (:attr:`RawTopics.problem`). A chunk whose records fail their
-CRC is left out whole, and said. A sqlite3 (``.db3``) file is read with one query per topic; one
-SQLite refuses as damaged (a file cut short, a damaged page) is read page by page
-(:mod:`sqlite_salvage`), and what that could not read is said. Anything this reader does not handle
+CRC is left out whole, and said. The file is mapped, and the pages of the chunks read are let go. A sqlite3
+(``.db3``) file is :mod:`imu_velocity.rawbag_sqlite`'s. Each wanted topic's messages go, as they are found, to
+its keeper (:mod:`imu_velocity.raw_topics`). Anything this reader does not handle
 (file-compressed bags, big-endian CDR, unknown compression) raises :class:`NotHandled`, and the caller
 reads with rosbags instead.
 ROS-free: no rclpy, no rosbags.
@@ -19,19 +20,16 @@ from __future__ import annotations
 
 import mmap
 import os
-import sqlite3
 import struct
 import zlib
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
 from .mcap_records import (LOG_TIME_END, MESSAGE_HEAD, OP_MESSAGE, RECORD_HEADER, STOP_NO_RECORD, STOP_PAST_END,
                            STOP_STRAY_BYTES, RecordTable, record_table)
-from .sqlite_salvage import salvage
+from .raw_topics import Keep, MessageKeeper, NotHandled, RawMessages, RawTopics, keep_raw
+from .rawbag_sqlite import scan_sqlite
 
 __all__ = ['Keep', 'MessageKeeper', 'NotHandled', 'RawMessages', 'RawTopics', 'keep_raw', 'scan', 'scan_mcap',
            'scan_sqlite']
@@ -41,75 +39,6 @@ _OP_SCHEMA, _OP_CHANNEL, _OP_CHUNK, _OP_DATA_END, _OP_FOOTER = 0x03, 0x04, 0x06,
 _OP_STATISTICS = 0x0B
 _FOOTER_RECORD = RECORD_HEADER + 20
 """the footer: summary start (8), summary offset start (8), summary CRC (4)"""
-_SQLITE_BATCH = 65536
-"""messages fetched from a sqlite3 file at a time"""
-
-
-class NotHandled(Exception):
-    """The fast reader does not handle this file or message layout; read it with rosbags."""
-
-
-class MessageKeeper(Protocol):
-    """What a scan gives a wanted topic's messages to, a batch at a time as it finds them (the messages'
-    bytes, or columns decoded from them: :class:`~imu_velocity.cdr_columns.ImuColumnsBuilder`)."""
-
-    def __len__(self) -> int:
-        """messages added"""
-
-    def reserve(self, more: int) -> None:
-        """``more`` messages are to come (what the file states), beyond those reserved before."""
-
-    def add(self, buf: memoryview | bytes, starts: np.ndarray, ends: np.ndarray, log_times: np.ndarray) -> None:
-        """The messages ``buf[starts[i]:ends[i]]`` (int64 arrays), logged at ``log_times`` (uint64 ns); ``buf``
-        is only valid during the call."""
-
-
-Keep = Callable[[str, str], 'MessageKeeper | None']
-"""the keeper of a topic's messages (topic name, message type), None for a topic not wanted"""
-
-
-class RawMessages:
-    """A :class:`MessageKeeper` of the messages' bytes."""
-
-    def __init__(self) -> None:
-        self._messages: list[bytes] = []
-        self._log_times: list[int] = []
-
-    def __len__(self) -> int:
-        return len(self._messages)
-
-    def reserve(self, more: int) -> None:
-        pass
-
-    def add(self, buf: memoryview | bytes, starts: np.ndarray, ends: np.ndarray, log_times: np.ndarray) -> None:
-        view = memoryview(buf)
-        self._messages.extend(bytes(view[a:b]) for a, b in zip(starts.tolist(), ends.tolist()))
-        self._log_times.extend(log_times.tolist())
-
-    @property
-    def messages(self) -> list[bytes]:
-        """in log-time order (the order rosbags reads them in)"""
-        order = np.argsort(np.asarray(self._log_times, dtype=np.uint64), kind='stable')
-        return [self._messages[i] for i in order]
-
-
-def keep_raw(wanted: Callable[[str, str], bool]) -> Keep:
-    """The bytes (:class:`RawMessages`) of each topic ``wanted(topic, msgtype)`` keeps."""
-    return lambda topic, msgtype: RawMessages() if wanted(topic, msgtype) else None
-
-
-@dataclass
-class RawTopics:
-    """What a scan found: topic name → message type, and the keepers of the wanted topics' messages."""
-
-    types: dict[str, str]
-    counts: dict[str, int]
-    """messages per topic"""
-    messages: dict[str, MessageKeeper] = field(default_factory=dict)
-    kept: dict[str, int] = field(default_factory=dict)
-    """messages per wanted topic this file gave its keeper"""
-    problem: str | None = None
-    """what of the file could not be read, and why (None: it read all of it)"""
 
 
 def _zstd():
@@ -400,79 +329,6 @@ def scan_mcap(path: Path, keep: Keep) -> RawTopics:
     for channel, n in scan.kept.items():
         kept[scan.channels[channel][0]] = kept.get(scan.channels[channel][0], 0) + n
     return RawTopics(types, counts, scan.keepers, kept, problem)
-
-
-def _add_in_order(keeper: MessageKeeper, messages: list[bytes], before: int) -> None:
-    """``messages`` as one batch, in their order after the ``before`` messages the keeper has (no log times:
-    a sqlite3 file gives its messages in order)."""
-    lengths = np.fromiter(map(len, messages), dtype=np.int64, count=len(messages))
-    ends = np.cumsum(lengths)
-    keeper.add(b''.join(messages), ends - lengths, ends, np.arange(before, before + len(messages), dtype=np.uint64))
-
-
-def scan_sqlite(path: Path, keep: Keep) -> RawTopics:
-    """The same from a rosbag2 sqlite3 file (messages in timestamp order, fetched a batch at a time)."""
-    try:
-        db = sqlite3.connect(f'file:{Path(path)}?mode=ro', uri=True)
-        try:
-            rows = db.execute('SELECT id, name, type, serialization_format FROM topics ORDER BY id').fetchall()
-            types = {name: msgtype for _, name, msgtype, _ in rows}
-            counts = {name: n for name, n in db.execute(
-                'SELECT name, COUNT(messages.id) FROM topics LEFT JOIN messages ON messages.topic_id = topics.id '
-                'GROUP BY topics.id')}
-            keepers: dict[str, MessageKeeper] = {}
-            kept: dict[str, int] = {}
-            for topic_id, name, msgtype, encoding in rows:
-                keeper = (keepers[name] if name in keepers else keep(name, msgtype)) if encoding == 'cdr' else None
-                if keeper is None:
-                    continue
-                keepers[name] = keeper
-                keeper.reserve(counts.get(name, 0))
-                cursor = db.execute('SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp, id',
-                                    (topic_id,))
-                while batch := cursor.fetchmany(_SQLITE_BATCH):
-                    _add_in_order(keeper, [bytes(data) for (data,) in batch], len(keeper))
-                    kept[name] = kept.get(name, 0) + len(batch)
-        finally:
-            db.close()
-    except sqlite3.OperationalError as exc:  # not a rosbag2 file (no such table, say)
-        raise NotHandled(f'sqlite3: {exc}') from exc
-    except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
-        # damaged: "database disk image is malformed", a file cut short, a topic name no longer text
-        return _salvaged(Path(path), keep, exc)
-    return RawTopics(types, counts, keepers, kept)
-
-
-def _salvaged(path: Path, keep: Keep, exc: Exception) -> RawTopics:
-    """A damaged sqlite3 file read page by page (:mod:`sqlite_salvage`), and what that could not read."""
-    try:
-        found = salvage(path.read_bytes())
-    except ValueError as not_sqlite:
-        raise NotHandled(f'sqlite3: {exc} ({not_sqlite})') from exc
-    types = {name: msgtype for name, msgtype, _ in found.topics.values()}
-    counts = {name: len(found.messages.get(topic_id, [])) for topic_id, (name, _, _) in found.topics.items()}
-    keepers: dict[str, MessageKeeper] = {}
-    kept: dict[str, int] = {}
-    for topic_id, (name, msgtype, encoding) in found.topics.items():
-        keeper = (keepers[name] if name in keepers else keep(name, msgtype)) if encoding == 'cdr' else None
-        if keeper is None:
-            continue
-        keepers[name] = keeper
-        rows = sorted(found.messages.get(topic_id, []))
-        _add_in_order(keeper, [data for _, _, data in rows], len(keeper))
-        kept[name] = kept.get(name, 0) + len(rows)
-    rowids = [rowid for rows in found.messages.values() for _, rowid, _ in rows]
-    unknown = sum(len(rows) for topic_id, rows in found.messages.items() if topic_id not in found.topics)
-    problem = [f'SQLite cannot read it ({exc}), so it was read page by page: {len(rowids)} messages in its whole pages']
-    if found.stated_pages > found.pages:
-        problem.append(f'the file is cut short at page {found.pages} of {found.stated_pages}')
-    if rowids and max(rowids) > len(rowids):
-        problem.append(f'{max(rowids) - len(rowids)} message rows before the last one found are lost (damaged pages)')
-    if found.lost_rows or found.damaged_pages:
-        problem.append(f'{found.lost_rows} rows and {found.damaged_pages} pages do not parse')
-    if unknown:
-        problem.append(f'{unknown} messages of topics whose definition is lost')
-    return RawTopics(types, counts, keepers, kept, '; '.join(problem))
 
 
 def scan(path: Path, keep: Keep) -> RawTopics:
