@@ -43,14 +43,32 @@ def finite_or_none(value: float | None) -> float | None:
     return float(value)
 
 
+class _Direction:
+    """A path's direction from its start once it has travelled ``distance`` metres along its samples (the
+    first sample at or past it), from positions about the start given a piece at a time; None until then,
+    and for a distance that is not positive."""
+
+    def __init__(self, distance: float) -> None:
+        self.distance = distance
+        self.heading: float | None = None
+        self._travelled = 0.0
+
+    def add(self, xy: np.ndarray) -> None:
+        """The next positions, the last one before them first (if any)."""
+        if self.heading is not None or self.distance <= 0:
+            return
+        travelled = self._travelled + np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+        k = int(np.searchsorted(travelled, self.distance))
+        if k < len(xy):
+            self.heading = math.atan2(xy[k, 1], xy[k, 0])
+        self._travelled = float(travelled[-1])
+
+
 def _heading_after(xy: np.ndarray, distance: float) -> float | None:
-    steps = np.hypot(*np.diff(xy, axis=0).T)
-    travelled = np.concatenate([[0.0], np.cumsum(steps)])
-    k = int(np.searchsorted(travelled, distance))
-    if k >= len(xy) or distance <= 0:
-        return None
-    d = xy[k] - xy[0]
-    return math.atan2(d[1], d[0])
+    """:class:`_Direction` of a whole path."""
+    direction = _Direction(distance)
+    direction.add(xy - xy[0])
+    return direction.heading
 
 
 def _turn_to_truth(truth: GroundTruth, distance: float, h_path: float | None) -> float | None:
@@ -84,9 +102,7 @@ class _Scorer:
         """(t, xy, speed) of the last sample so far"""
         self.distance = 0.0
         self.max_speed = 0.0
-        self.travelled = 0.0
-        self.direction: float | None = None
-        """the path's direction after the alignment distance, once it has gone that far"""
+        self.direction = _Direction(align_distance)
         self.at_truth = np.full((truth.t.size, 2), np.nan) if truth is not None and truth.has_path else None
         """the path (about its start, not yet turned) at the truth's stamps it spans"""
 
@@ -101,24 +117,17 @@ class _Scorer:
             speed = np.concatenate([[self.last[2]], speed])
         self.distance += float(np.trapezoid(speed, t)) if t.size > 1 else 0.0
         self.max_speed = max(self.max_speed, float(np.max(speed)))
-        self._direction(xy - self.start)
+        self.direction.add(xy - self.start)
         if self.at_truth is not None:
             inside = np.flatnonzero((self.truth.t >= t[0]) & (self.truth.t <= t[-1]))
             for j in range(2):
                 self.at_truth[inside, j] = np.interp(self.truth.t[inside], t, xy[:, j] - self.start[j])
         self.last = (float(t[-1]), xy[-1].copy(), float(speed[-1]))
 
-    def _direction(self, xy: np.ndarray) -> None:
-        if self.direction is not None or self.align_distance <= 0:
-            return
-        travelled = self.travelled + np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-        k = int(np.searchsorted(travelled, self.align_distance))
-        if k < len(xy):
-            self.direction = math.atan2(xy[k, 1], xy[k, 0])
-        self.travelled = float(travelled[-1])
-
     def turn(self) -> float | None:
-        return _turn_to_truth(self.truth, self.align_distance, self.direction) if self.at_truth is not None else None
+        if self.at_truth is None:
+            return None
+        return _turn_to_truth(self.truth, self.align_distance, self.direction.heading)
 
     def score(self) -> MethodScore:
         if self.last is None:
