@@ -192,6 +192,10 @@ class HealthConfig:
     clear_standstill_s: float = param(
         5.0, 'as standstill_s, where a standstill shakes the sensor less than half what the quietest tenth of '
         'the driving so far did, s', low=0.5, high=3600.0)
+    min_driving_s: float = param(
+        2.0, 'the driving, before a standstill\'s approach, that clear_standstill_s weighs a standstill against, '
+        'at least, s (a filter that started moving may have seen no more; chosen leave-one-drive-out, make loo)',
+        low=1.0, high=600.0)
     cautious_reinit: bool = param(
         True, 'a faulty live filter re-initialises only at a standstill that settles it, '
         'as smoothing.cautious_reinit does in the smoother\'s passes: a re-initialisation says the vehicle '

@@ -32,9 +32,9 @@ N_ERR = 19
  C_NHC, C_NHC_LATERAL, C_NHC_VERTICAL, C_NHC_LEVEL_TILT_DEG, C_NHC_MOVING_LEVEL_TILT_DEG, C_NHC_MIN_SPEED,
  C_NHC_PERIOD,
  C_HEALTH, C_MAX_SPEED, C_MAX_REVERSE, C_MAX_MOUNT_SHIFT_DEG, C_MAX_BIAS_SHIFT_DPS, C_STANDSTILL_S,
- C_CLEAR_STANDSTILL_S, C_HEALTH_CAUTIOUS, C_NIS_WINDOW, C_MAX_MEAN_NIS,
+ C_CLEAR_STANDSTILL_S, C_MIN_DRIVING_S, C_HEALTH_CAUTIOUS, C_NIS_WINDOW, C_MAX_MEAN_NIS,
  C_SMOOTHING_CAUTIOUS, C_REVERSE_LIMIT, C_CALIBRATION_S,
- C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(48)
+ C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(49)
 C_STILL_END = C_STILL + STILL_SIZE
 
 SPIKE_FLOOR = 1.5
@@ -76,7 +76,7 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
                      h.enabled, h.lateral_sigma, h.vertical_sigma, h.level_tilt_sigma_deg,
                      h.moving_start_level_tilt_sigma_deg, h.min_speed, h.period_s,
                      a.enabled, a.max_speed, a.max_reverse_speed, a.max_mount_shift_deg, a.max_gyro_bias_shift_dps,
-                     a.standstill_s, a.clear_standstill_s, a.cautious_reinit, a.nis_window, a.max_mean_nis,
+                     a.standstill_s, a.clear_standstill_s, a.min_driving_s, a.cautious_reinit, a.nis_window, a.max_mean_nis,
                      c.smoothing.cautious_reinit, c.smoothing.reverse_limit, c.calibration.duration_s,
                      SPIKE_FLOOR, SPIKE_MEAN_TAU_S, SPIKE_VAR_TAU_S, SPIKE_WARMUP_S), dtype=float)
 
@@ -106,6 +106,7 @@ SNAPSHOT_SIZE = 3 + 3 + 9 + 3 + 3 + 9 + N_ERR * N_ERR + 2
 ROLLBACK_SAMPLE_SIZE = 12
 """a rollback's sample: accel, gyro, doubt (6)"""
 DRIVING_BLOCKS = 600
+"""the driving seconds a filter remembers: (spread of |a|, last stamp) of each"""
 
 
 class FilterArrays(NamedTuple):
@@ -164,7 +165,7 @@ def _shapes(capacities: tuple[int, int, int]) -> dict[str, tuple[int, ...]]:
             'detector_times': (d,), 'detector_rows': (d, 8), 'detector_sums': (8,), 'spike_mean': (3,),
             'spike_var': (3,), 'rollback_times': (r,), 'rollback_samples': (r, ROLLBACK_SAMPLE_SIZE),
             'rollback_states': (r, SNAPSHOT_SIZE), 'standing': (STRETCH_SIZE,), 'beyond_doubt': (STRETCH_SIZE,),
-            'driving_block': (MOMENTS_SIZE,), 'driving_spread': (DRIVING_BLOCKS,), 'mount_start': (3, 3),
+            'driving_block': (MOMENTS_SIZE,), 'driving_spread': (DRIVING_BLOCKS, 2), 'mount_start': (3, 3),
             'bg_start': (3,), 'nis': (n, 2)}
 
 
@@ -221,7 +222,7 @@ def arrays_view(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray) -> Fil
         ints[K_SIZE:K_SIZE + 2], floats[o[15]:o[16]], floats[o[16]:o[17]], floats[o[17]:o[18]],
         floats[o[18]:o[19]].reshape((r, ROLLBACK_SAMPLE_SIZE)), floats[o[19]:o[20]].reshape((r, SNAPSHOT_SIZE)),
         ints[K_SIZE + 2:K_SIZE + 4], floats[o[20]:o[21]], floats[o[21]:o[22]], floats[o[22]:o[23]],
-        floats[o[23]:o[24]], ints[K_SIZE + 4:K_SIZE + 6], floats[o[24]:o[25]].reshape((3, 3)), floats[o[25]:o[26]],
+        floats[o[23]:o[24]].reshape((DRIVING_BLOCKS, 2)), ints[K_SIZE + 4:K_SIZE + 6], floats[o[24]:o[25]].reshape((3, 3)), floats[o[25]:o[26]],
         floats[o[26]:o[27]].reshape((n, 2)), ints[K_SIZE + 6:K_SIZE + 8])
 
 

@@ -24,20 +24,23 @@ from numba import njit
 from .calibration import StillStretch
 from .config import EstimatorConfig
 from .filter_layout import (C_CALIBRATION_S, C_CLEAR_STANDSTILL_S, C_HEALTH_CAUTIOUS, C_MAX_BIAS_SHIFT_DPS,
-                            C_MAX_MEAN_NIS, C_MAX_MOUNT_SHIFT_DEG, C_MAX_REVERSE, C_MAX_SPEED, C_NIS_WINDOW,
+                            C_MAX_MEAN_NIS, C_MAX_MOUNT_SHIFT_DEG, C_MAX_REVERSE, C_MAX_SPEED, C_MIN_DRIVING_S, C_NIS_WINDOW,
                             C_REVERSE_LIMIT, C_SMOOTHING_CAUTIOUS, C_STANDSTILL_S, C_STILL, C_STILL_END,
                             C_STILL_MAX_SPEED, DRIVING_BLOCKS, K_FAULTS, X_FAULT, X_HAS_FLOOR, X_SMOOTHER_PASS,
                             X_STARTED_STILL, FilterArrays, backing_speed_of, hold_backing_speed, speed_of,
                             turn_tolerance_of)
 from .health import health_check
-from .standstill_kernels import STRETCH, moments_add, moments_norm_std, moments_reset, moments_span, \
-    stretch_add, stretch_still_span
+from .standstill_kernels import STRETCH, moments_add, moments_end, moments_norm_std, moments_reset, moments_span, \
+    moments_start, stretch_add, stretch_still_span
 from .strapdown_kernels import covariance_ok
 
 __all__ = ['NO_ACTION', 'REINIT_BEYOND_DOUBT', 'REINIT_STANDING', 'FaultRecovery', 'watch']
 
 DRIVING_BLOCK_S = 1.0
-MIN_DRIVING_BLOCKS = 20
+APPROACH_S = 3.0
+"""the seconds of driving before a standstill began that are its approach (braking, the body settling on its
+springs, the still stretch restarting while it does): what a standstill is weighed against is the driving
+before them"""
 NO_ACTION, REINIT_BEYOND_DOUBT, REINIT_STANDING = range(3)
 """what :func:`watch` asks of the filter: nothing, or a re-initialisation from one of the two stretches"""
 
@@ -60,7 +63,8 @@ def _driving(a: FilterArrays, t: float, accel: np.ndarray, gyro: np.ndarray) -> 
     if moments_span(block, 0) >= DRIVING_BLOCK_S:
         hc = a.driving_head_count
         slot = (hc[0] + hc[1]) % DRIVING_BLOCKS
-        a.driving_spread[slot] = moments_norm_std(block, 0)
+        a.driving_spread[slot, 0] = moments_norm_std(block, 0)
+        a.driving_spread[slot, 1] = moments_end(block, 0)
         if hc[1] < DRIVING_BLOCKS:
             hc[1] += 1
         else:
@@ -82,13 +86,20 @@ def tenth_percentile(values: np.ndarray) -> float:
 
 
 @njit(cache=True, inline='always')
-def clearly_quieter(a: FilterArrays) -> bool:
-    """Whether a standstill beyond doubt shakes less than half what the quietest tenth of driving did."""
+def clearly_quieter(a: FilterArrays, cfg: np.ndarray) -> bool:
+    """Whether a standstill beyond doubt shakes less than half what the quietest tenth of the driving before
+    it did (its approach left out: :data:`APPROACH_S`)."""
     count = a.driving_head_count[1]
-    if count < MIN_DRIVING_BLOCKS:
+    before = moments_start(a.beyond_doubt, STRETCH) - APPROACH_S
+    spreads = np.empty(count)
+    n = 0
+    for k in range(count):
+        if a.driving_spread[k, 1] <= before:
+            spreads[n] = a.driving_spread[k, 0]
+            n += 1
+    if n < max(cfg[C_MIN_DRIVING_S] / DRIVING_BLOCK_S, 1.0):
         return False
-    quiet_driving = tenth_percentile(a.driving_spread[:count])
-    return moments_norm_std(a.beyond_doubt, STRETCH) < 0.5 * quiet_driving
+    return moments_norm_std(a.beyond_doubt, STRETCH) < 0.5 * tenth_percentile(spreads[:n])
 
 
 @njit(cache=True, inline='always')
@@ -99,7 +110,7 @@ def standing_for(a: FilterArrays, cfg: np.ndarray) -> float:
 
 @njit(cache=True, inline='always')
 def _clear_standstill(a: FilterArrays, cfg: np.ndarray, beyond_doubt: float) -> bool:
-    return beyond_doubt >= cfg[C_CALIBRATION_S] and clearly_quieter(a)
+    return beyond_doubt >= cfg[C_CALIBRATION_S] and clearly_quieter(a, cfg)
 
 
 @njit(cache=True, inline='always')
@@ -152,7 +163,7 @@ def watch(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro: n
         if beyond_doubt >= min(cfg[C_CLEAR_STANDSTILL_S], cfg[C_STANDSTILL_S]):
             # the samples overrule the filter sooner where driving has shaken the sensor far harder than
             # standing does
-            needed = cfg[C_CLEAR_STANDSTILL_S] if clearly_quieter(a) else cfg[C_STANDSTILL_S]
+            needed = cfg[C_CLEAR_STANDSTILL_S] if clearly_quieter(a, cfg) else cfg[C_STANDSTILL_S]
             stopped = beyond_doubt if beyond_doubt >= needed else 0.0
     smoother_pass = s[X_SMOOTHER_PASS] != 0.0
     backing = backing_speed_of(a) if cfg[C_REVERSE_LIMIT] or not smoother_pass else 0.0

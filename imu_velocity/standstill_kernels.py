@@ -84,6 +84,18 @@ def moments_span(m: np.ndarray, o: int) -> float:
 
 
 @njit(cache=True)
+def moments_start(m: np.ndarray, o: int) -> float:
+    """The first sample's stamp (0 with none)."""
+    return m[o + _T0] if m[o + _N] else 0.0
+
+
+@njit(cache=True)
+def moments_end(m: np.ndarray, o: int) -> float:
+    """The last sample's stamp (0 with none)."""
+    return m[o + _T1] if m[o + _N] else 0.0
+
+
+@njit(cache=True)
 def moments_mean(m: np.ndarray, o: int, i: int) -> float:
     return m[o + _SUM + i] / max(m[o + _N], 1.0)
 

@@ -8,6 +8,9 @@ import pytest
 from imu_velocity.config import EstimatorConfig, HealthConfig
 from imu_velocity.estimate import Estimate
 from imu_velocity.health import FilterHealth, covariance_ok
+from imu_velocity.filter_layout import pack_config
+from imu_velocity.recovery import APPROACH_S, clearly_quieter
+from imu_velocity.standstill_kernels import STRETCH, moments_add
 from imu_velocity.simulator import simulate
 from imu_velocity.strapdown import StrapdownEstimator
 from imu_velocity.types import GRAVITY, ImuSeries
@@ -221,6 +224,43 @@ def test_after_plenty_of_shaky_driving_a_standstill_overrules_the_filter_sooner(
     e, _ = feed(est, t, accel, gyro)
     assert est.counters.reinitialisations == 1 and est.health.last_fault.startswith('standing 5 s')
     assert np.linalg.norm(e.velocity_world) < 0.05
+
+
+def test_a_moving_start_that_brakes_to_a_stop_at_once_does_not_run_away_there():
+    """A logger switched on while braking: the first half second's deceleration is taken for pitch, and at
+    the stop that pitch reads as acceleration. The stop shakes far less than the few seconds of braking
+    before it (``health.min_driving_s``), and the last of them, the stop's approach, does not count as
+    driving: the filter re-initialises at the stop, not after ``health.standstill_s`` of running away."""
+    est = StrapdownEstimator(EstimatorConfig(initial_speed=5.0))
+    c = est.config
+    assert c.health.min_driving_s + APPROACH_S < 6.0
+    t, accel, gyro = pulling_away(6.0, 0.0, accel_mps2=-0.8)
+    _, faults = feed(est, t, accel, gyro)
+    assert faults == {None} and est.counters.reinitialisations == 0
+    t, accel, gyro = standing(c.calibration.duration_s + c.health.clear_standstill_s, t0=t[-1] + 0.01, seed=4)
+    reinitialised_at = None
+    for i in range(t.size):
+        est.update(t[i], accel[i], gyro[i])
+        if reinitialised_at is None and est.counters.reinitialisations:
+            reinitialised_at = t[i] - t[0]
+    assert est.counters.reinitialisations == 1 and reinitialised_at < c.calibration.duration_s + 1.0
+    assert est.speed < 0.05
+
+
+@pytest.mark.parametrize('stop_starts_at, clear', [(6.5, True), (10.5, False)])
+def test_a_standstill_is_weighed_against_the_driving_before_its_approach(stop_starts_at, clear):
+    """Four seconds of shaky driving, then two quiet ones as the car settles into the stop: those two are the
+    stop's approach when the standstill begins right after them, and driving as quiet as the stop when
+    it begins seconds later."""
+    est = StrapdownEstimator(EstimatorConfig(initial_speed=5.0))
+    a = est.arrays
+    spreads = [0.15, 0.16, 0.14, 0.15, 0.02, 0.02]
+    a.driving_spread[:6] = np.column_stack([spreads, np.arange(1.0, 7.0)])
+    a.driving_head_count[:] = 0, 6
+    rng = np.random.default_rng(3)
+    for t in np.arange(stop_starts_at, stop_starts_at + 2.5, 0.01):
+        moments_add(a.beyond_doubt, STRETCH, t, np.array([0.0, 0.0, GRAVITY]) + rng.normal(0.0, 0.02, 3), np.zeros(3))
+    assert clearly_quieter(a, pack_config(est.config)) is clear
 
 
 def test_a_moving_start_calibrates_at_its_first_standstill_beyond_doubt():
