@@ -32,6 +32,7 @@ from enum import Enum
 import numpy as np
 
 from .errors import IntegrationInputError
+from .pchip import pchip
 
 __all__ = [
     'TRIANGLE_POINTS',
@@ -241,16 +242,14 @@ class RunningTrianglesPchip(RunningIntegral):
         self.n = n
 
     def _settle(self, final: bool) -> np.ndarray:
-        from scipy.interpolate import PchipInterpolator  # on first use: compare imports it beside the filter
-
         # intervals j0 .. j1 - 1: sample i's value sums the intervals before it
         j0 = max(self.given - 1, 0)
         j1 = self.fed - 1 if final else self.fed - 2
         if j1 <= j0 or self.fed < 3:
             return self._nothing()
-        window = PchipInterpolator(*self._held(max(j0 - 1, 0), self.fed), axis=0)
         xs = subdivide(self._held(j0, j1 + 1)[0], self.n)
-        out = np.concatenate([self._start(), self._accumulate(fan_areas(xs, window(xs), TriangleArea.SIGNED))])
+        ys = pchip(*self._held(max(j0 - 1, 0), self.fed), xs)
+        out = np.concatenate([self._start(), self._accumulate(fan_areas(xs, ys, TriangleArea.SIGNED))])
         self.given = j1 + 1
         self._let_go(j1 - 1)
         return out
@@ -294,8 +293,6 @@ class RunningTriangles(RunningIntegral):
         self._cumulative = cumulative if self._cumulative is None else np.concatenate([self._cumulative, cumulative])
 
     def _settle(self, final: bool) -> np.ndarray:
-        from scipy.interpolate import PchipInterpolator
-
         # sample i sits between midpoints i - 1 and i; pchip's derivative at midpoint i needs midpoint i + 1
         # (at the start, its edge derivative at midpoint 0 needs midpoint 2)
         known = self.fed - 1
@@ -303,8 +300,7 @@ class RunningTriangles(RunningIntegral):
         if (not final and known < 3) or end <= self.given:
             return self._nothing()
         lo = max(self.given - 2, 0) - self._first_mid
-        window = PchipInterpolator(self._mid[lo:], self._cumulative[lo:], axis=0, extrapolate=True)
-        out = window(self._held(self.given, end)[0])
+        out = pchip(self._mid[lo:], self._cumulative[lo:], self._held(self.given, end)[0])
         self.given = end
         keep = max(end - 2, 0) - self._first_mid
         self._mid, self._cumulative, self._first_mid = self._mid[keep:], self._cumulative[keep:], self._first_mid + keep
