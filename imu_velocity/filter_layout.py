@@ -76,7 +76,8 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
                      h.enabled, h.lateral_sigma, h.vertical_sigma, h.level_tilt_sigma_deg,
                      h.moving_start_level_tilt_sigma_deg, h.min_speed, h.period_s,
                      a.enabled, a.max_speed, a.max_reverse_speed, a.max_mount_shift_deg, a.max_gyro_bias_shift_dps,
-                     a.standstill_s, a.clear_standstill_s, a.min_driving_s, a.cautious_reinit, a.nis_window, a.max_mean_nis,
+                     a.standstill_s, a.clear_standstill_s, a.min_driving_s, a.cautious_reinit, a.nis_window,
+                     a.max_mean_nis,
                      c.smoothing.cautious_reinit, c.smoothing.reverse_limit, c.calibration.duration_s,
                      SPIKE_FLOOR, SPIKE_MEAN_TAU_S, SPIKE_VAR_TAU_S, SPIKE_WARMUP_S), dtype=float)
 
@@ -222,7 +223,8 @@ def arrays_view(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray) -> Fil
         ints[K_SIZE:K_SIZE + 2], floats[o[15]:o[16]], floats[o[16]:o[17]], floats[o[17]:o[18]],
         floats[o[18]:o[19]].reshape((r, ROLLBACK_SAMPLE_SIZE)), floats[o[19]:o[20]].reshape((r, SNAPSHOT_SIZE)),
         ints[K_SIZE + 2:K_SIZE + 4], floats[o[20]:o[21]], floats[o[21]:o[22]], floats[o[22]:o[23]],
-        floats[o[23]:o[24]].reshape((DRIVING_BLOCKS, 2)), ints[K_SIZE + 4:K_SIZE + 6], floats[o[24]:o[25]].reshape((3, 3)), floats[o[25]:o[26]],
+        floats[o[23]:o[24]].reshape((DRIVING_BLOCKS, 2)), ints[K_SIZE + 4:K_SIZE + 6],
+        floats[o[24]:o[25]].reshape((3, 3)), floats[o[25]:o[26]],
         floats[o[26]:o[27]].reshape((n, 2)), ints[K_SIZE + 6:K_SIZE + 8])
 
 

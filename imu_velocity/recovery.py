@@ -24,8 +24,8 @@ from numba import njit
 from .calibration import StillStretch
 from .config import EstimatorConfig
 from .filter_layout import (C_CALIBRATION_S, C_CLEAR_STANDSTILL_S, C_HEALTH_CAUTIOUS, C_MAX_BIAS_SHIFT_DPS,
-                            C_MAX_MEAN_NIS, C_MAX_MOUNT_SHIFT_DEG, C_MAX_REVERSE, C_MAX_SPEED, C_MIN_DRIVING_S, C_NIS_WINDOW,
-                            C_REVERSE_LIMIT, C_SMOOTHING_CAUTIOUS, C_STANDSTILL_S, C_STILL, C_STILL_END,
+                            C_MAX_MEAN_NIS, C_MAX_MOUNT_SHIFT_DEG, C_MAX_REVERSE, C_MAX_SPEED, C_MIN_DRIVING_S,
+                            C_NIS_WINDOW, C_REVERSE_LIMIT, C_SMOOTHING_CAUTIOUS, C_STANDSTILL_S, C_STILL, C_STILL_END,
                             C_STILL_MAX_SPEED, DRIVING_BLOCKS, K_FAULTS, X_FAULT, X_HAS_FLOOR, X_SMOOTHER_PASS,
                             X_STARTED_STILL, FilterArrays, backing_speed_of, hold_backing_speed, speed_of,
                             turn_tolerance_of)
