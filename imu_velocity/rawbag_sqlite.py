@@ -27,6 +27,18 @@ def _add_in_order(keeper: MessageKeeper, messages: list[bytes], before: int) -> 
     keeper.add(b''.join(messages), ends - lengths, ends, np.arange(before, before + len(messages), dtype=np.uint64))
 
 
+def _keeper(keepers: dict[str, MessageKeeper], keep: Keep, name: str, msgtype: str,
+            encoding: str) -> MessageKeeper | None:
+    """The keeper of a topic's CDR messages (one per name, however many topic rows share it; kept in
+    ``keepers``), None for a topic not wanted or not CDR."""
+    if encoding != 'cdr':
+        return None
+    keeper = keepers[name] if name in keepers else keep(name, msgtype)
+    if keeper is not None:
+        keepers[name] = keeper
+    return keeper
+
+
 def scan_sqlite(path: Path, keep: Keep) -> RawTopics:
     """The same from a rosbag2 sqlite3 file (messages in timestamp order, fetched a batch at a time)."""
     try:
@@ -40,10 +52,9 @@ def scan_sqlite(path: Path, keep: Keep) -> RawTopics:
             keepers: dict[str, MessageKeeper] = {}
             kept: dict[str, int] = {}
             for topic_id, name, msgtype, encoding in rows:
-                keeper = (keepers[name] if name in keepers else keep(name, msgtype)) if encoding == 'cdr' else None
+                keeper = _keeper(keepers, keep, name, msgtype, encoding)
                 if keeper is None:
                     continue
-                keepers[name] = keeper
                 keeper.reserve(counts.get(name, 0))
                 cursor = db.execute('SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp, id',
                                     (topic_id,))
@@ -71,10 +82,9 @@ def _salvaged(path: Path, keep: Keep, exc: Exception) -> RawTopics:
     keepers: dict[str, MessageKeeper] = {}
     kept: dict[str, int] = {}
     for topic_id, (name, msgtype, encoding) in found.topics.items():
-        keeper = (keepers[name] if name in keepers else keep(name, msgtype)) if encoding == 'cdr' else None
+        keeper = _keeper(keepers, keep, name, msgtype, encoding)
         if keeper is None:
             continue
-        keepers[name] = keeper
         rows = sorted(found.messages.get(topic_id, []))
         _add_in_order(keeper, [data for _, _, data in rows], len(keeper))
         kept[name] = kept.get(name, 0) + len(rows)
