@@ -219,8 +219,9 @@ class SmoothingConfig:
         3.0, 'a stop this long ends a smoothed segment: its samples are run once more backwards from the stop '
         '(at least the still-start calibration time plus a still window), s', low=0.5, high=1e6)
     max_segment_s: float = param(
-        600.0, 'a drive this long without a stop closes its segment forward-only (the samples are let go: '
-        'memory stays flat at any rate), s', low=10.0, high=1e6)
+        600.0, 'a drive this long without a stop closes its segment forward-only, and a segment this long at a '
+        'stop (parked) closes there, the rest of the stop starting the next (the samples are let go: memory stays '
+        'flat at any rate), s', low=10.0, high=1e6)
     cautious_reinit: bool = param(
         True, 'in the smoother\'s passes a faulty filter re-initialises only at a standstill the samples show '
         'beyond doubt, shaking clearly less than the driving did, or at one of health.standstill_s: a '

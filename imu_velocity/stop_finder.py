@@ -65,8 +65,9 @@ def start_segment(seg: np.ndarray, first_t: float) -> None:
 def segment_step(seg: np.ndarray, a: FilterArrays, cfg: np.ndarray, stop_duration_s: float, max_segment_s: float,
                  t: float, accel: np.ndarray, gyro: np.ndarray, row: np.ndarray) -> int:
     """One sample (``row``: the forward pass's estimate of it, NaN if rejected): ``CLOSE_AT_STOP`` when it
-    drives off a stop (the segment ends with the stop's last sample, ``seg[SEG_STOP1]``), ``CLOSE_LONG`` when
-    the segment has gone too long without a stop, else ``NO_EVENT``."""
+    drives off a stop, or stands at one with the segment past ``max_segment_s`` (the segment ends with the stop's
+    last sample so far, ``seg[SEG_STOP1]``), ``CLOSE_LONG`` when the segment has gone too long without a stop,
+    else ``NO_EVENT``."""
     still_cfg = cfg[C_STILL:C_STILL_END]
     stretch_add(seg[0:STRETCH_SIZE], still_cfg, a.scalars[X_HAS_FLOOR] != 0.0, a.floor, False, False, t, accel, gyro)
     if math.isnan(seg[SEG_START_T]):
@@ -93,6 +94,10 @@ def segment_step(seg: np.ndarray, a: FilterArrays, cfg: np.ndarray, stop_duratio
     first = max(t0, seg[SEG_STILL_SINCE]) if row[R_STILL] == 1.0 else t1
     if seg[SEG_MOVED] and standing >= stop_duration_s and t1 - first >= min(stop_duration_s, cfg[C_CALIBRATION_S]):
         seg[SEG_STOP0], seg[SEG_STOP1], seg[SEG_STOP_STRETCH] = first, t1, t0
+        if t - seg[SEG_START_T] > max_segment_s:
+            # parked for long: the segment ends with the stop so far (held rows stay bounded however long the
+            # vehicle stands), and the next one starts standing
+            return CLOSE_AT_STOP
     elif math.isnan(seg[SEG_STOP0]) and t - seg[SEG_START_T] > max_segment_s:
         # no stop for too long: what is held so far goes as the forward pass alone (as a drive that ends
         # moving does), and the next segment starts here

@@ -214,6 +214,37 @@ def test_a_long_drive_without_a_stop_is_let_go_forward_only():
     assert len(uncapped.segments) < len(smoother.segments)
 
 
+def test_a_vehicle_parked_past_the_cap_closes_its_segment_at_the_stop():
+    """A stop longer than smoothing.max_segment_s (parked with the logger on): the segment closes at the
+    stop, smoothed, and the rest of the stop starts the next, so the rows held stay bounded; the path and
+    the distance are those of the uncapped smoother."""
+    imu, truth, stops = two_legs()
+    first_stop = imu.t <= stops[0] + 4.0
+    leg = ImuSeries(imu.t[first_stop], imu.accel[first_stop], imu.gyro[first_stop])
+    # parked 40 s: the stop's own last 3 s of samples, again and again
+    standing = leg.t >= leg.t[-1] - 3.0
+    repeats = 14
+    period = float(leg.t[-1] - leg.t[standing][0]) + float(np.median(np.diff(leg.t)))
+    t = np.concatenate([leg.t] + [leg.t[standing] + period * (k + 1) for k in range(repeats)])
+    accel = np.concatenate([leg.accel] + [leg.accel[standing]] * repeats)
+    gyro = np.concatenate([leg.gyro] + [leg.gyro[standing]] * repeats)
+    config = EstimatorConfig()
+    config.smoothing.max_segment_s = 70.0  # past the first leg's drive, inside its stop
+    smoother = StopSmoother(config)
+    held = 0
+    for i in range(t.size):
+        smoother.add(t[i], accel[i], gyro[i])
+        held = max(held, smoother._rows.n)
+    smoother.finish()
+    assert held <= 70.0 * leg.rate_hz * 1.05 < t.size
+    assert smoother.segments[0].ends_at_stop and smoother.segments[0].t[-1] < t[-1] - 10.0
+    uncapped = smooth_samples(t, accel, gyro, EstimatorConfig())
+    assert len(uncapped.segments) < len(smoother.segments)
+    assert sum(s.distance for s in smoother.segments) == pytest.approx(
+        sum(s.distance for s in uncapped.segments), rel=1e-3)
+    np.testing.assert_allclose(smoother.segments[-1].xy[-1], uncapped.segments[-1].xy[-1], atol=0.05)
+
+
 def test_a_faulty_pass_lends_the_combination_no_extrapolation():
     """Two passes whose shared states disagree on tilt, with a strong velocity-tilt correlation: the full
     combination lands outside both velocities. Where a pass is faulty only the velocities are combined, and
