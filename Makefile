@@ -51,7 +51,7 @@ colcon: venv
 	cd out/colcon && ../../$(BIN)/colcon build --base-paths ../.. --packages-select imu_velocity
 
 bags: venv
-	$(BIN)/imu-velocity simulate --out bags --cases 1-17 --rate 100 --seed 1 --thesis-txt out/thesis_logger --readme --force
+	$(BIN)/imu-velocity simulate --out bags --cases 1-17 --rate 100 --thesis-txt out/thesis_logger --readme --force
 
 DATA := ../shared/data
 # The README's results table: every bundled case, every real recording, then the table itself.

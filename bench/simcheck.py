@@ -29,7 +29,7 @@ from imu_velocity.bagio import read_recording_imu, read_recording_truth  # noqa:
 from imu_velocity.deadreckoning import baseline_inputs, planar_by_integral  # noqa: E402
 from imu_velocity.integration import RunningTrapezoid  # noqa: E402
 from imu_velocity.noise import allan_deviation  # noqa: E402
-from imu_velocity.simulator import CASES, simulate  # noqa: E402
+from imu_velocity.simulator import CASES, DEFAULT_SEED, simulate  # noqa: E402
 from imu_velocity.types import path_length  # noqa: E402
 
 STILL_START_DRIVES = ('rtklib_drive0708', 'wid_trial02', 'wid_trial03', 'wid_trial04', 'wid_trial07')
@@ -137,7 +137,7 @@ def table(profiles: list[Profile]) -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--data', default=str(REPO.parent / 'shared' / 'data'))
-    parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--seed', type=int, default=DEFAULT_SEED)
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--readme', help='README to update between the simcheck markers')
     args = parser.parse_args()

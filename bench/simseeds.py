@@ -75,7 +75,7 @@ def table(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seeds', default='1-10,17', help="seeds, e.g. '1-5,17'")
+    parser.add_argument('--seeds', default='1-10,17,40', help="seeds, e.g. '1-5,17'")
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--readme', help='README to update between the simseeds markers')
     args = parser.parse_args(argv)

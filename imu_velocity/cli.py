@@ -57,8 +57,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .importers import write_thesis_txt
     from .mpu6050 import MAX_SAMPLE_RATE_HZ, NoiseModel
     from .sensor_model import dlpf_for_rate
-    from .simulator import scenario, simulate
+    from .simulator import DEFAULT_SEED, scenario, simulate
 
+    seed = DEFAULT_SEED if args.seed is None else args.seed
     if not 0 < args.rate <= MAX_SAMPLE_RATE_HZ:
         raise ImuVelocityError(f'--rate: expected a sensor rate above 0 Hz and at most {MAX_SAMPLE_RATE_HZ:g} Hz '
                                f'(the MPU-6050\'s highest sample rate), got {args.rate:g}')
@@ -73,7 +74,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     bandwidth = dlpf_for_rate(args.rate)
     for case in cases:
         sc = scenario(case)
-        imu, truth = simulate(sc, args.rate, args.seed)
+        imu, truth = simulate(sc, args.rate, seed)
         target = out / sc.name
         if target.exists():
             if not args.force:
@@ -90,10 +91,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if text_out is not None:
             text = write_thesis_txt(text_out / f'{sc.file_stem}.txt', imu, g, a)
             text.with_name(f'{sc.file_stem}.truth.yaml').write_text(
-                f'# {sc.name}, simulated with seed {args.seed}\ntruth_distance_m: {truth.distance:.3f}\n')
+                f'# {sc.name}, simulated with seed {seed}\ntruth_distance_m: {truth.distance:.3f}\n')
             print(f'{text}: the thesis logger\'s text file of {sc.name}')
     if args.readme:
-        _write_bags_readme(out / 'README.md', rows, args.cases, args.rate, args.seed, text_out)
+        _write_bags_readme(out / 'README.md', rows, args.cases, args.rate, seed, text_out)
     return 0
 
 
@@ -321,7 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='also write each case as the thesis logger wrote it (DIR/G{g}A{a}R{r}.txt, with a '
                         '.truth.yaml of its route length)')
     p.add_argument('--rate', type=float, default=100.0, help='sensor rate, Hz')
-    p.add_argument('--seed', type=int, default=1)
+    p.add_argument('--seed', type=int, help='the seed of the car, the sensor and every random process (default: '
+                   'the bundled cases\' own, imu_velocity.simulator.DEFAULT_SEED)')
     p.add_argument('--readme', action='store_true', help='write OUT/README.md with the table of cases')
     p.add_argument('--force', action='store_true', help='replace existing bags')
     p.set_defaults(func=cmd_simulate)

@@ -8,7 +8,7 @@ import pytest
 from imu_velocity.integration import RunningTrapezoid, cumulative_trapezoid
 from imu_velocity.mpu6050 import accel_scale
 from imu_velocity.sensor_model import LoggerTiming, Mpu6050Unit, dlpf_for_rate, logger_times
-from imu_velocity.simulator import ALL_CASES, CASES, URBAN_CASE, drawn, scenario, simulate
+from imu_velocity.simulator import ALL_CASES, CASES, DEFAULT_SEED, URBAN_CASE, drawn, scenario, simulate
 from imu_velocity.types import GRAVITY
 
 
@@ -67,21 +67,34 @@ def test_ideal_accelerations_integrate_to_the_truth_speed():
     assert np.max(np.abs(v - v_truth)) < 0.05
 
 
-def test_the_road_and_the_sensor_make_double_integration_run_away():
-    """What the thesis found on the road: integrating the accelerometer twice over-estimates the distance
-    on most cases, by tens of percent (issue 13's bar on a seed of its own)."""
+def trapezoidal_errors(rate_hz: float, seed: int) -> np.ndarray:
+    """The thesis baseline's distance error on each of the 16 cases, %."""
     from imu_velocity.deadreckoning import baseline_inputs, planar_by_integral
 
     errors = []
     for sc in CASES:
-        imu, truth = simulate(sc, rate_hz=50.0, seed=23)
+        imu, truth = simulate(sc, rate_hz=rate_hz, seed=seed)
         accel, gyro = baseline_inputs(imu, True)
         path = planar_by_integral('trapezoidal', imu.t, accel, gyro, RunningTrapezoid)
         distance = float(np.sum(np.linalg.norm(np.diff(path.xy, axis=0), axis=1)))
         errors.append(100.0 * (distance / truth.distance - 1.0))
-    errors = np.array(errors)
+    return np.array(errors)
+
+
+def test_the_road_and_the_sensor_make_double_integration_run_away():
+    """What the thesis found on the road: integrating the accelerometer twice over-estimates the distance
+    on most cases, by tens of percent (issue 13's bar on a seed of its own)."""
+    errors = trapezoidal_errors(50.0, seed=23)
     assert np.sum(errors > 0) >= 10
     assert np.median(np.abs(errors)) >= 20.0
+
+
+def test_the_bundled_cases_come_out_as_the_thesis_s():
+    """At the default seed (the bundled bags): the baseline over-estimates most cases and case 2 is among
+    the closest, as in the thesis."""
+    errors = trapezoidal_errors(100.0, seed=DEFAULT_SEED)
+    assert np.sum(errors > 0) >= 12
+    assert 2 in [CASES[i].case for i in np.argsort(np.abs(errors))[:3]]
 
 
 def test_the_urban_route_stops_with_the_engine_idling():

@@ -183,10 +183,11 @@ def test_level_prior_bounds_tilt_drift():
 
 def test_a_moving_start_holds_its_tilt_until_the_first_stop():
     """A start already moving on a gyro whose bias no stop has shown (0.5 deg/s about pitch): the level
-    prior of a moving start halves the runaway; a still start, whose bias is measured, goes without it."""
+    prior of a moving start halves the runaway; a still start, whose bias is measured, goes without it.
+    Seed 1: a drive on which the free pass runs away (not every one does)."""
     from imu_velocity.perturbations import start_at
 
-    imu, truth = simulate(1)
+    imu, truth = simulate(1, seed=1)
     moving, moving_truth = start_at(imu, truth, float(imu.t[0] + 0.3 * (imu.t[-1] - imu.t[0])))
     gyro = moving.gyro.copy()
     gyro[:, 1] += np.radians(0.5)

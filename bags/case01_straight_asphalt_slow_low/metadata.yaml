@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 131442000000
+    nanoseconds: 131216000000
   files:
   - duration:
-      nanoseconds: 131442000000
-    message_count: 14542
+      nanoseconds: 131216000000
+    message_count: 14453
     path: case01_straight_asphalt_slow_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 14542
+  message_count: 14453
   relative_file_paths:
   - case01_straight_asphalt_slow_low.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 13227
+  - message_count: 13140
     topic_metadata:
       name: /imu/data_raw
       offered_qos_profiles: []
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Imu
       type_description_hash: 
         RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 1315
+  - message_count: 1313
     topic_metadata:
       name: /ground_truth/odom
       offered_qos_profiles: []

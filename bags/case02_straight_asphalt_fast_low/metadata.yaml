@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 62435000000
+    nanoseconds: 62443000000
   files:
   - duration:
-      nanoseconds: 62435000000
-    message_count: 6903
+      nanoseconds: 62443000000
+    message_count: 6876
     path: case02_straight_asphalt_fast_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 6903
+  message_count: 6876
   relative_file_paths:
   - case02_straight_asphalt_fast_low.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 6278
+  - message_count: 6251
     topic_metadata:
       name: /imu/data_raw
       offered_qos_profiles: []

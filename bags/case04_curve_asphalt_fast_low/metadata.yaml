@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 65429000000
+    nanoseconds: 65457000000
   files:
   - duration:
-      nanoseconds: 65429000000
-    message_count: 7201
+      nanoseconds: 65457000000
+    message_count: 7238
     path: case04_curve_asphalt_fast_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 7201
+  message_count: 7238
   relative_file_paths:
   - case04_curve_asphalt_fast_low.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 6546
+  - message_count: 6583
     topic_metadata:
       name: /imu/data_raw
       offered_qos_profiles: []

@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 58305000000
+    nanoseconds: 58164000000
   files:
   - duration:
-      nanoseconds: 58305000000
-    message_count: 6416
+      nanoseconds: 58164000000
+    message_count: 6386
     path: case08_curve_dirt_fast_low.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 6416
+  message_count: 6386
   relative_file_paths:
   - case08_curve_dirt_fast_low.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 5832
+  - message_count: 5804
     topic_metadata:
       name: /imu/data_raw
       offered_qos_profiles: []
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Imu
       type_description_hash: 
         RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 584
+  - message_count: 582
     topic_metadata:
       name: /ground_truth/odom
       offered_qos_profiles: []

@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 62473000000
+    nanoseconds: 62472000000
   files:
   - duration:
-      nanoseconds: 62473000000
-    message_count: 6873
+      nanoseconds: 62472000000
+    message_count: 6879
     path: case10_straight_asphalt_fast_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 6873
+  message_count: 6879
   relative_file_paths:
   - case10_straight_asphalt_fast_high.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 6248
+  - message_count: 6254
     topic_metadata:
       name: /imu/data_raw
       offered_qos_profiles: []

@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 128323000000
+    nanoseconds: 128425000000
   files:
   - duration:
-      nanoseconds: 128323000000
-    message_count: 14112
+      nanoseconds: 128425000000
+    message_count: 14109
     path: case11_curve_asphalt_slow_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 14112
+  message_count: 14109
   relative_file_paths:
   - case11_curve_asphalt_slow_high.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 12828
+  - message_count: 12824
     topic_metadata:
       name: /imu/data_raw
       offered_qos_profiles: []
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Imu
       type_description_hash: 
         RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 1284
+  - message_count: 1285
     topic_metadata:
       name: /ground_truth/odom
       offered_qos_profiles: []

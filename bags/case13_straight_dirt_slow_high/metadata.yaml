@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 110924000000
+    nanoseconds: 111465000000
   files:
   - duration:
-      nanoseconds: 110924000000
-    message_count: 12244
+      nanoseconds: 111465000000
+    message_count: 12207
     path: case13_straight_dirt_slow_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 12244
+  message_count: 12207
   relative_file_paths:
   - case13_straight_dirt_slow_high.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 11134
+  - message_count: 11092
     topic_metadata:
       name: /imu/data_raw
       offered_qos_profiles: []
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Imu
       type_description_hash: 
         RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 1110
+  - message_count: 1115
     topic_metadata:
       name: /ground_truth/odom
       offered_qos_profiles: []

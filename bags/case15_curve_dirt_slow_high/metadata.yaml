@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 121432000000
+    nanoseconds: 121447000000
   files:
   - duration:
-      nanoseconds: 121432000000
-    message_count: 13379
+      nanoseconds: 121447000000
+    message_count: 13417
     path: case15_curve_dirt_slow_high.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 13379
+  message_count: 13417
   relative_file_paths:
   - case15_curve_dirt_slow_high.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 12164
+  - message_count: 12202
     topic_metadata:
       name: /imu/data_raw
       offered_qos_profiles: []
