@@ -6,11 +6,13 @@ publish time), the node under test, and a collector timing each Odometry
 against the stamp of the Imu it answers. The estimator and the echo node
 (subscribe Imu -> publish Odometry, nothing else) are measured the same way
 in the same run. Prints a table and, last, one JSON line:
-{"rate_hz", "messages", "smoothing", "estimator_drops", "estimator_p50_ms", "estimator_p99_ms",
- "echo_drops", "echo_p50_ms", "echo_p99_ms", "p99_ratio", "estimator_cpu_us_per_msg",
- "echo_cpu_us_per_msg", "cpu_ratio", "estimator_max_hz", "echo_max_hz"}
+{"rate_hz", "messages", "smoothing", "estimator_executor", "echo_executor", "estimator_drops",
+ "estimator_p50_ms", "estimator_p99_ms", "echo_drops", "echo_p50_ms", "echo_p99_ms", "p99_ratio",
+ "estimator_cpu_us_per_msg", "echo_cpu_us_per_msg", "cpu_ratio", "estimator_max_hz", "echo_max_hz"}
 (``smoothing``: whether the estimator ran its stop-by-stop smoother process, ``--smoothing``;
-off by default, as in the node. ``*_cpu_us_per_msg``: the node's CPU time (user + system, its
+off by default, as in the node. ``*_executor``: what each node spins on, ``--executor`` (the
+estimator's: ``events``, its main()'s default, or ``single``) and ``--echo-executor`` (``single``,
+rclpy.spin's own, by default). ``*_cpu_us_per_msg``: the node's CPU time (user + system, its
 smoother worker included) while the messages came, per message sent, from /proc: steadier than a p99
 on a shared machine. ``*_max_hz`` would need a sweep of rates and are null.)
 Targets (issues 3 and 10): 0 drops, estimator p99 <= 2 ms, p99 no worse than 1.2 x the echo node's,
@@ -71,10 +73,11 @@ def run_publisher(rate: float, seconds: float, warmup: float) -> None:
     rclpy.try_shutdown()
 
 
-def run_echo() -> None:
+def run_echo(executor: str) -> None:
     import rclpy
     from nav_msgs.msg import Odometry
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import Imu
 
     rclpy.init()
@@ -90,7 +93,10 @@ def run_echo() -> None:
 
     node.create_subscription(Imu, 'imu/data_raw', on_imu, qos())
     try:
-        rclpy.spin(node)
+        spinner = EventsExecutor() if executor == 'events' else SingleThreadedExecutor()
+        spinner.add_node(node)
+        while rclpy.ok():
+            spinner.spin_once(timeout_sec=0.05)  # as the package's nodes spin (the events executor's spin() busy-loops in 7.1.6)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     rclpy.try_shutdown()
@@ -143,13 +149,13 @@ def cpu_seconds(pid: int) -> float:
 
 
 def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
-    env = dict(os.environ)
+    env = {**os.environ, 'IMU_VELOCITY_EXECUTOR': args.executor}
     if subject == 'estimator':
         ros_args = ['--ros-args', '-p', f'smoothing.live:={str(args.smoothing).lower()}']
         node = subprocess.Popen([str(Path(sys.executable).with_name('velocity_estimator')), *ros_args], env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     else:
-        node = spawn('echo', env=env)
+        node = spawn('echo', args.echo_executor, env=env)
     out = tmp / f'{subject}.npy'
     total = args.warmup + args.seconds + 120.0  # the node's start-up (its compiled code loaded) included
     collector = spawn('collector', str(out), str(total), env=env)
@@ -180,7 +186,7 @@ def main() -> int:
         run_publisher(float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]))
         return 0
     if role == 'echo':
-        run_echo()
+        run_echo(sys.argv[1])
         return 0
     if role == 'collector':
         run_collector(Path(sys.argv[1]), float(sys.argv[2]))
@@ -192,6 +198,10 @@ def main() -> int:
     parser.add_argument('--domain', type=int, default=90 + os.getpid() % 10)
     parser.add_argument('--smoothing', action='store_true',
                         help='run the estimator with its stop-by-stop smoother process (smoothing.live)')
+    parser.add_argument('--executor', choices=('events', 'single'), default='events',
+                        help="the estimator's (IMU_VELOCITY_EXECUTOR; its default: events)")
+    parser.add_argument('--echo-executor', choices=('single', 'events'), default='single',
+                        help="the echo node's (default: rclpy.spin's own, single-threaded)")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['ROS_DOMAIN_ID'] = str(args.domain)
@@ -204,6 +214,7 @@ def main() -> int:
         print(f'{name:<10} {r["sent"]:>7} {r["received"]:>9} {r["drops"]:>6} {r["p50_ms"]:>8.3f} {r["p99_ms"]:>8.3f}')
     est, echo = results['estimator'], results['echo']
     summary = {'rate_hz': args.rate, 'messages': est['sent'], 'smoothing': args.smoothing,
+               'estimator_executor': args.executor, 'echo_executor': args.echo_executor,
                'estimator_drops': est['drops'], 'estimator_p50_ms': round(est['p50_ms'], 4),
                'estimator_p99_ms': round(est['p99_ms'], 4), 'echo_drops': echo['drops'],
                'echo_p50_ms': round(echo['p50_ms'], 4), 'echo_p99_ms': round(echo['p99_ms'], 4),

@@ -15,6 +15,7 @@ import pytest
 from imu_velocity.bagio import list_topics, read_imu
 from imu_velocity.config import EstimatorConfig
 from imu_velocity.deadreckoning import planar_strapdown
+from imu_velocity.nodes.common import EXECUTOR_ENV
 from imu_velocity.types import path_length
 
 from conftest import BAGS
@@ -130,9 +131,11 @@ def test_run_records_and_sigterm_closes_the_bag(isolated_ros, tmp_path):
     assert len(read_imu(out)) == topics['/imu/data_raw']
 
 
-def test_sigint_delivers_the_last_smoothed_path(isolated_ros, tmp_path):
+@pytest.mark.parametrize('executor', ['events', 'single'])
+def test_sigint_delivers_the_last_smoothed_path(isolated_ros, tmp_path, monkeypatch, executor):
     """The estimator in its own process, smoothing live: SIGINT ends it cleanly (exit 0, no traceback,
-    no rosout error) after it has published the smoothed path up to the drive's last sample."""
+    no rosout error) after it has published the smoothed path up to the drive's last sample; on either
+    executor (IMU_VELOCITY_EXECUTOR)."""
     from nav_msgs.msg import Path as PathMsg
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -143,6 +146,7 @@ def test_sigint_delivers_the_last_smoothed_path(isolated_ros, tmp_path):
         depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     log_path = tmp_path / 'nodes.log'
     log = open(log_path, 'w')
+    monkeypatch.setenv(EXECUTOR_ENV, executor)
     estimator = start([str(BIN / 'velocity_estimator'), '--ros-args', '-p', 'reliable:=true',
                        '-p', 'smoothing.live:=true'], log)
     driver = None
@@ -194,6 +198,13 @@ def test_a_bad_parameter_at_start_up_is_one_line_naming_it(isolated_ros, tmp_pat
     lines = (out.stdout + out.stderr).strip().splitlines()
     assert out.returncode == 1 and len(lines) == 1, lines
     assert expected in lines[0] and value.split(':=')[0] in lines[0]
+
+
+def test_an_unknown_executor_is_one_line_naming_it():
+    out = subprocess.run([str(BIN / 'velocity_estimator')], capture_output=True, text=True, timeout=60,
+                         env={**os.environ, EXECUTOR_ENV: 'multi'})
+    lines = (out.stdout + out.stderr).strip().splitlines()
+    assert out.returncode == 1 and len(lines) == 1 and EXECUTOR_ENV in lines[0] and 'multi' in lines[0], lines
 
 
 @pytest.mark.parametrize('seed', range(4))

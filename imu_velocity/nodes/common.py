@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -12,14 +13,14 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 
 from ..errors import ImuVelocityError
 
-__all__ = ['declare_input_parameters', 'diagnostic_array', 'imu_qos', 'output_qos', 'spin_nodes']
+__all__ = ['EXECUTOR_ENV', 'declare_input_parameters', 'diagnostic_array', 'imu_qos', 'output_qos', 'spin_nodes']
 
 
 def imu_qos(reliable: bool, depth: int) -> QoSProfile:
@@ -62,6 +63,31 @@ def diagnostic_array(node: Node, name: str, level: bytes, message: str, values: 
     return array
 
 
+EXECUTOR_ENV = 'IMU_VELOCITY_EXECUTOR'
+"""``events`` (the default) or ``single``: the executor the nodes' main() spins them on"""
+
+
+def _executor_choice() -> str:
+    choice = os.environ.get(EXECUTOR_ENV, 'events')
+    if choice not in ('events', 'single'):
+        raise ImuVelocityError(f'{EXECUTOR_ENV}: expected events or single, got {choice!r}')
+    return choice
+
+
+def _executor(choice: str) -> Executor:
+    """rclpy's events executor where it has one (Jazzy: ``rclpy.experimental``; its wait and dispatch are
+    C++: a third less CPU a message at 1 kHz, README: Keeping up at 1 kHz), else, or with
+    ``IMU_VELOCITY_EXECUTOR=single``, the single-threaded one."""
+    if choice == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 FLUSH_S = 0.5
 """after the nodes' close(), how long the executor keeps spinning so their last messages go out"""
 
@@ -70,18 +96,23 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
                stop_when: Callable[[Sequence[Node]], bool] | None = None, linger_s: float = 1.0) -> int:
     """Init rclpy, build the nodes, spin them on one executor until Ctrl-C / SIGTERM (or ``stop_when``).
 
-    One single-threaded executor (rclpy's multi-threaded one costs far more per callback than it gains
-    here). SIGINT and SIGTERM only ask the loop to stop (rclpy's own handlers would invalidate the
+    One single-threaded executor, rclpy's events executor where it has one (its multi-threaded one costs
+    far more per callback than it gains here). SIGINT and SIGTERM only ask the loop to stop (rclpy's own handlers would invalidate the
     context first): on the way out every node's ``close()`` runs while the context is still valid (a
     recorder finishes its bag, the estimator publishes its last smoothed path, the comparison writes its
     report), each followed by a moment of spinning so those messages reach their subscribers, then the
     nodes are destroyed. A second signal while closing changes nothing.
     """
+    try:
+        choice = _executor_choice()
+    except ImuVelocityError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
-    executor = SingleThreadedExecutor()
+    executor = _executor(choice)
     code = 0
     try:
         for f in factories:
@@ -107,7 +138,7 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     return code
 
 
-def _close(nodes: Sequence[Node], executor: SingleThreadedExecutor) -> None:
+def _close(nodes: Sequence[Node], executor: Executor) -> None:
     """Close the nodes in pipeline order (driver, estimator, comparison, recorder), spinning after each,
     so what one publishes as it closes (the last smoothed path) reaches the next before it closes."""
     try:
