@@ -14,7 +14,8 @@ off by default, as in the node. ``*_executor``: what each node spins on, ``--exe
 estimator's: ``events``, its main()'s default, or ``single``) and ``--echo-executor`` (``single``,
 rclpy.spin's own, by default). ``*_cpu_us_per_msg``: the node's CPU time (user + system, its
 smoother worker included) while the messages came, per message sent, from /proc: steadier than a p99
-on a shared machine. ``*_max_hz`` would need a sweep of rates and are null.)
+on a shared machine. ``*_max_hz``: with ``--sweep``, the highest rate each node held with < 0.1 % drops;
+null without.)
 Targets (issues 3 and 10): 0 drops, estimator p99 <= 2 ms, p99 no worse than 1.2 x the echo node's,
 ``estimator_cpu_us_per_msg`` <= 1.3 x ``echo_cpu_us_per_msg``.
 """
@@ -180,6 +181,24 @@ def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
             'p99_ms': float(np.percentile(lat, 99)) if lat.size else float('nan')}
 
 
+HELD_DROPS = 0.001
+"""a rate is held with fewer drops than this fraction of the messages"""
+
+
+def max_rate_held(subject: str, args: argparse.Namespace, at_rate: dict, tmp: Path) -> float | None:
+    """The highest of ``--rate`` and the ``--sweep`` rates (ascending, up to the first one missed) at which
+    ``subject`` drops fewer than :data:`HELD_DROPS` of the messages; None if not even ``--rate``."""
+    held = None
+    for rate in [args.rate] + [float(r) for r in args.sweep.split(',')]:
+        result = at_rate if rate == args.rate else measure(subject, argparse.Namespace(**{**vars(args), 'rate': rate}),
+                                                           tmp)
+        print(f'{subject} at {rate:g} Hz: {result["drops"]} of {result["sent"]} dropped', flush=True)
+        if result['drops'] >= HELD_DROPS * result['sent']:
+            break
+        held = rate
+    return held
+
+
 def main() -> int:
     role = os.environ.get(ROLE_ENV)
     if role == 'publisher':
@@ -198,6 +217,9 @@ def main() -> int:
     parser.add_argument('--domain', type=int, default=90 + os.getpid() % 10)
     parser.add_argument('--smoothing', action='store_true',
                         help='run the estimator with its stop-by-stop smoother process (smoothing.live)')
+    parser.add_argument('--sweep', default='', metavar='RATES',
+                        help="also each node at these rates, e.g. '1500,2000,3000' (Hz, ascending), for "
+                             "*_max_hz: the highest held with < 0.1 %% drops, the run's --rate included")
     parser.add_argument('--executor', choices=('events', 'single'), default='events',
                         help="the estimator's (IMU_VELOCITY_EXECUTOR; its default: events)")
     parser.add_argument('--echo-executor', choices=('single', 'events'), default='single',
@@ -209,6 +231,7 @@ def main() -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         results = {s: measure(s, args, Path(tmp)) for s in ('echo', 'estimator')}
+        max_hz = {s: max_rate_held(s, args, results[s], Path(tmp)) for s in results} if args.sweep else {}
     print(f'{"node":<10} {"sent":>7} {"received":>9} {"drops":>6} {"p50 ms":>8} {"p99 ms":>8}')
     for name, r in results.items():
         print(f'{name:<10} {r["sent"]:>7} {r["received"]:>9} {r["drops"]:>6} {r["p50_ms"]:>8.3f} {r["p99_ms"]:>8.3f}')
@@ -222,8 +245,7 @@ def main() -> int:
                'estimator_cpu_us_per_msg': round(est['cpu_us_per_msg'], 1),
                'echo_cpu_us_per_msg': round(echo['cpu_us_per_msg'], 1),
                'cpu_ratio': round(est['cpu_us_per_msg'] / echo['cpu_us_per_msg'], 2) if echo['cpu_us_per_msg'] else None,
-               # the highest rate held with < 0.1 % drops needs a sweep of rates: not measured yet
-               'estimator_max_hz': None, 'echo_max_hz': None}
+               'estimator_max_hz': max_hz.get('estimator'), 'echo_max_hz': max_hz.get('echo')}
     print(json.dumps(summary))
     return 0
 
