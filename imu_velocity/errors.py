@@ -44,7 +44,12 @@ class DeviceError(ImuVelocityError, OSError):
 
 def interruption(exc: BaseException) -> KeyboardInterrupt | None:
     """The Ctrl-C (or SIGTERM raised as one) behind ``exc``, if that is what it is: a signal handler's
-    exception raised while compiled code (numba) returns surfaces as a SystemError caused by it."""
-    if isinstance(exc, SystemError) and isinstance(exc.__cause__, KeyboardInterrupt):
-        return exc.__cause__
+    exception raised while compiled code (numba) returns surfaces as a SystemError caused by it, and one
+    raised in a compiled call that another returns through as a SystemError caused by that SystemError."""
+    seen: set[int] = set()
+    while isinstance(exc, SystemError) and id(exc) not in seen:
+        seen.add(id(exc))
+        exc = exc.__cause__ if exc.__cause__ is not None else exc.__context__
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
     return None

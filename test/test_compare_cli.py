@@ -273,18 +273,31 @@ def test_an_unexpected_error_in_one_recording_keeps_the_others(tmp_path, capsys,
     assert [b['bag'] for b in kept['bags']] == [CASE2.name]
 
 
-def test_an_interruption_inside_compiled_code_is_an_interruption(tmp_path, capsys, monkeypatch):
-    """A signal handler's exception raised while a numba kernel returns surfaces as a SystemError caused by
-    it: that is SIGTERM (or Ctrl-C) all the same, not a failed recording."""
-    import imu_velocity.analysis as analysis
+def _returned_with_an_exception_set(depth: int) -> SystemError:
+    """What a signal handler's exception looks like once ``depth`` compiled calls have returned through it."""
     from imu_velocity.batch import _Interrupted
+
+    exc: BaseException = _Interrupted()
+    for _ in range(depth):
+        try:
+            raise SystemError('CPUDispatcher(<function odometry>) returned a result with an exception set') from exc
+        except SystemError as error:
+            exc = error
+    return exc
+
+
+@pytest.mark.parametrize('depth', [1, 2])
+def test_an_interruption_inside_compiled_code_is_an_interruption(tmp_path, capsys, monkeypatch, depth):
+    """A signal handler's exception raised while a numba kernel returns surfaces as a SystemError caused by
+    it (or by the SystemError of a kernel called inside, depth 2): that is SIGTERM (or Ctrl-C) all the same,
+    not a failed recording."""
+    import imu_velocity.analysis as analysis
 
     real = analysis.compare_recording
 
     def interrupted(name, *args, **kwargs):
         if name == 'case02_straight_asphalt_fast_low-2':
-            raise SystemError('CPUDispatcher(<function odometry>) returned a result with an exception set') \
-                from _Interrupted()
+            raise _returned_with_an_exception_set(depth)
         return real(name, *args, **kwargs)
 
     monkeypatch.setattr(analysis, 'compare_recording', interrupted)
