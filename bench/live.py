@@ -77,9 +77,10 @@ def run_publisher(rate: float, seconds: float, warmup: float) -> None:
 def run_echo(executor: str) -> None:
     import rclpy
     from nav_msgs.msg import Odometry
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.experimental import EventsExecutor
+    from rclpy.executors import ExternalShutdownException
     from sensor_msgs.msg import Imu
+
+    from imu_velocity.nodes.common import new_executor
 
     rclpy.init()
     node = rclpy.create_node('bench_echo')
@@ -94,10 +95,11 @@ def run_echo(executor: str) -> None:
 
     node.create_subscription(Imu, 'imu/data_raw', on_imu, qos())
     try:
-        spinner = EventsExecutor() if executor == 'events' else SingleThreadedExecutor()
+        spinner = new_executor(executor)
         spinner.add_node(node)
         while rclpy.ok():
-            spinner.spin_once(timeout_sec=0.05)  # as the package's nodes spin (the events executor's spin() busy-loops in 7.1.6)
+            # as the package's nodes spin: the events executor's spin() busy-loops in rclpy 7.1.6
+            spinner.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     rclpy.try_shutdown()
@@ -150,7 +152,9 @@ def cpu_seconds(pid: int) -> float:
 
 
 def measure(subject: str, args: argparse.Namespace, tmp: Path) -> dict:
-    env = {**os.environ, 'IMU_VELOCITY_EXECUTOR': args.executor}
+    from imu_velocity.nodes.common import EXECUTOR_ENV
+
+    env = {**os.environ, EXECUTOR_ENV: args.executor}
     if subject == 'estimator':
         ros_args = ['--ros-args', '-p', f'smoothing.live:={str(args.smoothing).lower()}']
         node = subprocess.Popen([str(Path(sys.executable).with_name('velocity_estimator')), *ros_args], env=env,
@@ -210,6 +214,8 @@ def main() -> int:
     if role == 'collector':
         run_collector(Path(sys.argv[1]), float(sys.argv[2]))
         return 0
+    from imu_velocity.nodes.common import EXECUTORS
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rate', type=float, default=1000.0)
     parser.add_argument('--seconds', type=float, default=10.0)
@@ -220,9 +226,9 @@ def main() -> int:
     parser.add_argument('--sweep', default='', metavar='RATES',
                         help="also each node at these rates, e.g. '1500,2000,3000' (Hz, ascending), for "
                              "*_max_hz: the highest held with < 0.1 %% drops, the run's --rate included")
-    parser.add_argument('--executor', choices=('events', 'single'), default='events',
+    parser.add_argument('--executor', choices=EXECUTORS, default='events',
                         help="the estimator's (IMU_VELOCITY_EXECUTOR; its default: events)")
-    parser.add_argument('--echo-executor', choices=('single', 'events'), default='single',
+    parser.add_argument('--echo-executor', choices=EXECUTORS, default='single',
                         help="the echo node's (default: rclpy.spin's own, single-threaded)")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -20,7 +20,8 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..errors import ImuVelocityError
 
-__all__ = ['EXECUTOR_ENV', 'declare_input_parameters', 'diagnostic_array', 'imu_qos', 'output_qos', 'spin_nodes']
+__all__ = ['EXECUTORS', 'EXECUTOR_ENV', 'declare_input_parameters', 'diagnostic_array', 'imu_qos', 'new_executor',
+           'output_qos', 'spin_nodes']
 
 
 def imu_qos(reliable: bool, depth: int) -> QoSProfile:
@@ -63,18 +64,20 @@ def diagnostic_array(node: Node, name: str, level: bytes, message: str, values: 
     return array
 
 
+EXECUTORS = ('events', 'single')
+"""what :func:`new_executor` makes; the first is the default"""
 EXECUTOR_ENV = 'IMU_VELOCITY_EXECUTOR'
-"""``events`` (the default) or ``single``: the executor the nodes' main() spins them on"""
+"""one of :data:`EXECUTORS`: the executor the nodes' main() spins them on"""
 
 
 def _executor_choice() -> str:
-    choice = os.environ.get(EXECUTOR_ENV, 'events')
-    if choice not in ('events', 'single'):
-        raise ImuVelocityError(f'{EXECUTOR_ENV}: expected events or single, got {choice!r}')
+    choice = os.environ.get(EXECUTOR_ENV, EXECUTORS[0])
+    if choice not in EXECUTORS:
+        raise ImuVelocityError(f'{EXECUTOR_ENV}: expected {" or ".join(EXECUTORS)}, got {choice!r}')
     return choice
 
 
-def _executor(choice: str) -> Executor:
+def new_executor(choice: str) -> Executor:
     """rclpy's events executor where it has one (Jazzy: ``rclpy.experimental``; its wait and dispatch are
     C++: a third less CPU a message at 1 kHz, README: Keeping up at 1 kHz), else, or with
     ``IMU_VELOCITY_EXECUTOR=single``, the single-threaded one."""
@@ -97,11 +100,11 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     """Init rclpy, build the nodes, spin them on one executor until Ctrl-C / SIGTERM (or ``stop_when``).
 
     One single-threaded executor, rclpy's events executor where it has one (its multi-threaded one costs
-    far more per callback than it gains here). SIGINT and SIGTERM only ask the loop to stop (rclpy's own handlers would invalidate the
-    context first): on the way out every node's ``close()`` runs while the context is still valid (a
-    recorder finishes its bag, the estimator publishes its last smoothed path, the comparison writes its
-    report), each followed by a moment of spinning so those messages reach their subscribers, then the
-    nodes are destroyed. A second signal while closing changes nothing.
+    far more per callback than it gains here). SIGINT and SIGTERM only ask the loop to stop (rclpy's own
+    handlers would invalidate the context first): on the way out every node's ``close()`` runs while the
+    context is still valid (a recorder finishes its bag, the estimator publishes its last smoothed path, the
+    comparison writes its report), each followed by a moment of spinning so those messages reach their
+    subscribers, then the nodes are destroyed. A second signal while closing changes nothing.
     """
     try:
         choice = _executor_choice()
@@ -112,7 +115,7 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
-    executor = _executor(choice)
+    executor = new_executor(choice)
     code = 0
     try:
         for f in factories:
