@@ -9,6 +9,7 @@ densities to what is learnt here, never lowers them. ROS-free.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -16,7 +17,9 @@ from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig, NoiseConfig
 from .standstill import NoiseFloor
 
-__all__ = ['MovingStartLearner', 'still_start_densities']
+__all__ = ['MovingStartLearner', 'QuietestDriving', 'still_start_densities']
+
+QuietestDriving = Callable[[float], float]
 
 
 def still_start_densities(stats: RunningMoments, floor: NoiseFloor, noise: NoiseConfig) -> tuple[float, float]:
@@ -36,29 +39,53 @@ class MovingStartLearner:
     """Feed it the samples of a filter that did not start still (:meth:`add`); ``floor`` and
     ``accel_density`` are set once learnt."""
 
-    def __init__(self, config: EstimatorConfig) -> None:
+    def __init__(self, config: EstimatorConfig, quietest_driving: QuietestDriving | None = None) -> None:
         self.config = config
+        self.quietest_driving = quietest_driving
+        """the quietest tenth of the driving's spread of |a| before a still stretch from a given time (NaN: too
+        little driving to tell; :func:`imu_velocity.recovery.quietest_driving`)"""
+        self._quietest: tuple[float, float] = (math.nan, math.nan)
+        """(the stretch's start, its quietest driving): the stretch is weighed on every sample, the driving
+        before it only once"""
         self.floor: NoiseFloor | None = None
         self.accel_density: float | None = None
         self._first_stop = StillStretch(config.still, start=True)
         self._steps = RunningMoments()
         self._last_accel: np.ndarray | None = None
 
-    def add(self, t: float, accel: np.ndarray, gyro: np.ndarray, speed: float) -> None:
+    def add(self, t: float, accel: np.ndarray, gyro: np.ndarray, speed: float, faulty: bool = False) -> None:
+        """A sample, with the filter's speed then and whether its health monitor has found it faulty (its speed
+        is then no evidence either way)."""
         if self.floor is None:
-            self._learn_floor(t, accel, gyro, speed)
+            self._learn_floor(t, accel, gyro, speed, faulty)
         if self.accel_density is None and self.config.noise.adapt_from_still_start:
             self._learn_noise(t, accel)
 
-    def _learn_floor(self, t: float, accel: np.ndarray, gyro: np.ndarray, speed: float) -> None:
+    def _learn_floor(self, t: float, accel: np.ndarray, gyro: np.ndarray, speed: float, faulty: bool) -> None:
         """At the first stop that looks like one (a still stretch of the calibration's length, as loose
-        as a still start may be) while the filter's own speed allows standing."""
+        as a still start may be) while the filter's own speed allows standing, and that shakes the sensor less
+        than the quietest tenth of the driving before it did: a filter that started moving has had no stop to
+        learn its gyro bias from, its speed may drift to nothing on a steady cruise, and a floor learnt there
+        takes the rest of the cruise for standing. Standing for ``health.standstill_s`` settles it as it settles a
+        fault (on a board whose white noise drowns the road's shaking, a stop is no quieter than driving), and a
+        faulty filter's speed does not keep it from standing: without a floor, such a board shows no stop to the
+        tests that would end the fault."""
         finder = self._first_stop
         finder.add(t, accel, gyro)
-        if speed >= self.config.still.max_speed:
+        stretch = finder.stretch
+        if speed >= self.config.still.max_speed and not faulty:
             finder.reset()
-        elif finder.stretch.span >= self.config.calibration.duration_s:
+        elif stretch.span >= self.config.calibration.duration_s and (
+                stretch.span >= self.config.health.standstill_s or self._quieter_than_driving(stretch)):
             self.floor = finder.noise_floor()
+
+    def _quieter_than_driving(self, stretch: RunningMoments) -> bool:
+        if self.quietest_driving is None:
+            return True
+        if self._quietest[0] != stretch.t0:
+            self._quietest = (stretch.t0, self.quietest_driving(stretch.t0))
+        quietest = self._quietest[1]
+        return math.isnan(quietest) or stretch.norm_std < quietest
 
     def _learn_noise(self, t: float, accel: np.ndarray) -> None:
         """From the sample-to-sample differences of the first calibration time of driving: white noise

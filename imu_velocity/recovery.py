@@ -34,7 +34,7 @@ from .standstill_kernels import STRETCH, moments_add, moments_end, moments_norm_
     moments_start, stretch_add, stretch_still_span
 from .strapdown_kernels import covariance_ok
 
-__all__ = ['NO_ACTION', 'REINIT_BEYOND_DOUBT', 'REINIT_STANDING', 'FaultRecovery', 'watch']
+__all__ = ['NO_ACTION', 'REINIT_BEYOND_DOUBT', 'REINIT_STANDING', 'FaultRecovery', 'quietest_driving', 'watch']
 
 DRIVING_BLOCK_S = 1.0
 APPROACH_S = 3.0
@@ -86,11 +86,12 @@ def tenth_percentile(values: np.ndarray) -> float:
 
 
 @njit(cache=True, inline='always')
-def clearly_quieter(a: FilterArrays, cfg: np.ndarray) -> bool:
-    """Whether a standstill beyond doubt shakes less than half what the quietest tenth of the driving before
-    it did (its approach left out: :data:`APPROACH_S`)."""
+def quietest_driving(a: FilterArrays, cfg: np.ndarray, start: float) -> float:
+    """The quietest tenth of the spread of |a| of the seconds the filter took for driving before a still stretch
+    from ``start``, its approach left out (:data:`APPROACH_S`); NaN with less than ``health.min_driving_s`` of
+    them."""
     count = a.driving_head_count[1]
-    before = moments_start(a.beyond_doubt, STRETCH) - APPROACH_S
+    before = start - APPROACH_S
     spreads = np.empty(count)
     n = 0
     for k in range(count):
@@ -98,8 +99,16 @@ def clearly_quieter(a: FilterArrays, cfg: np.ndarray) -> bool:
             spreads[n] = a.driving_spread[k, 0]
             n += 1
     if n < max(cfg[C_MIN_DRIVING_S] / DRIVING_BLOCK_S, 1.0):
-        return False
-    return moments_norm_std(a.beyond_doubt, STRETCH) < 0.5 * tenth_percentile(spreads[:n])
+        return np.nan
+    return tenth_percentile(spreads[:n])
+
+
+@njit(cache=True, inline='always')
+def clearly_quieter(a: FilterArrays, cfg: np.ndarray) -> bool:
+    """Whether a standstill beyond doubt shakes less than half what the quietest tenth of the driving before
+    it did (:func:`quietest_driving`)."""
+    quietest = quietest_driving(a, cfg, moments_start(a.beyond_doubt, STRETCH))
+    return not math.isnan(quietest) and moments_norm_std(a.beyond_doubt, STRETCH) < 0.5 * quietest
 
 
 @njit(cache=True, inline='always')

@@ -52,7 +52,7 @@ from .filter_layout import (COUNTER_NAMES, GATED_NAMES, K_BAD_VALUES, K_CALIBRAT
 from .health import FilterHealth
 from .measurements import forward_speed
 from .noise_adaptation import MovingStartLearner
-from .recovery import REINIT_BEYOND_DOUBT, REINIT_STANDING, FaultRecovery
+from .recovery import REINIT_BEYOND_DOUBT, REINIT_STANDING, FaultRecovery, quietest_driving
 from .rollback import clear as clear_rollback
 from .rotation import rot_z, tilt_from_gravity, yaw_of
 from .standstill import NoiseFloor, StillDetector
@@ -101,7 +101,7 @@ class StrapdownEstimator:
         s[X_LEVER] = c.nhc.lever_arm_m
         self.level = np.eye(3)
         self._still_start = StillStart(c)
-        self._learner = MovingStartLearner(c)
+        self._learner = MovingStartLearner(c, lambda start: quietest_driving(self.arrays, self._cfg, start))
         self._moving_start: list[tuple[float, np.ndarray, np.ndarray]] = []
         self._clipped = np.empty(3)
 
@@ -334,7 +334,7 @@ class StrapdownEstimator:
     def _learn_from_a_moving_start(self, t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
         """A start that was not still learns its noise and its floor later (:class:`MovingStartLearner`)."""
         learner = self._learner
-        learner.add(t, accel, gyro, self.speed)
+        learner.add(t, accel, gyro, self.speed, self.health.fault is not None)
         if learner.accel_density is not None:
             self.accel_density = max(self.accel_density, learner.accel_density)
         if learner.floor is not None:

@@ -285,3 +285,24 @@ def test_a_moving_start_calibrates_at_its_first_standstill_beyond_doubt():
     assert est.counters.reinitialisations == 1 and est.started_still
     np.testing.assert_allclose(est.bg, bias, atol=np.radians(0.02))
     assert np.linalg.norm(e.velocity_world) < 0.05
+
+
+def test_a_moving_start_whose_speed_drifted_away_learns_no_floor_from_the_cruise():
+    """A logger switched on while cruising has no gyro bias to hold its tilt: on a steady cruise its speed may
+    drift to nothing. The stretch it then finds standing, as loosely as a still start may be, shakes no less
+    than the driving before it did: no floor is learnt there (one would take the rest of the cruise for
+    standing: wid_trial04 from a fifth in, -80 % smoothed), and the stop that follows is the one it learns at."""
+    est = StrapdownEstimator(EstimatorConfig(initial_speed=5.0))
+    rough = np.random.default_rng(11)
+    t, accel, gyro = pulling_away(20.0, 0.0, accel_mps2=0.0, seed=8)
+    feed(est, t, accel + rough.normal(0.0, 0.25, accel.shape), gyro)
+    assert est.noise_floor is None and est.speed > 2.0
+    est.v = est.v * (0.3 / est.speed)  # drifted
+    t, accel, gyro = pulling_away(15.0, t[-1] + 0.01, accel_mps2=0.0, seed=9)
+    stills = []
+    for i in range(t.size):
+        stills.append(est.update(t[i], accel[i] + rough.normal(0.0, 0.25, 3), gyro[i]).still)
+    assert est.noise_floor is None and not any(stills)
+    t, accel, gyro = standing(est.config.calibration.duration_s + 1.0, t0=t[-1] + 0.01, seed=4)
+    feed(est, t, accel, gyro)
+    assert est.noise_floor is not None and est.noise_floor.accel_norm_std < 0.1

@@ -68,3 +68,37 @@ def test_a_moving_start_learns_the_density_from_sample_to_sample_steps():
         learner.add(float(t[i]), accel[i], gyro[i], speed=5.0)
     assert learner.accel_density == pytest.approx(0.3 * np.sqrt(2.0 / RATE_HZ), rel=0.1)
     assert learner.floor is None  # it never stopped
+
+
+def _learnt_after(learner: MovingStartLearner, t, accel, gyro, speed: float, faulty: bool = False) -> float | None:
+    """The time into the stretch at which ``learner`` took its floor (None: it did not)."""
+    for i in range(t.size):
+        learner.add(float(t[i]), accel[i], gyro[i], speed, faulty)
+        if learner.floor is not None:
+            return float(t[i] - t[0])
+    return None
+
+
+@pytest.mark.parametrize('quietest, learnt_by', [(0.4, 'calibration'), (0.2, 'standstill'), (np.nan, 'calibration')])
+def test_a_moving_start_learns_its_floor_where_it_stands_quieter_than_it_drove(quietest, learnt_by):
+    """A stretch standing as loosely as a still start may, no quieter than the quietest tenth of the driving
+    before it (a cruise the filter's drifted speed allows for a stop), is no floor until it has stood for
+    ``health.standstill_s``; with too little driving to tell (NaN), the calibration time is enough."""
+    cfg = EstimatorConfig()
+    asked = []
+    learner = MovingStartLearner(cfg, lambda start: asked.append(start) or quietest)
+    t, accel, gyro = _samples(cfg.health.standstill_s + 2.0, 0.3)
+    at = _learnt_after(learner, t, accel, gyro, speed=0.2)
+    wanted = cfg.calibration.duration_s if learnt_by == 'calibration' else cfg.health.standstill_s
+    assert at == pytest.approx(wanted, abs=0.5)
+    assert len(set(asked)) == 1  # the driving is weighed once per stretch
+
+
+def test_a_faulty_filter_s_speed_does_not_keep_it_from_learning_its_floor():
+    """A faulty filter does not know its speed: its 15 m/s does not keep the learner from the stop it stands at
+    (without a floor, a noisy board shows no stop to the tests that would end the fault)."""
+    cfg = EstimatorConfig()
+    t, accel, gyro = _samples(cfg.calibration.duration_s + 1.0, 0.3)
+    assert _learnt_after(MovingStartLearner(cfg), t, accel, gyro, speed=15.0) is None
+    at = _learnt_after(MovingStartLearner(cfg), t, accel, gyro, speed=15.0, faulty=True)
+    assert at == pytest.approx(cfg.calibration.duration_s, abs=0.5)

@@ -34,3 +34,12 @@ def test_a_drive_switched_on_while_moving_keeps_its_smoothed_distance(shared_dat
     row = bench('robustness').run_case((str(shared_data), 'wid_trial02', 'start_at_0.5', 1, None, {}))
     assert row['initial_speed'] > 3.0
     assert abs(row['kalman']) <= 5.0
+
+
+def test_a_drive_switched_on_in_a_steady_cruise_takes_no_stop_there(shared_data, bench):
+    """wid_trial04 from a fifth in, a steady cruise at 3–6 m/s: its live pass's speed drifts to nothing, and a
+    floor learnt from the cruise took the next minute for a stop (smoothed -80 %). Driving shakes it harder than
+    the stop it reaches: smoothed within 5 %."""
+    row = bench('robustness').run_case((str(shared_data), 'wid_trial04', 'start_at_0.2', 1, None, {}))
+    assert row['initial_speed'] > 2.0
+    assert abs(row['kalman']) <= 5.0 and not row['diverged']
