@@ -30,7 +30,7 @@ import numpy as np
 
 from .calibration import StillStretch
 from .config import EstimatorConfig
-from .error_state import BG, SHARED_SIZE
+from .error_state import SHARED_SIZE
 from .integration import cumulative_trapezoid
 from .pass_fusion import BackwardPass, Rows, SharedTrack, combine, weighed, without_late_ends
 from .rotation import rotate_planar
@@ -256,7 +256,7 @@ class StopSmoother:
 
     def _rerun_knowing_the_stop(self, rows: np.ndarray) -> tuple[np.ndarray, SharedTrack]:
         """A drive that started moving, run forward once more to its first stop, knowing from the start the
-        gyro bias about the level axes that the stop shows. The first run had to learn the bias while
+        gyro bias that the stop shows. The first run had to learn the bias while
         driving, and the tilt it gathered meanwhile (a degree a second from a 1 deg/s bias) stays: no car
         constraint sees a pitch error, and it becomes forward acceleration."""
         bias, covariance = self._stop_gyro_bias(rows)
@@ -277,21 +277,16 @@ class StopSmoother:
         return rows, track
 
     def _stop_gyro_bias(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The gyro bias about the level axes from the mean rate over the stop that ends ``rows`` (a steady
-        cruise that passed for one has no roll or pitch rate either), about the vertical the forward pass's;
-        and its covariance."""
+        """The gyro bias from the mean rate over the stop that ends ``rows``, and its covariance: what the backward
+        pass calibrates on, about every axis. (The vertical's was once the first run's, learnt while driving, in
+        case the stop was a steady cruise in a curve; the stop is now one the forward pass agrees it stands at,
+        and that bias, sure of itself to a few hundredths of a degree a second and a degree and a half off on
+        wid_trial03 from a fifth in, made the two passes disagree by 25 of their standard deviations: combined,
+        a speed below both of theirs, -14.5 % against -2.0 % now.)"""
         first, last = self._stop if self._stop is not None else (self._standing.stretch.t0,
                                                                   self._standing.stretch.t1)
         stop = rows[(rows[:, 0] >= first) & (rows[:, 0] <= last)]
-        up = stop[:, 1:4].mean(axis=0)
-        up /= np.linalg.norm(up)
-        vertical = np.outer(up, up)
-        level = np.eye(3) - vertical
-        forward = self.forward
-        bias = level @ stop[:, 4:7].mean(axis=0) + vertical @ forward.bg
-        covariance = (level @ np.diag(stop[:, 4:7].var(axis=0) / len(stop)) @ level
-                      + vertical @ forward.P[BG, BG] @ vertical)
-        return bias, covariance
+        return stop[:, 4:7].mean(axis=0), np.diag(stop[:, 4:7].var(axis=0) / len(stop))
 
     def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> BackwardPass:
         n = len(rows)

@@ -63,25 +63,42 @@ def test_stop_by_stop_smoothing_beats_the_forward_pass_on_stop_and_go():
     assert s.end_error_m < 0.03 * truth.distance  # the real drives: 0.4-3.9 % (gyro scale errors turn the path)
 
 
-def test_a_drive_that_starts_moving_is_run_again_knowing_the_bias_its_first_stop_shows():
-    """An uncalibrated gyro (0.8 deg/s about the level axes) and a drive that starts moving: the forward pass
-    learns the bias while driving and keeps the tilt it gathered meanwhile; the smoother runs it once more
-    knowing the bias from the first stop. Without that second run: 2.0, 5.1 and 1.2 % on these three legs."""
+def _moving_start_legs(gyro_bias_dps: list[float]) -> list:
+    """The urban case's first three legs, each from 30 % in (moving) to its stop, with this gyro bias added: the
+    smoothed score of each."""
     imu, truth = simulate(URBAN_CASE, rate_hz=50.0)
     moving = truth.speed > 0.01
     starts = [float(truth.t[k + 1]) for k in np.flatnonzero(~moving[:-1] & moving[1:])]
     stops = [float(truth.t[k + 1]) for k in np.flatnonzero(moving[:-1] & ~moving[1:])]
-    errors = []
+    scores = []
     for leg in range(3):
         begin, end = starts[leg] + 0.3 * (stops[leg] - starts[leg]), stops[leg] + 4.0
         k, j = (imu.t >= begin) & (imu.t <= end), (truth.t >= begin) & (truth.t <= end)
-        cut = ImuSeries(imu.t[k], imu.accel[k], imu.gyro[k] + np.radians([0.8, -0.8, 0.2]),
+        cut = ImuSeries(imu.t[k], imu.accel[k], imu.gyro[k] + np.radians(gyro_bias_dps),
                         accel_range=imu.accel_range, gyro_range=imu.gyro_range)
         leg_truth = GroundTruth(truth.t[j], truth.xy[j] - truth.xy[j][0], truth.speed[j], truth.yaw[j])
         path, counters = planar_strapdown_smoothed(cut, EstimatorConfig(initial_speed=float(leg_truth.speed[0])))
         assert counters['segments'] == 1
-        errors.append(abs(score_path(path, leg_truth, 10.0)[0].distance_error_pct))
+        scores.append((score_path(path, leg_truth, 10.0)[0], leg_truth.distance))
+    return scores
+
+
+def test_a_drive_that_starts_moving_is_run_again_knowing_the_bias_its_first_stop_shows():
+    """An uncalibrated gyro (0.8 deg/s about the level axes) and a drive that starts moving: the forward pass
+    learns the bias while driving and keeps the tilt it gathered meanwhile; the smoother runs it once more
+    knowing the bias from the first stop. Without that second run: 2.0, 5.1 and 1.2 % on these three legs."""
+    errors = [abs(score.distance_error_pct) for score, _ in _moving_start_legs([0.8, -0.8, 0.2])]
     assert np.mean(errors) < 1.5
+
+
+def test_the_second_run_knows_the_stop_s_bias_about_the_vertical_too():
+    """The same legs with 1.5 deg/s about the vertical: the bias the second run is told is the stop's about every
+    axis, as the backward pass calibrates on that stop. When the vertical's was the first run's, learnt while
+    driving (and sure of itself), the two passes disagreed on it and their combination bent the third leg's
+    path: 80 m from its end at 1 deg/s, 100 m at 2 deg/s (now 4)."""
+    for score, distance in _moving_start_legs([0.8, -0.8, 1.5]):
+        assert abs(score.distance_error_pct) < 2.0
+        assert score.end_error_m < 0.05 * distance
 
 
 def test_the_worker_process_smooths_exactly_as_in_process():
