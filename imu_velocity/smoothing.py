@@ -230,8 +230,8 @@ class StopSmoother:
         rows = everything[:upto]
         track, after = self._track.split(upto)
         started_still = self.forward.started_still
-        if ends_at_stop and not self.closed and track.started_still is False:
-            rows, track = self._rerun_knowing_the_stop(rows)
+        if not self.closed and track.started_still is False:
+            rows, track = self._rerun_knowing_the_stop(rows) if ends_at_stop else self._rerun_as_live(rows)
             started_still = track.started_still
         at, q_f, c_f, faulted_f = track.arrays()
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
@@ -256,21 +256,34 @@ class StopSmoother:
 
     def _rerun_knowing_the_stop(self, rows: np.ndarray) -> tuple[np.ndarray, SharedTrack]:
         """A drive that started moving, run forward once more to its first stop, knowing from the start the
-        gyro bias that the stop shows. The first run had to learn the bias while
-        driving, and the tilt it gathered meanwhile (a degree a second from a 1 deg/s bias) stays: no car
-        constraint sees a pitch error, and it becomes forward acceleration."""
+        gyro bias that the stop shows. The first run had to learn the bias while driving, and the tilt it
+        gathered meanwhile (a degree a second from a 1 deg/s bias) stays: no car constraint sees a pitch error,
+        and it becomes forward acceleration."""
         bias, covariance = self._stop_gyro_bias(rows)
-        estimator = StrapdownEstimator(self.config, smoother_pass=True)
+        walk = self.config.noise.gyro_bias_random_walk**2 * float(rows[-1, 0] - rows[0, 0])
+        told = (bias, covariance + np.eye(3) * walk)
+        return self._rerun(rows, StrapdownEstimator(self.config, smoother_pass=True), told)
+
+    def _rerun_as_live(self, rows: np.ndarray) -> tuple[np.ndarray, SharedTrack]:
+        """A drive that started moving and reached no stop (it ends moving, or goes ``smoothing.max_segment_s``
+        without one), run forward once more as the live filter runs it: the smoother's passes go without the
+        moving start's level prior because a stop tells them the gyro bias, and here nothing does. (Without it,
+        a noisy board switched on while driving reached 44 m/s where the live odometry said 8.)"""
+        return self._rerun(rows, StrapdownEstimator(self.config))
+
+    def _rerun(self, rows: np.ndarray, estimator: StrapdownEstimator,
+               bias: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, SharedTrack]:
+        """The segment's samples through ``estimator`` (told the gyro ``bias`` and its covariance once it has
+        initialised, if given): its rows and shared states."""
         rows = rows.copy()
         rows[:, 7:] = np.nan
         track = SharedTrack()
-        told = False
+        told = bias is None
         for n, row in enumerate(rows):
             e = estimator.update(float(row[0]), row[1:4], row[4:7])
             if not told and estimator.initialised:
                 told = True
-                walk = self.config.noise.gyro_bias_random_walk**2 * float(rows[-1, 0] - row[0])
-                estimator.take_gyro_bias(bias, covariance + np.eye(3) * walk)
+                estimator.take_gyro_bias(*bias)
             if e is not None:
                 estimate_row(e, row[_E:])
                 track.add(n, estimator, e)

@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
+import numpy as np
 import pytest
+
+from imu_velocity.analysis import compare_recording
+from imu_velocity.config import CompareConfig, EstimatorConfig
+from imu_velocity.perturbations import change_named
 
 
 @pytest.mark.parametrize('change', ['white_noise', 'idle_60s', 'datasheet_bias'])
@@ -43,3 +49,21 @@ def test_a_drive_switched_on_in_a_steady_cruise_takes_no_stop_there(shared_data,
     row = bench('robustness').run_case((str(shared_data), 'wid_trial04', 'start_at_0.2', 1, None, {}))
     assert row['initial_speed'] > 2.0
     assert abs(row['kalman']) <= 5.0 and not row['diverged']
+
+
+def test_a_noisy_board_switched_on_while_driving_is_smoothed_no_worse_than_live(shared_data, bench):
+    """wid_trial07 from 0.6 in with white noise as from a cheaper board: with no still start it has no floor,
+    sees no stop (the last one is short), and the smoother's segment is its forward pass alone. That pass went
+    without the moving start's level prior (the smoother's passes are told the gyro bias by a stop, but none
+    came) and reached 44 m/s (+559 %); it is run again as the live filter runs."""
+    suite = bench('robustness')
+    series, truth = suite._load(shared_data, 'wid_trial07')
+    rng = np.random.default_rng([7, suite.CAR_DRIVES.index('wid_trial07'), 99])
+    for change in ('start_at_0.6', 'white_noise'):
+        series, truth = change_named(change)(series, truth, rng)
+    config = replace(EstimatorConfig(), initial_speed=round(float(truth.speed[0]), 2))
+    result = compare_recording('wid_trial07', series, truth, CompareConfig(), config,
+                               methods=('kalman', 'kalman_forward'), keep_paths=False)
+    smoothed, live = result.scores['kalman'], result.scores['kalman_forward']
+    assert smoothed.max_speed_mps < 2.0 * float(np.max(truth.speed)) + 5.0
+    assert abs(smoothed.distance_error_pct) <= abs(live.distance_error_pct) + 10.0
