@@ -20,6 +20,10 @@ from .standstill import NoiseFloor
 __all__ = ['MovingStartLearner', 'QuietestDriving', 'still_start_densities']
 
 QuietestDriving = Callable[[float], float]
+CLEARLY_QUIETER = 0.5
+"""a faulty filter's speed is no evidence: the stretch it may learn from must shake less than this fraction of the
+quietest driving (as a standstill that overrules a filter sure it moves, :mod:`imu_velocity.recovery`), or stand
+for ``health.standstill_s``"""
 
 
 def still_start_densities(stats: RunningMoments, floor: NoiseFloor, noise: NoiseConfig) -> tuple[float, float]:
@@ -73,19 +77,22 @@ class MovingStartLearner:
         finder = self._first_stop
         finder.add(t, accel, gyro)
         stretch = finder.stretch
-        if speed >= self.config.still.max_speed and not faulty:
+        slow = speed < self.config.still.max_speed
+        if not slow and not faulty:
             finder.reset()
         elif stretch.span >= self.config.calibration.duration_s and (
-                stretch.span >= self.config.health.standstill_s or self._quieter_than_driving(stretch)):
+                stretch.span >= self.config.health.standstill_s
+                or self._quieter_than_driving(stretch, 1.0 if slow else CLEARLY_QUIETER)):
             self.floor = finder.noise_floor()
 
-    def _quieter_than_driving(self, stretch: RunningMoments) -> bool:
+    def _quieter_than_driving(self, stretch: RunningMoments, fraction: float) -> bool:
+        """Whether the stretch shakes less than ``fraction`` of the quietest tenth of the driving before it."""
         if self.quietest_driving is None:
             return True
         if self._quietest[0] != stretch.t0:
             self._quietest = (stretch.t0, self.quietest_driving(stretch.t0))
         quietest = self._quietest[1]
-        return math.isnan(quietest) or stretch.norm_std < quietest
+        return math.isnan(quietest) or stretch.norm_std < fraction * quietest
 
     def _learn_noise(self, t: float, accel: np.ndarray) -> None:
         """From the sample-to-sample differences of the first calibration time of driving: white noise

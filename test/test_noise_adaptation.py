@@ -94,11 +94,16 @@ def test_a_moving_start_learns_its_floor_where_it_stands_quieter_than_it_drove(q
     assert len(set(asked)) == 1  # the driving is weighed once per stretch
 
 
-def test_a_faulty_filter_s_speed_does_not_keep_it_from_learning_its_floor():
+@pytest.mark.parametrize('quietest, learnt_by', [(0.4, 'standstill'), (0.8, 'calibration')])
+def test_a_faulty_filter_s_speed_does_not_keep_it_from_learning_its_floor(quietest, learnt_by):
     """A faulty filter does not know its speed: its 15 m/s does not keep the learner from the stop it stands at
-    (without a floor, a noisy board shows no stop to the tests that would end the fault)."""
+    (without a floor, a noisy board shows no stop to the tests that would end the fault). Its speed is no
+    evidence of standing either: the stretch must shake less than half the quietest driving (a car braking slowly
+    to a stop shakes less than it drove, and its deceleration is no tilt to start again from), or stand for
+    ``health.standstill_s``."""
     cfg = EstimatorConfig()
-    t, accel, gyro = _samples(cfg.calibration.duration_s + 1.0, 0.3)
-    assert _learnt_after(MovingStartLearner(cfg), t, accel, gyro, speed=15.0) is None
-    at = _learnt_after(MovingStartLearner(cfg), t, accel, gyro, speed=15.0, faulty=True)
-    assert at == pytest.approx(cfg.calibration.duration_s, abs=0.5)
+    t, accel, gyro = _samples(cfg.health.standstill_s + 2.0, 0.3)
+    assert _learnt_after(MovingStartLearner(cfg, lambda start: quietest), t, accel, gyro, speed=15.0) is None
+    at = _learnt_after(MovingStartLearner(cfg, lambda start: quietest), t, accel, gyro, speed=15.0, faulty=True)
+    wanted = cfg.calibration.duration_s if learnt_by == 'calibration' else cfg.health.standstill_s
+    assert at == pytest.approx(wanted, abs=0.5)
