@@ -79,18 +79,25 @@ def _learnt_after(learner: MovingStartLearner, t, accel, gyro, speed: float, fau
     return None
 
 
-@pytest.mark.parametrize('quietest, learnt_by', [(0.4, 'calibration'), (0.2, 'standstill'), (np.nan, 'calibration')])
+@pytest.mark.parametrize('quietest, learnt_by', [(0.4, 'calibration'), (0.26, 'standstill'), (0.2, None),
+                                                 (np.nan, 'calibration')])
 def test_a_moving_start_learns_its_floor_where_it_stands_quieter_than_it_drove(quietest, learnt_by):
     """A stretch standing as loosely as a still start may, no quieter than the quietest tenth of the driving
     before it (a cruise the filter's drifted speed allows for a stop), is no floor until it has stood for
-    ``health.standstill_s``; with too little driving to tell (NaN), the calibration time is enough."""
+    ``health.standstill_s``, and then only within the detector's own margin of that driving
+    (:data:`~imu_velocity.standstill.SPREAD_FACTOR`: on a board whose white noise drowns the road, the quietest
+    tenth of a drive's seconds reads below the noise itself); a steady cruise of 15 s on wid_trial04, shaking 1.6
+    times its quietest driving, is none. With too little driving to tell (NaN), the calibration time is enough."""
     cfg = EstimatorConfig()
     asked = []
     learner = MovingStartLearner(cfg, lambda start: asked.append(start) or quietest)
     t, accel, gyro = _samples(cfg.health.standstill_s + 2.0, 0.3)
     at = _learnt_after(learner, t, accel, gyro, speed=0.2)
-    wanted = cfg.calibration.duration_s if learnt_by == 'calibration' else cfg.health.standstill_s
-    assert at == pytest.approx(wanted, abs=0.5)
+    if learnt_by is None:
+        assert at is None
+    else:
+        wanted = cfg.calibration.duration_s if learnt_by == 'calibration' else cfg.health.standstill_s
+        assert at == pytest.approx(wanted, abs=0.5)
     assert len(set(asked)) == 1  # the driving is weighed once per stretch
 
 
