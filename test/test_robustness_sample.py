@@ -10,7 +10,10 @@ import pytest
 
 from imu_velocity.analysis import compare_recording
 from imu_velocity.config import CompareConfig, EstimatorConfig
+from imu_velocity.deadreckoning import clocked_times
+from imu_velocity.filter_core import R_STILL, R_T
 from imu_velocity.perturbations import change_named
+from imu_velocity.strapdown import StrapdownEstimator
 
 
 @pytest.mark.parametrize('change', ['white_noise', 'idle_60s', 'datasheet_bias'])
@@ -44,11 +47,20 @@ def test_a_drive_switched_on_while_moving_keeps_its_smoothed_distance(shared_dat
 
 def test_a_drive_switched_on_in_a_steady_cruise_takes_no_stop_there(shared_data, bench):
     """wid_trial04 from a fifth in, a steady cruise at 3–6 m/s: its live pass's speed drifts to nothing, and a
-    floor learnt from the cruise took the next minute for a stop (smoothed -80 %). Driving shakes it harder than
-    the stop it reaches: smoothed within 5 %."""
-    row = bench('robustness').run_case((str(shared_data), 'wid_trial04', 'start_at_0.2', 1, None, {}))
+    floor learnt from the cruise took the next minute for a stop (smoothed -80 %; later, learnt from 15 s of the
+    cruise, the live pass stood 15 s at up to 4.9 m/s). Driving shakes it harder than the stop it reaches:
+    smoothed within 5 %, and the live pass declares no stop while the truth moves at 1 m/s or more."""
+    suite = bench('robustness')
+    row = suite.run_case((str(shared_data), 'wid_trial04', 'start_at_0.2', 1, None, {}))
     assert row['initial_speed'] > 2.0
     assert abs(row['kalman']) <= 5.0 and not row['diverged']
+    series, truth = suite._load(shared_data, 'wid_trial04')
+    series, truth = change_named('start_at_0.2')(series, truth, np.random.default_rng([1, 3, 99]))
+    config = replace(EstimatorConfig(), initial_speed=row['initial_speed'])
+    rows = StrapdownEstimator(config).run(clocked_times(series, config), series.accel, series.gyro)
+    rows = rows[np.isfinite(rows[:, R_T])]
+    moving = np.interp(rows[:, R_T], truth.t, truth.speed) >= 1.0
+    assert not np.any(moving & (rows[:, R_STILL] == 1.0))
 
 
 def test_a_noisy_board_switched_on_while_driving_is_smoothed_no_worse_than_live(shared_data, bench):
