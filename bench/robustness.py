@@ -33,6 +33,7 @@ from imu_velocity.bagio import read_recording_imu, read_recording_truth  # noqa:
 from imu_velocity.cli import fill_block  # noqa: E402
 from imu_velocity.config import CompareConfig, EstimatorConfig  # noqa: E402
 from imu_velocity.parameter_files import load_config, parse_parameter_yaml  # noqa: E402
+from imu_velocity.path_score import MOVING_MPS  # noqa: E402
 from imu_velocity.errors import ImuVelocityError  # noqa: E402
 from imu_velocity.perturbations import PERTURBATIONS, change_named  # noqa: E402
 
@@ -69,6 +70,7 @@ def run_case(args: tuple[str, str, str, int, str | None, dict]) -> dict:
     for method in FILTERS:
         row[method] = result.scores[method].distance_error_pct
         row[f'{method}_max_speed'] = result.scores[method].max_speed_mps
+        row[f'{method}_stood_while_moving_s'] = result.scores[method].stood_while_moving_s
     row['diverged'] = any(row[f'{m}_max_speed'] > limit for m in FILTERS)
     return row
 
@@ -151,6 +153,14 @@ def bar_lines(rows: list[dict]) -> str:
     diverged = [f'{r["drive"]}/{r["change"]}' for r in rows if r['diverged']]
     lines.append(f'- no speed above twice the truth\'s maximum + 5 m/s: {len(diverged)} case(s)'
                  + (f' ({", ".join(diverged)})' if diverged else '') + f' — {verdict(not diverged)}')
+    key = 'kalman_forward_stood_while_moving_s'
+    if any(key in r for r in rows):
+        stood = sorted(((r.get(key) or 0.0, f'{r["drive"]}/{r["change"]}') for r in rows), reverse=True)
+        worst = ', '.join(f'{name} {seconds:.1f} s' for seconds, name in stood[:3] if seconds > 0)
+        cases = sum(seconds > 0 for seconds, _ in stood)
+        lines.append(f'- no stop declared while moving ≥ {MOVING_MPS:g} m/s (the live `kalman_forward`\'s still '
+                     f'flags against the truth\'s speed): {cases} case(s), {sum(x for x, _ in stood):.1f} s in all'
+                     + (f' (most: {worst})' if worst else '') + f' — {verdict(not cases)}')
     return '\n'.join(lines)
 
 

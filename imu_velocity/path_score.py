@@ -17,10 +17,12 @@ import numpy as np
 from .rotation import rotate_planar
 from .types import GroundTruth, PlanarPath
 
-__all__ = ['THIN_PERIOD_S', 'MethodScore', 'PathSink', 'align_to_truth', 'finite_or_none', 'score_path']
+__all__ = ['MOVING_MPS', 'THIN_PERIOD_S', 'MethodScore', 'PathSink', 'align_to_truth', 'finite_or_none', 'score_path']
 
 THIN_PERIOD_S = 0.1
 """a thinned path keeps the first sample of each such period (and the last)"""
+MOVING_MPS = 1.0
+"""a truth this fast is moving: issue 9's bar declares no stop there"""
 
 
 @dataclass
@@ -32,6 +34,9 @@ class MethodScore:
     end_error_m: float | None
     path_rmse_m: float | None
     max_speed_mps: float | None = None
+    stood_while_moving_s: float | None = None
+    """how long the method said standing while the truth moved at :data:`MOVING_MPS` or more (None: the method
+    says no standing, or the truth has no speed)"""
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -105,10 +110,13 @@ class _Scorer:
         self.direction = _Direction(align_distance)
         self.at_truth = np.full((truth.t.size, 2), np.nan) if truth is not None and truth.has_path else None
         """the path (about its start, not yet turned) at the truth's stamps it spans"""
+        self.stood_while_moving: float | None = None
 
-    def add(self, t: np.ndarray, xy: np.ndarray, speed: np.ndarray) -> None:
+    def add(self, t: np.ndarray, xy: np.ndarray, speed: np.ndarray, still: np.ndarray | None = None) -> None:
         if not t.size:
             return
+        if still is not None and self.truth is not None and self.truth.speed is not None:
+            self._stood(t, still)
         if self.start is None:
             self.start = xy[0].copy()
         else:
@@ -123,6 +131,13 @@ class _Scorer:
             for j in range(2):
                 self.at_truth[inside, j] = np.interp(self.truth.t[inside], t, xy[:, j] - self.start[j])
         self.last = (float(t[-1]), xy[-1].copy(), float(speed[-1]))
+
+    def _stood(self, t: np.ndarray, still: np.ndarray) -> None:
+        """Each standing sample's step (from the sample before it) where the truth moved."""
+        before = t[0] if self.last is None else self.last[0]
+        steps = np.diff(t, prepend=before)
+        moving = np.interp(t, self.truth.t, self.truth.speed) >= MOVING_MPS
+        self.stood_while_moving = (self.stood_while_moving or 0.0) + float(steps[still & moving].sum())
 
     def turn(self) -> float | None:
         if self.at_truth is None:
@@ -151,7 +166,7 @@ class _Scorer:
                 e = turned(self.at_truth[inside]) - truth_xy[inside]
                 rmse = float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
         return MethodScore(float(self.distance), [float(end[0]), float(end[1])], self.last[2], finite_or_none(err_pct),
-                           finite_or_none(end_error), finite_or_none(rmse), self.max_speed)
+                           finite_or_none(end_error), finite_or_none(rmse), self.max_speed, self.stood_while_moving)
 
 
 class PathSink:
@@ -178,7 +193,7 @@ class PathSink:
     def add(self, piece: PlanarPath) -> None:
         if not piece.t.size:
             return
-        self._scorer.add(piece.t, piece.xy, piece.speed)
+        self._scorer.add(piece.t, piece.xy, piece.speed, piece.extras.get('still'))
         if self.keep:
             self._pieces.append(piece)
             return

@@ -16,7 +16,7 @@ from conftest import BAGS, REPO
 
 CASE2 = BAGS / 'case02_straight_asphalt_fast_low'
 METHOD_KEYS = {'distance_m', 'end_xy', 'final_speed_mps', 'distance_error_pct', 'end_error_m', 'path_rmse_m',
-               'max_speed_mps'}
+               'max_speed_mps', 'stood_while_moving_s'}
 
 
 def test_compare_writes_summary_figures_csv_and_report(tmp_path, capsys):

@@ -14,7 +14,7 @@ from imu_velocity.deadreckoning import BASELINE_METHODS, planar_by_integral, pla
 from imu_velocity.path_score import THIN_PERIOD_S, PathSink, score_path
 from imu_velocity.rotation import rotate_planar
 from imu_velocity.simulator import simulate
-from imu_velocity.types import PlanarPath
+from imu_velocity.types import GroundTruth, PlanarPath
 
 
 def _whole_array_path(method: str, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> PlanarPath:
@@ -61,7 +61,8 @@ def test_a_path_scored_in_pieces_scores_as_whole_and_thins_to_its_period():
                             path.heading[a:a + 777]))
     thinned, pieces = sink.finish()
     for name, value in whole.as_dict().items():
-        assert np.allclose(value, pieces.as_dict()[name], rtol=1e-12, atol=1e-9), name
+        other = pieces.as_dict()[name]
+        assert (value is None and other is None) or np.allclose(value, other, rtol=1e-12, atol=1e-9), name
     assert whole.max_speed_mps == pytest.approx(float(np.max(path.speed)))
     assert thinned.t[-1] == path.t[-1] and np.all(np.diff(thinned.t) <= THIN_PERIOD_S + 0.05)
     assert thinned.t.size < path.t.size / 5
@@ -78,3 +79,20 @@ def test_the_smoother_in_small_chunks_gives_the_same_path(monkeypatch):
     small, _ = planar_strapdown_smoothed(imu, EstimatorConfig())
     assert np.array_equal(big.t, small.t) and np.array_equal(big.velocity, small.velocity)
     assert np.array_equal(big.xy, small.xy)
+
+
+def test_standing_while_the_truth_moves_is_counted_across_pieces():
+    """Issue 9's bar: no stop declared while moving at 1 m/s or more. A filter that says standing for 3 s of a
+    truth at 2 m/s (and for 2 s of the truth standing, which counts for nothing), given in two pieces."""
+    t = np.arange(0.0, 10.0, 0.01)
+    speed = np.where(t < 5.0, 2.0, 0.0)
+    truth = GroundTruth(t, np.column_stack([np.cumsum(speed) * 0.01, np.zeros_like(t)]), speed, np.zeros_like(t))
+    still = (t >= 2.0) & (t < 5.0) | (t >= 8.0)
+    sink = PathSink('kalman_forward', truth)
+    for part in (slice(0, 350), slice(350, None)):
+        sink.add(PlanarPath('kalman_forward', t[part], np.zeros((t[part].size, 2)), np.zeros((t[part].size, 2)),
+                            np.zeros(t[part].size), extras={'still': still[part]}))
+    _, score = sink.finish()
+    assert score.stood_while_moving_s == pytest.approx(3.0, abs=0.02)
+    assert score_path(PlanarPath('trapezoidal', t, np.zeros((t.size, 2)), np.zeros((t.size, 2)), np.zeros(t.size)),
+                      truth, 0.0)[0].stood_while_moving_s is None  # a baseline says nothing of standing
