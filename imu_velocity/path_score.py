@@ -115,7 +115,7 @@ class _Scorer:
     def add(self, t: np.ndarray, xy: np.ndarray, speed: np.ndarray, still: np.ndarray | None = None) -> None:
         if not t.size:
             return
-        if still is not None and self.truth is not None and self.truth.speed is not None:
+        if still is not None and self.truth is not None and self.truth.speed is not None and self.truth.speed.size:
             self._stood(t, still)
         if self.start is None:
             self.start = xy[0].copy()

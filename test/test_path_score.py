@@ -96,3 +96,8 @@ def test_standing_while_the_truth_moves_is_counted_across_pieces():
     assert score.stood_while_moving_s == pytest.approx(3.0, abs=0.02)
     assert score_path(PlanarPath('trapezoidal', t, np.zeros((t.size, 2)), np.zeros((t.size, 2)), np.zeros(t.size)),
                       truth, 0.0)[0].stood_while_moving_s is None  # a baseline says nothing of standing
+    undecodable = GroundTruth(np.zeros(0), np.zeros((0, 2)), np.zeros(0), np.zeros(0))  # every message damaged
+    sink = PathSink('kalman_forward', undecodable)
+    sink.add(PlanarPath('kalman_forward', t, np.zeros((t.size, 2)), np.zeros((t.size, 2)), np.zeros(t.size),
+                        extras={'still': still}))
+    assert sink.finish()[1].stood_while_moving_s is None
