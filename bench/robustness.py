@@ -51,13 +51,20 @@ def _load(data: Path, drive: str):
     return series, truth
 
 
-def run_case(args: tuple[str, str, str, int, str | None, dict]) -> dict:
-    data, drive, change, seed, config_path, overrides = args
-    series, truth = _load(Path(data), drive)
+def case_recording(data: Path, drive: str, change: str, seed: int = 1):
+    """A case's (series, truth): the drive as recorded or rewritten with ``change``, seeded by the seed, the drive
+    and the change."""
+    series, truth = _load(data, drive)
     if change != 'as_recorded':
         rng = np.random.default_rng([seed, CAR_DRIVES.index(drive) if drive in CAR_DRIVES else 99,
                                      list(PERTURBATIONS).index(change) if change in PERTURBATIONS else 99])
         series, truth = change_named(change)(series, truth, rng)
+    return series, truth
+
+
+def run_case(args: tuple[str, str, str, int, str | None, dict]) -> dict:
+    data, drive, change, seed, config_path, overrides = args
+    series, truth = case_recording(Path(data), drive, change, seed)
     estimator = load_config(EstimatorConfig, config_path, 'velocity_estimator', overrides)
     initial = float(truth.speed[0]) if truth.speed is not None and truth.speed.size else 0.0
     if initial > 0.3:

@@ -266,9 +266,10 @@ class StopSmoother:
 
     def _rerun_as_live(self, rows: np.ndarray) -> tuple[np.ndarray, SharedTrack]:
         """A drive that started moving and reached no stop (it ends moving, or goes ``smoothing.max_segment_s``
-        without one), run forward once more as the live filter runs it: the smoother's passes go without the
-        moving start's level prior because a stop tells them the gyro bias, and here nothing does. (Without it,
-        a noisy board switched on while driving reached 44 m/s where the live odometry said 8.)"""
+        without one), run forward once more as the live filter runs it (but for the smoother's constraint stds):
+        the smoother's passes go without the moving start's level prior because a stop tells them the gyro bias,
+        and here nothing does. (Without it, a noisy board switched on while driving reached 44 m/s where the live
+        odometry said 8.)"""
         return self._rerun(rows, StrapdownEstimator(self.config))
 
     def _rerun(self, rows: np.ndarray, estimator: StrapdownEstimator,

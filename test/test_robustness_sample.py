@@ -54,8 +54,7 @@ def test_a_drive_switched_on_in_a_steady_cruise_takes_no_stop_there(shared_data,
     row = suite.run_case((str(shared_data), 'wid_trial04', 'start_at_0.2', 1, None, {}))
     assert row['initial_speed'] > 2.0
     assert abs(row['kalman']) <= 5.0 and not row['diverged']
-    series, truth = suite._load(shared_data, 'wid_trial04')
-    series, truth = change_named('start_at_0.2')(series, truth, np.random.default_rng([1, 3, 99]))
+    series, truth = suite.case_recording(shared_data, 'wid_trial04', 'start_at_0.2')
     config = replace(EstimatorConfig(), initial_speed=row['initial_speed'])
     rows = StrapdownEstimator(config).run(clocked_times(series, config), series.accel, series.gyro)
     rows = rows[np.isfinite(rows[:, R_T])]
