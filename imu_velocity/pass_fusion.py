@@ -179,8 +179,15 @@ def _velocities_alone(fused: np.ndarray, where: np.ndarray, q_f: np.ndarray, c_f
 
 def _fuse(q_f: np.ndarray, c_f: np.ndarray, q_b: np.ndarray, c_b: np.ndarray) -> np.ndarray:
     """Two estimates of the same rows combined by their covariances, row by row: q_f + c_f (c_f + c_b)^-1
-    (q_b - q_f), the information-weighted mean, with one solve a row and no inverse."""
-    gap = np.linalg.solve(c_f + c_b, (q_b - q_f)[:, :, None])
+    (q_b - q_f), the information-weighted mean, with one solve a row and no inverse. A component both hold
+    exact (a lever arm given, ``nhc.lever_arm_sigma_m`` 0) has nothing to combine: it keeps the forward
+    pass's value."""
+    total = c_f + c_b
+    rows, exact = np.nonzero(np.diagonal(total, axis1=1, axis2=2) <= 0.0)
+    if rows.size:
+        total = total.copy()
+        total[rows, exact, exact] = 1.0
+    gap = np.linalg.solve(total, (q_b - q_f)[:, :, None])
     return q_f + (c_f @ gap)[:, :, 0]
 
 

@@ -83,6 +83,18 @@ def _moving_start_legs(gyro_bias_dps: list[float]) -> list:
     return scores
 
 
+def test_a_lever_arm_given_exactly_is_smoothed_too():
+    """``nhc.lever_arm_sigma_m: 0`` takes the sensor's place as given: both passes hold that state exact,
+    and the combination solved a singular system (numpy.linalg.LinAlgError) on every segment."""
+    imu, truth, _ = two_legs()
+    config = EstimatorConfig()
+    config.nhc.lever_arm_sigma_m = 0.0
+    smoothed, counters = planar_strapdown_smoothed(imu, config)
+    score, _ = score_path(smoothed, truth, 10.0)
+    assert counters['segments'] == 2
+    assert abs(score.distance_error_pct) <= 2.0
+
+
 def test_a_drive_that_starts_moving_is_run_again_knowing_the_bias_its_first_stop_shows():
     """An uncalibrated gyro (0.8 deg/s about the level axes) and a drive that starts moving: the forward pass
     learns the bias while driving and keeps the tilt it gathered meanwhile; the smoother runs it once more
