@@ -116,6 +116,14 @@ class StillConfig:
         0.12, 'still if the window mean of the gravity-free acceleration is below, m/s^2', low=0.0, high=10.0)
     max_speed: float = param(
         1.0, 'never declare still while the estimated speed is above this, m/s', low=0.0, high=100.0)
+    hold_excess: float = param(
+        3.0, 'on a noisy sensor a standstill ends once the detector\'s evidence of moving adds up to its window: '
+        'each moving sample counts its dt times the square of the window\'s excess over its threshold, at most '
+        'this (1: a whole window of saying moving, however far past)', low=1.0, high=100.0)
+    lost_entry: float = param(
+        0.9, 'a filter that no longer knows its speed to within max_speed (horizontal velocity std above it) '
+        'takes a new standstill only where each of the detector\'s statistics is below this fraction of its '
+        'threshold: on a noisy board a smooth cruise reads as standing (1: as any filter)', low=0.1, high=1.0)
     max_vibration: float = param(
         1.0, 'the most a still start may shake (std of |accel|, an idling engine on a loose mount), m/s^2; '
         'later stops are judged against what the still start showed', low=0.0, high=10.0)

@@ -22,11 +22,13 @@ from .filter_layout import (C_ACCEL_DENSITY, C_ACCEL_RANGE, C_ACCEL_WALK, C_GATE
                             C_GYRO_RANGE, C_GYRO_WALK, C_HEALTH, C_MAX_DT, C_MAX_REJECTIONS, C_NHC, C_NHC_LATERAL,
                             C_NHC_LEVEL_TILT_DEG, C_NHC_MIN_SPEED, C_NHC_MOVING_LEVEL_TILT_DEG, C_NHC_PERIOD,
                             C_NHC_VERTICAL, C_NIS_WINDOW,
-                            C_STILL, C_STILL_END, C_STILL_MAX_SPEED, C_ZUPT, C_ZUPT_SIGMA, K_GAPS, K_GATED,
+                            C_HOLD_EXCESS, C_LOST_ENTRY, C_STILL, C_STILL_END, C_STILL_MAX_SPEED, C_ZUPT,
+                            C_ZUPT_SIGMA, K_GAPS, K_GATED,
                             K_NHC_UPDATES, K_REJECTIONS, K_SATURATED, K_SPIKES_CLIPPED, K_STILL,
                             K_ZUPT_ROLLBACKS, K_ZUPT_UPDATES, N_ERR, U_NHC, U_ZARU, U_ZUPT, X_ACCEL_DENSITY,
                             X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC, X_LAST_STILL, X_LEVER,
-                            X_FAULT, X_MOVING_SINCE, X_NHC_COUNT, X_REPLAYING, X_SMOOTHER_PASS, X_STARTED_STILL, X_T,
+                            X_FAULT, X_MOVING_EVIDENCE, X_NHC_COUNT, X_REPLAYING, X_SMOOTHER_PASS, X_STARTED_STILL,
+                            X_STILL_UNTIL, X_T,
                             FilterArrays, arrays_view, detector_window_of,
                             late_window_of, speed_of, vehicle_velocity_of)
 from .health import health_innovation
@@ -35,7 +37,7 @@ from .measurements import nhc_measurement, zero_rate, zero_velocity
 from .recovery import NO_ACTION, watch
 from .rollback import has_room, remember, restore
 from .spike_gate import spike_gate_apply, spike_gate_reset
-from .standstill_kernels import MIN_WINDOW_SAMPLES, detector_full, detector_is_still
+from .standstill_kernels import MIN_WINDOW_SAMPLES, detector_excess, detector_full
 from .strapdown_kernels import apply_update, innovation_distance, propagate, saturation_doubt, vehicle_motion
 from .types import GRAVITY
 
@@ -139,22 +141,31 @@ def _level_tilt_sigma_deg(a: FilterArrays, cfg: np.ndarray) -> float:
 
 
 @njit(cache=True, inline='always')
-def _held(a: FilterArrays, cfg: np.ndarray, t: float, still: bool) -> bool:
-    """On a noisy sensor a standstill ends only when the detector has said 'moving' for a whole window: one
+def _held(a: FilterArrays, cfg: np.ndarray, dt: float, excess: float) -> bool:
+    """The detector's verdict from its window's ``excess`` over its thresholds (:func:`detector_excess`).
+
+    On a noisy sensor a standstill ends only when the evidence of moving adds up to a whole window: one
     window mean of an idling engine's noise past its threshold is not a pull-away (the updates of a real one
-    are undone by the rollback)."""
+    are undone by the rollback). Each moving sample counts its ``dt`` times the square of how far past its
+    threshold the window is, at most ``still.hold_excess``: a pull-away, whose window mean grows past its
+    threshold, ends the standstill in a fraction of the window. A filter that does not know its speed to
+    within ``still.max_speed`` enters a standstill only below ``still.lost_entry`` of the thresholds (its own
+    speed gate says little then)."""
     s = a.scalars
+    lost = math.sqrt(a.P[3, 3] + a.P[4, 4]) > cfg[C_STILL_MAX_SPEED]
+    still = excess < (cfg[C_LOST_ENTRY] if lost and not s[X_LAST_STILL] else 1.0)
     window = detector_window_of(a, cfg)
     if still or not s[X_LAST_STILL] or not window > cfg[C_STILL]:
-        s[X_MOVING_SINCE] = np.nan
+        s[X_MOVING_EVIDENCE] = 0.0
         return still
-    if math.isnan(s[X_MOVING_SINCE]):
-        s[X_MOVING_SINCE] = t
-    return t - s[X_MOVING_SINCE] < window
+    weight = min(excess, cfg[C_HOLD_EXCESS])
+    s[X_MOVING_EVIDENCE] += weight * weight * dt
+    return s[X_MOVING_EVIDENCE] < window
 
 
 @njit(cache=True, inline='always')
-def _detect_still(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, rate: np.ndarray) -> bool:
+def _detect_still(a: FilterArrays, cfg: np.ndarray, t: float, dt: float, accel: np.ndarray,
+                  rate: np.ndarray) -> bool:
     """The sample into the still detector's window; its verdict (held while its window fills)."""
     s = a.scalars
     still_cfg = cfg[C_STILL:C_STILL_END]
@@ -165,12 +176,11 @@ def _detect_still(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray,
     norm = math.sqrt(accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2])
     window_push(a.detector_times, a.detector_rows, a.detector_sums, a.detector_head_count, t, norm, rate, linear,
                 detector_window_of(a, cfg), MIN_WINDOW_SAMPLES)
-    still = detector_is_still(a.detector_times, a.detector_sums, a.detector_head_count, still_cfg, has_floor,
-                              a.floor)
     # until its window fills (after the still start, after a gap) the detector holds its last word
     if not detector_full(a.detector_times, a.detector_head_count, still_cfg, has_floor, a.floor):
-        still = s[X_LAST_STILL] != 0.0
-    return _held(a, cfg, t, still)
+        return s[X_LAST_STILL] != 0.0
+    return _held(a, cfg, dt, detector_excess(a.detector_times, a.detector_sums, a.detector_head_count, still_cfg,
+                                              has_floor, a.floor))
 
 
 @njit(cache=True, inline='always')
@@ -188,13 +198,14 @@ def _step(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro: n
     if s[X_REPLAYING]:
         still = False
     else:
-        still = _detect_still(a, cfg, t, accel, rate)
+        still = _detect_still(a, cfg, t, dt, accel, rate)
         still = (still and speed < cfg[C_STILL_MAX_SPEED]) or known_still
         if s[X_LAST_STILL] and not still and cfg[C_ZUPT]:
             s[X_LAST_STILL] = 0.0
             return True
     s[X_LAST_STILL] = 1.0 if still else 0.0
     if still:
+        s[X_STILL_UNTIL] = t
         a.counts[K_STILL] += 1
         if cfg[C_ZUPT]:
             _zupt(a, cfg, gyro)

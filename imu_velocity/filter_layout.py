@@ -27,14 +27,14 @@ N_ERR = 19
 
 (C_MAX_DT, C_ACCEL_DENSITY, C_GYRO_DENSITY, C_ACCEL_WALK, C_GYRO_WALK, C_ACCEL_RANGE, C_GYRO_RANGE,
  C_GATING, C_SPIKE_SIGMA, C_MAX_REJECTIONS, C_GATE1, C_GATE2, C_GATE3, C_GATE4,
- C_STILL, _S1, _S2, _S3, _S4, _S5, C_STILL_MAX_SPEED,
+ C_STILL, _S1, _S2, _S3, _S4, _S5, C_STILL_MAX_SPEED, C_HOLD_EXCESS, C_LOST_ENTRY,
  C_ZUPT, C_ZUPT_SIGMA,
  C_NHC, C_NHC_LATERAL, C_NHC_VERTICAL, C_NHC_LEVEL_TILT_DEG, C_NHC_MOVING_LEVEL_TILT_DEG, C_NHC_MIN_SPEED,
  C_NHC_PERIOD,
  C_HEALTH, C_MAX_SPEED, C_MAX_REVERSE, C_MAX_MOUNT_SHIFT_DEG, C_MAX_BIAS_SHIFT_DPS, C_STANDSTILL_S,
  C_CLEAR_STANDSTILL_S, C_MIN_DRIVING_S, C_HEALTH_CAUTIOUS, C_NIS_WINDOW, C_MAX_MEAN_NIS,
  C_SMOOTHING_CAUTIOUS, C_REVERSE_LIMIT, C_CALIBRATION_S,
- C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(49)
+ C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(51)
 C_STILL_END = C_STILL + STILL_SIZE
 
 SPIKE_FLOOR = 1.5
@@ -72,6 +72,7 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
                      n.gyro_bias_random_walk, n.accel_range, n.gyro_range,
                      g.enabled, g.spike_sigma, g.max_consecutive_rejections, *_chi2_gates(g.chi2_probability),
                      s.window_s, s.max_window_s, s.accel_std, s.gyro_rate, s.linear_accel, s.max_vibration, s.max_speed,
+                     s.hold_excess, s.lost_entry,
                      z.enabled, z.velocity_sigma,
                      h.enabled, h.lateral_sigma, h.vertical_sigma, h.level_tilt_sigma_deg,
                      h.moving_start_level_tilt_sigma_deg, h.min_speed, h.period_s,
@@ -84,11 +85,12 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
 
 # ------------------------------------------------------------ state
 
-(X_T, X_INITIALISED, X_STARTED_STILL, X_LEVER, X_ACCEL_DENSITY, X_GYRO_DENSITY, X_LAST_STILL, X_MOVING_SINCE,
+(X_T, X_INITIALISED, X_STARTED_STILL, X_LEVER, X_ACCEL_DENSITY, X_GYRO_DENSITY, X_LAST_STILL, X_MOVING_EVIDENCE,
  X_LAST_NHC, X_NHC_COUNT, X_SPIKE_ELAPSED, X_SPIKE_READY, X_HAS_FLOOR, X_DRIVING_SIGN, X_SMOOTHER_PASS,
  X_REPLAYING, X_NIS_SUM, X_NIS_DOF, X_FAULT, X_FAULT_A, X_FAULT_B, X_LAST_FAULT, X_LAST_FAULT_A, X_LAST_FAULT_B,
- X_SIZE) = range(25)
-"""scalars (``FilterArrays.scalars``); NaN in ``X_T``, ``X_MOVING_SINCE``: none yet"""
+ X_STILL_UNTIL, X_SIZE) = range(26)
+"""scalars (``FilterArrays.scalars``); NaN in ``X_T``: none yet; ``X_STILL_UNTIL``: the last sample the filter
+took for standing (-inf: none)"""
 
 COUNTER_NAMES = ('samples', 'calibrating', 'bad_values', 'nonpositive_dt', 'gaps', 'spikes_clipped', 'saturated',
                  'still', 'zupt_updates', 'zupt_rollbacks', 'nhc_updates', 'speed_updates', 'faults',
@@ -184,7 +186,8 @@ def new_arena(detector_capacity: int = 256, rollback_capacity: int = 256,
     floats = np.zeros(offset)
     ints = np.zeros(K_SIZE + 8, dtype=np.int64)
     a = arrays_view(floats, ints, layout)
-    a.scalars[X_T] = a.scalars[X_MOVING_SINCE] = np.nan
+    a.scalars[X_T] = np.nan
+    a.scalars[X_STILL_UNTIL] = -np.inf
     a.scalars[X_DRIVING_SIGN] = 1.0
     a.R[:] = a.mount[:] = a.mount_start[:] = np.eye(3)
     return floats, ints, layout

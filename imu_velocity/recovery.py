@@ -27,8 +27,8 @@ from .filter_layout import (C_CALIBRATION_S, C_CLEAR_STANDSTILL_S, C_HEALTH_CAUT
                             C_MAX_MEAN_NIS, C_MAX_MOUNT_SHIFT_DEG, C_MAX_REVERSE, C_MAX_SPEED, C_MIN_DRIVING_S,
                             C_NIS_WINDOW, C_REVERSE_LIMIT, C_SMOOTHING_CAUTIOUS, C_STANDSTILL_S, C_STILL, C_STILL_END,
                             C_STILL_MAX_SPEED, DRIVING_BLOCKS, K_FAULTS, X_FAULT, X_HAS_FLOOR, X_SMOOTHER_PASS,
-                            X_STARTED_STILL, FilterArrays, backing_speed_of, hold_backing_speed, speed_of,
-                            turn_tolerance_of)
+                            X_STARTED_STILL, X_STILL_UNTIL, FilterArrays, backing_speed_of, hold_backing_speed,
+                            speed_of, turn_tolerance_of)
 from .health import health_check
 from .standstill_kernels import STRETCH, moments_add, moments_end, moments_norm_std, moments_reset, moments_span, \
     moments_start, stretch_add, stretch_still_span
@@ -169,7 +169,10 @@ def watch(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro: n
     if speed > cfg[C_STILL_MAX_SPEED]:
         if beyond_doubt < DRIVING_BLOCK_S:  # the samples do not show a standstill either
             _driving(a, t, accel, gyro)
-        if beyond_doubt >= min(cfg[C_CLEAR_STANDSTILL_S], cfg[C_STANDSTILL_S]):
+        # the stretch judges the samples a block at a time: it shows a standstill the filter denies only once a
+        # block the filter took for driving has closed in it (a pull-away the filter saw is not yet in it)
+        if (beyond_doubt >= min(cfg[C_CLEAR_STANDSTILL_S], cfg[C_STANDSTILL_S])
+                and moments_end(a.beyond_doubt, STRETCH) > s[X_STILL_UNTIL]):
             # the samples overrule the filter sooner where driving has shaken the sensor far harder than
             # standing does
             needed = cfg[C_CLEAR_STANDSTILL_S] if clearly_quieter(a, cfg) else cfg[C_STANDSTILL_S]

@@ -26,9 +26,9 @@ from numba import njit
 
 from .kernels import accumulate_moments
 
-__all__ = ['FLOOR_SIZE', 'MOMENTS_SIZE', 'STILL_SIZE', 'STRETCH_SIZE', 'detector_full', 'detector_is_still',
-           'detector_window_s', 'floor_mean_error', 'floor_window_s', 'mean_threshold', 'moments_add',
-           'moments_mean', 'moments_merge', 'moments_norm_std', 'moments_reset', 'moments_span', 'moments_var',
+__all__ = ['FLOOR_SIZE', 'MOMENTS_SIZE', 'STILL_SIZE', 'STRETCH_SIZE', 'detector_excess', 'detector_full',
+           'detector_is_still', 'detector_window_s', 'floor_mean_error', 'floor_window_s', 'mean_threshold',
+           'moments_add', 'moments_mean', 'moments_merge', 'moments_norm_std', 'moments_reset', 'moments_span', 'moments_var',
            'spread_factor', 'spread_threshold', 'stretch_add', 'stretch_reset', 'stretch_still_span',
            'strict_spread_threshold']
 
@@ -292,11 +292,20 @@ def detector_full(times: np.ndarray, head_count: np.ndarray, still: np.ndarray, 
 
 
 @njit(cache=True)
-def detector_is_still(times: np.ndarray, sums: np.ndarray, head_count: np.ndarray, still: np.ndarray,
-                      has_floor: bool, floor: np.ndarray) -> bool:
-    """The still detector's verdict on its window (:class:`imu_velocity.standstill.StillDetector`)."""
+def _over(value: float, threshold: float) -> float:
+    if threshold > 0:
+        return value / threshold
+    return math.inf
+
+
+@njit(cache=True)
+def detector_excess(times: np.ndarray, sums: np.ndarray, head_count: np.ndarray, still: np.ndarray,
+                    has_floor: bool, floor: np.ndarray) -> float:
+    """How far the detector's window is from standing: the largest of its three statistics (spread of |a|,
+    mean rate, mean gravity-free acceleration) over its threshold; below 1 is still, inf before the window
+    fills."""
     if not detector_full(times, head_count, still, has_floor, floor):
-        return False
+        return math.inf
     n = float(head_count[1])
     m0, m1 = sums[0] / n, sums[1] / n
     std = math.sqrt(max(m1 - m0 * m0, 0.0))
@@ -310,6 +319,13 @@ def detector_is_still(times: np.ndarray, sums: np.ndarray, head_count: np.ndarra
         a = sums[5 + i] / n
         rate2 += r * r
         linear2 += a * a
-    return (std < spread_threshold(still[S_ACCEL_STD], has_floor, floor, n)
-            and math.sqrt(rate2) < mean_threshold(still[S_GYRO_RATE], rate_error)
-            and math.sqrt(linear2) < mean_threshold(still[S_LINEAR_ACCEL], accel_error))
+    return max(_over(std, spread_threshold(still[S_ACCEL_STD], has_floor, floor, n)),
+               _over(math.sqrt(rate2), mean_threshold(still[S_GYRO_RATE], rate_error)),
+               _over(math.sqrt(linear2), mean_threshold(still[S_LINEAR_ACCEL], accel_error)))
+
+
+@njit(cache=True)
+def detector_is_still(times: np.ndarray, sums: np.ndarray, head_count: np.ndarray, still: np.ndarray,
+                      has_floor: bool, floor: np.ndarray) -> bool:
+    """The still detector's verdict on its window (:class:`imu_velocity.standstill.StillDetector`)."""
+    return detector_excess(times, sums, head_count, still, has_floor, floor) < 1.0

@@ -62,6 +62,19 @@ def test_a_drive_switched_on_in_a_steady_cruise_takes_no_stop_there(shared_data,
     assert not np.any(moving & (rows[:, R_STILL] == 1.0))
 
 
+def test_a_noisy_board_s_filter_that_lost_its_speed_takes_no_cruise_for_a_stop(shared_data, bench):
+    """wid_trial07 with white noise as from a cheaper board: on its 100 s cruise the live pass's speed drifts from
+    5 to 1 m/s, and it doubts it by 4 m/s; a smooth cruise then shakes the board as its stops do, and it stood 10.6 s
+    at up to 5.9 m/s (the smoother's forward pass too, which pulled the smoothed distance to -17 %). A filter that
+    does not know its speed to within still.max_speed takes a stop only where the window is clearly still; and
+    a pull-away ends its standstill before it reaches 1.5 m/s. Smoothed within 5 %, and the live pass declares
+    no stop while the truth moves at 1 m/s or more."""
+    suite = bench('robustness')
+    row = suite.run_case((str(shared_data), 'wid_trial07', 'white_noise', 1, None, {}))
+    assert abs(row['kalman']) <= 5.0 and not row['diverged']
+    assert row['kalman_forward_stood_while_moving_s'] == 0.0
+
+
 def test_a_noisy_board_switched_on_while_driving_is_smoothed_no_worse_than_live(shared_data, bench):
     """wid_trial07 from 0.6 in with white noise as from a cheaper board: with no still start it has no floor,
     sees no stop (the last one is short), and the smoother's segment is its forward pass alone. That pass went

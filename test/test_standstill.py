@@ -7,6 +7,7 @@ import pytest
 
 from imu_velocity.calibration import RunningMoments, StillStretch
 from imu_velocity.config import StillConfig
+from imu_velocity.filter_core import R_STILL, R_VW
 from imu_velocity.kernels import accumulate_moments
 from imu_velocity.standstill import SPREAD_FACTOR, NoiseFloor, StillDetector, spread_factor
 from imu_velocity.strapdown import StrapdownEstimator
@@ -96,6 +97,24 @@ def test_a_noisy_floor_does_not_make_a_pull_away_still():
     still = [detector.push(t[i], float(np.linalg.norm(accel[i])), gyro[i] - gyro[:200].mean(0),
                            accel[i] - [0.5, 0.0, GRAVITY]) for i in range(200, t.size)]
     assert not any(still[100:])
+
+
+def test_a_noisy_board_s_pull_away_ends_its_standstill_at_once():
+    """A noisy board (0.4 m/s² white noise: its window grown to 2-3 s) stands 30 s and pulls away at 1 m/s².
+    The standstill ends before the car does 1.5 m/s (held for a whole window of 'moving', as before, it went
+    on to 3-4 m/s), and the pull-away's speed is kept: the samples' own still stretch judges a window at a
+    time and has not seen the pull-away yet, so it must not overrule the filter as one that denies a
+    standstill (it did: the speed back to nothing, a metre a second short for the rest of the drive)."""
+    t, accel, gyro = idling(40.0, 0.4, 0.01)
+    moving = t >= 30.0
+    accel[moving, 0] += 1.0
+    truth = np.where(moving, t - 30.0, 0.0)
+    rows = StrapdownEstimator().run(t, accel, gyro)
+    speed = np.hypot(rows[:, R_VW], rows[:, R_VW + 1])
+    ended = np.flatnonzero(moving & (rows[:, R_STILL] == 0.0))[0]
+    assert truth[ended] < 1.5
+    after = t >= 33.0
+    np.testing.assert_allclose(speed[after], truth[after], rtol=0.1)
 
 
 def test_the_floor_comes_from_the_still_start():
