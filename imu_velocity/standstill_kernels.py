@@ -28,8 +28,8 @@ from .kernels import accumulate_moments
 
 __all__ = ['FLOOR_SIZE', 'MOMENTS_SIZE', 'STILL_SIZE', 'STRETCH_SIZE', 'detector_excess', 'detector_full',
            'detector_is_still', 'detector_window_s', 'floor_mean_error', 'floor_window_s', 'mean_threshold',
-           'moments_add', 'moments_mean', 'moments_merge', 'moments_norm_std', 'moments_reset', 'moments_span', 'moments_var',
-           'spread_factor', 'spread_threshold', 'stretch_add', 'stretch_reset', 'stretch_still_span',
+           'moments_add', 'moments_mean', 'moments_merge', 'moments_norm_std', 'moments_reset', 'moments_span',
+           'moments_var', 'spread_factor', 'spread_threshold', 'stretch_add', 'stretch_reset', 'stretch_still_span',
            'strict_spread_threshold']
 
 MEAN_SIGMAS = 3.0
