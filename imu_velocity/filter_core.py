@@ -180,7 +180,7 @@ def _detect_still(a: FilterArrays, cfg: np.ndarray, t: float, dt: float, accel: 
     if not detector_full(a.detector_times, a.detector_head_count, still_cfg, has_floor, a.floor):
         return s[X_LAST_STILL] != 0.0
     return _held(a, cfg, dt, detector_excess(a.detector_times, a.detector_sums, a.detector_head_count, still_cfg,
-                                              has_floor, a.floor))
+                                              has_floor, a.floor, s[X_LAST_STILL] != 0.0))
 
 
 @njit(cache=True, inline='always')

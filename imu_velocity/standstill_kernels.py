@@ -150,6 +150,18 @@ def spread_factor(floor: np.ndarray, samples: float) -> float:
 
 
 @njit(cache=True)
+def holding_spread_factor(floor: np.ndarray, samples: float) -> float:
+    """What a standstill already declared may show before its spread of |a| ends it: the floor's spread by
+    :data:`SPREAD_SIGMAS` standard errors of the ratio however large (at 10 Hz a window holds 30 samples and
+    the floor 20: 1.44), never less than :func:`spread_factor`. The cap that keeps a smooth cruise from being
+    taken for a standstill is for entering one; once standing, the filter's speed is known to be nil."""
+    if samples < 2 or floor[F_SAMPLES] < 2:
+        return SPREAD_FACTOR
+    error = math.sqrt(2.0 / (samples - 1) + 2.0 / (floor[F_SAMPLES] - 1))
+    return max(SPREAD_FACTOR, math.sqrt(1.0 + SPREAD_SIGMAS * error))
+
+
+@njit(cache=True)
 def spread_threshold(absolute: float, has_floor: bool, floor: np.ndarray, samples: float) -> float:
     return max(absolute, spread_factor(floor, samples) * floor[F_ACCEL_NORM_STD]) if has_floor else absolute
 
@@ -300,10 +312,10 @@ def _over(value: float, threshold: float) -> float:
 
 @njit(cache=True)
 def detector_excess(times: np.ndarray, sums: np.ndarray, head_count: np.ndarray, still: np.ndarray,
-                    has_floor: bool, floor: np.ndarray) -> float:
+                    has_floor: bool, floor: np.ndarray, standing: bool = False) -> float:
     """How far the detector's window is from standing: the largest of its three statistics (spread of |a|,
     mean rate, mean gravity-free acceleration) over its threshold; below 1 is still, inf before the window
-    fills."""
+    fills. ``standing``: a standstill already declared, whose spread may reach :func:`holding_spread_factor`."""
     if not detector_full(times, head_count, still, has_floor, floor):
         return math.inf
     n = float(head_count[1])
@@ -319,7 +331,10 @@ def detector_excess(times: np.ndarray, sums: np.ndarray, head_count: np.ndarray,
         a = sums[5 + i] / n
         rate2 += r * r
         linear2 += a * a
-    return max(_over(std, spread_threshold(still[S_ACCEL_STD], has_floor, floor, n)),
+    spread_limit = spread_threshold(still[S_ACCEL_STD], has_floor, floor, n)
+    if standing and has_floor:
+        spread_limit = max(still[S_ACCEL_STD], holding_spread_factor(floor, n) * floor[F_ACCEL_NORM_STD])
+    return max(_over(std, spread_limit),
                _over(math.sqrt(rate2), mean_threshold(still[S_GYRO_RATE], rate_error)),
                _over(math.sqrt(linear2), mean_threshold(still[S_LINEAR_ACCEL], accel_error)))
 

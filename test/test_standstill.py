@@ -7,9 +7,10 @@ import pytest
 
 from imu_velocity.calibration import RunningMoments, StillStretch
 from imu_velocity.config import StillConfig
-from imu_velocity.filter_core import R_STILL, R_VW
+from imu_velocity.filter_core import R_CALIBRATING, R_STILL, R_VW
 from imu_velocity.kernels import accumulate_moments
 from imu_velocity.standstill import SPREAD_FACTOR, NoiseFloor, StillDetector, spread_factor
+from imu_velocity.standstill_kernels import holding_spread_factor
 from imu_velocity.strapdown import StrapdownEstimator
 from imu_velocity.types import GRAVITY
 
@@ -38,6 +39,32 @@ def test_a_long_idle_stays_standing(accel_rms):
     assert est.started_still
     assert max(speeds) <= 0.05
     assert est.counters.still > 0.9 * (t.size - est.counters.calibrating)
+
+
+def test_a_10_hz_idle_keeps_its_standstill():
+    """Two minutes of idling at 10 Hz (0.6 m/s² of vibration): the floor comes from the still start's 22 samples
+    and each 3 s window holds 30, so either spread is a sixth off by chance, and a window past the entry's 1.25x
+    of the floor ended the standstill: three seeds of six drove off while parked (1.7-3.0 m/s). A standstill
+    already declared ends on the spread only past the ratio's own three standard errors (1.44x here). Left: a
+    floor that happens to be 2 sigma low still lets go now and then (one seed, 0.38 m/s)."""
+    worst = []
+    for seed in range(3, 9):
+        t, accel, gyro = idling(120.0, 0.6, 0.01, rate=10.0, seed=seed)
+        rows = StrapdownEstimator().run(t, accel, gyro)
+        moving = rows[rows[:, R_CALIBRATING] != 1.0]
+        worst.append(float(np.max(np.hypot(moving[:, R_VW], moving[:, R_VW + 1]))))
+    assert sum(w > 0.05 for w in worst) <= 1
+    assert max(worst) < 0.5
+
+
+def test_a_standstill_holds_on_the_spread_by_what_the_samples_leave_in_doubt():
+    var = np.full(7, 0.6**2)
+    floor = NoiseFloor.from_moments(var, None, 3, 0.3, samples=22)
+    assert holding_spread_factor(floor.packed, 30) > 1.4
+    for n in (10, 30, 300, 3000, 30000):
+        assert holding_spread_factor(floor.packed, n) >= spread_factor(floor, n)
+    measured = NoiseFloor.from_moments(var, None, 3, 0.3, samples=3000)
+    assert holding_spread_factor(measured.packed, 30000) == SPREAD_FACTOR  # the sampling doubt within the cap
 
 
 def test_the_window_grows_with_the_noise_floor():
