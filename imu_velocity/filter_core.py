@@ -152,8 +152,10 @@ def _held(a: FilterArrays, cfg: np.ndarray, dt: float, excess: float) -> bool:
     within ``still.max_speed`` enters a standstill only below ``still.lost_entry`` of the thresholds (its own
     speed gate says little then)."""
     s = a.scalars
-    lost = math.sqrt(a.P[3, 3] + a.P[4, 4]) > cfg[C_STILL_MAX_SPEED]
-    still = excess < (cfg[C_LOST_ENTRY] if lost and not s[X_LAST_STILL] else 1.0)
+    entry = 1.0
+    if not s[X_LAST_STILL] and math.sqrt(a.P[3, 3] + a.P[4, 4]) > cfg[C_STILL_MAX_SPEED]:
+        entry = cfg[C_LOST_ENTRY]
+    still = excess < entry
     window = detector_window_of(a, cfg)
     if still or not s[X_LAST_STILL] or not window > cfg[C_STILL]:
         s[X_MOVING_EVIDENCE] = 0.0

@@ -141,24 +141,28 @@ def mean_threshold(absolute: float, error: float) -> float:
 
 
 @njit(cache=True)
-def spread_factor(floor: np.ndarray, samples: float) -> float:
-    """``samples`` < 0: unknown."""
+def _sampling_bound(floor: np.ndarray, samples: float) -> float:
+    """The spread ratio :data:`SPREAD_SIGMAS` standard errors of the ratio of the two variances allow (white
+    noise: 2/n each); :data:`SPREAD_FACTOR` where a count is unknown or too small."""
     if samples < 2 or floor[F_SAMPLES] < 2:
         return SPREAD_FACTOR
     error = math.sqrt(2.0 / (samples - 1) + 2.0 / (floor[F_SAMPLES] - 1))
-    return min(SPREAD_FACTOR, math.sqrt(1.0 + SPREAD_SIGMAS * error))
+    return math.sqrt(1.0 + SPREAD_SIGMAS * error)
+
+
+@njit(cache=True)
+def spread_factor(floor: np.ndarray, samples: float) -> float:
+    """``samples`` < 0: unknown."""
+    return min(SPREAD_FACTOR, _sampling_bound(floor, samples))
 
 
 @njit(cache=True)
 def holding_spread_factor(floor: np.ndarray, samples: float) -> float:
     """What a standstill already declared may show before its spread of |a| ends it: the floor's spread by
     :data:`SPREAD_SIGMAS` standard errors of the ratio however large (at 10 Hz a window holds 30 samples and
-    the floor 20: 1.44), never less than :func:`spread_factor`. The cap that keeps a smooth cruise from being
+    the floor 22: 1.49), never less than :func:`spread_factor`. The cap that keeps a smooth cruise from being
     taken for a standstill is for entering one; once standing, the filter's speed is known to be nil."""
-    if samples < 2 or floor[F_SAMPLES] < 2:
-        return SPREAD_FACTOR
-    error = math.sqrt(2.0 / (samples - 1) + 2.0 / (floor[F_SAMPLES] - 1))
-    return max(SPREAD_FACTOR, math.sqrt(1.0 + SPREAD_SIGMAS * error))
+    return max(SPREAD_FACTOR, _sampling_bound(floor, samples))
 
 
 @njit(cache=True)

@@ -45,7 +45,7 @@ def test_a_10_hz_idle_keeps_its_standstill():
     """Two minutes of idling at 10 Hz (0.6 m/s² of vibration): the floor comes from the still start's 22 samples
     and each 3 s window holds 30, so either spread is a sixth off by chance, and a window past the entry's 1.25x
     of the floor ended the standstill: three seeds of six drove off while parked (1.7-3.0 m/s). A standstill
-    already declared ends on the spread only past the ratio's own three standard errors (1.44x here). Left: a
+    already declared ends on the spread only past the ratio's own three standard errors (1.49x here). Left: a
     floor that happens to be 2 sigma low still lets go now and then (one seed, 0.38 m/s)."""
     worst = []
     for seed in range(3, 9):
