@@ -127,6 +127,10 @@ class StillConfig:
     max_vibration: float = param(
         1.0, 'the most a still start may shake (std of |accel|, an idling engine on a loose mount), m/s^2; '
         'later stops are judged against what the still start showed', low=0.0, high=10.0)
+    track_floor: bool = param(
+        True, 'a stop that shakes more than the still start did (the engine started after the logger, an idle that '
+        'changed) becomes the noise floor: a still stretch as loose as a still start, while the filter is slow, '
+        'sure of it and not faulty, for the calibration time, quieter than the driving before it')
 
 
 @dataclass

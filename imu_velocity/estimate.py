@@ -51,6 +51,8 @@ class FilterCounters:
     speed_updates: int = 0
     faults: int = 0
     reinitialisations: int = 0
+    floor_updates: int = 0
+    """standstills whose vibration the noise floor did not allow, taken as its new floor"""
     gated: dict[str, int] = field(default_factory=lambda: {'zupt': 0, 'zaru': 0, 'nhc': 0, 'speed': 0})
 
     def as_dict(self) -> dict[str, int]:

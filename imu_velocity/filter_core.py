@@ -4,9 +4,9 @@ filter, and a loop of them over a whole recording.
 :func:`advance` is :meth:`imu_velocity.strapdown.StrapdownEstimator.update` for a filter that has
 started: the saturation and spike tests, the late-ZUPT rollback's memory, propagation, the still detector,
 the zero-velocity and non-holonomic updates (gated, :func:`correct`), the health watch. What it cannot
-finish alone (a re-initialisation, a start that was not still learning its noise floor) it returns as a
-code, and the Python around it finishes the sample; :func:`write_row` is a sample's estimate as a row
-(``R_*``). The loop over a recording is :mod:`imu_velocity.filter_loop`'s. Everything works on :class:`~imu_velocity.filter_layout.FilterArrays`
+finish alone (a re-initialisation, a start that was not still learning its noise floor, a new floor at a stop)
+it returns as a code, and the Python around it finishes the sample; :func:`write_row` is a sample's estimate as a
+row (``R_*``). The loop over a recording is :mod:`imu_velocity.filter_loop`'s. Everything works on :class:`~imu_velocity.filter_layout.FilterArrays`
 and the packed settings; ``NUMBA_DISABLE_JIT=1`` runs the same functions uncompiled, the reference the
 tests hold them to. ROS-free.
 """
@@ -34,6 +34,7 @@ from .filter_layout import (C_ACCEL_DENSITY, C_ACCEL_RANGE, C_ACCEL_WALK, C_GATE
 from .health import health_innovation
 from .kernels import window_push
 from .measurements import nhc_measurement, zero_rate, zero_velocity
+from .floor_tracking import floor_due
 from .recovery import NO_ACTION, watch
 from .rollback import has_room, remember, restore
 from .spike_gate import spike_gate_apply, spike_gate_reset
@@ -41,7 +42,7 @@ from .standstill_kernels import MIN_WINDOW_SAMPLES, detector_excess, detector_fu
 from .strapdown_kernels import apply_update, innovation_distance, propagate, saturation_doubt, vehicle_motion
 from .types import GRAVITY
 
-__all__ = ['DONE', 'LEARN', 'NEEDS_PYTHON', 'ROW_SIZE', 'advance', 'correct', 'correct_in', 'has_room_in', 'write_row']
+__all__ = ['DONE', 'LEARN', 'NEEDS_PYTHON', 'NEW_FLOOR', 'ROW_SIZE', 'advance', 'correct', 'correct_in', 'has_room_in', 'write_row']
 
 DONE = 0
 """the sample is done (codes 1, 2 are :mod:`imu_velocity.recovery`'s re-initialisations)"""
@@ -49,6 +50,9 @@ LEARN = 3
 """a start that was not still: the sample is done but for learning the noise floor (Python)"""
 NEEDS_PYTHON = 4
 """(:mod:`imu_velocity.filter_loop`) the sample was not started: the Python path takes it"""
+NEW_FLOOR = 7
+"""the sample is done but for taking the ``relearn`` stretch's floor (:mod:`imu_velocity.floor_tracking`; codes 5, 6
+are :mod:`imu_velocity.stop_finder`'s)"""
 
 (R_T, R_P, _R_P1, _R_P2, R_HEADING, R_VW, _R_VW1, _R_VW2, R_VB, _R_VB1, _R_VB2, R_YAW_RATE, R_ACCEL,
  _R_A1, _R_A2, R_STILL, R_CALIBRATING, R_FAULT, ROW_SIZE) = range(19)
@@ -290,6 +294,8 @@ def advance(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro:
             return action
     if s[X_HAS_FLOOR] == 0.0:
         return LEARN
+    if floor_due(a, cfg, t, clipped, gyro):
+        return NEW_FLOOR
     return DONE
 
 

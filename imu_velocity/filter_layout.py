@@ -27,14 +27,14 @@ N_ERR = 19
 
 (C_MAX_DT, C_ACCEL_DENSITY, C_GYRO_DENSITY, C_ACCEL_WALK, C_GYRO_WALK, C_ACCEL_RANGE, C_GYRO_RANGE,
  C_GATING, C_SPIKE_SIGMA, C_MAX_REJECTIONS, C_GATE1, C_GATE2, C_GATE3, C_GATE4,
- C_STILL, _S1, _S2, _S3, _S4, _S5, C_STILL_MAX_SPEED, C_HOLD_EXCESS, C_LOST_ENTRY,
+ C_STILL, _S1, _S2, _S3, _S4, _S5, C_STILL_MAX_SPEED, C_HOLD_EXCESS, C_LOST_ENTRY, C_TRACK_FLOOR,
  C_ZUPT, C_ZUPT_SIGMA,
  C_NHC, C_NHC_LATERAL, C_NHC_VERTICAL, C_NHC_LEVEL_TILT_DEG, C_NHC_MOVING_LEVEL_TILT_DEG, C_NHC_MIN_SPEED,
  C_NHC_PERIOD,
  C_HEALTH, C_MAX_SPEED, C_MAX_REVERSE, C_MAX_MOUNT_SHIFT_DEG, C_MAX_BIAS_SHIFT_DPS, C_STANDSTILL_S,
  C_CLEAR_STANDSTILL_S, C_MIN_DRIVING_S, C_HEALTH_CAUTIOUS, C_NIS_WINDOW, C_MAX_MEAN_NIS,
  C_SMOOTHING_CAUTIOUS, C_REVERSE_LIMIT, C_CALIBRATION_S,
- C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(51)
+ C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(52)
 C_STILL_END = C_STILL + STILL_SIZE
 
 SPIKE_FLOOR = 1.5
@@ -72,7 +72,7 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
                      n.gyro_bias_random_walk, n.accel_range, n.gyro_range,
                      g.enabled, g.spike_sigma, g.max_consecutive_rejections, *_chi2_gates(g.chi2_probability),
                      s.window_s, s.max_window_s, s.accel_std, s.gyro_rate, s.linear_accel, s.max_vibration, s.max_speed,
-                     s.hold_excess, s.lost_entry,
+                     s.hold_excess, s.lost_entry, s.track_floor,
                      z.enabled, z.velocity_sigma,
                      h.enabled, h.lateral_sigma, h.vertical_sigma, h.level_tilt_sigma_deg,
                      h.moving_start_level_tilt_sigma_deg, h.min_speed, h.period_s,
@@ -88,16 +88,18 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
 (X_T, X_INITIALISED, X_STARTED_STILL, X_LEVER, X_ACCEL_DENSITY, X_GYRO_DENSITY, X_LAST_STILL, X_MOVING_EVIDENCE,
  X_LAST_NHC, X_NHC_COUNT, X_SPIKE_ELAPSED, X_SPIKE_READY, X_HAS_FLOOR, X_DRIVING_SIGN, X_SMOOTHER_PASS,
  X_REPLAYING, X_NIS_SUM, X_NIS_DOF, X_FAULT, X_FAULT_A, X_FAULT_B, X_LAST_FAULT, X_LAST_FAULT_A, X_LAST_FAULT_B,
- X_STILL_UNTIL, X_SIZE) = range(26)
+ X_STILL_UNTIL, X_QUIET_FROM, X_QUIETEST, X_SIZE) = range(28)
 """scalars (``FilterArrays.scalars``); NaN in ``X_T``: none yet; ``X_STILL_UNTIL``: the last sample the filter
-took for standing (-inf: none)"""
+took for standing (-inf: none); ``X_QUIETEST``: the quietest driving before the ``relearn`` stretch that began at
+``X_QUIET_FROM`` (NaN: not asked yet)"""
 
 COUNTER_NAMES = ('samples', 'calibrating', 'bad_values', 'nonpositive_dt', 'gaps', 'spikes_clipped', 'saturated',
                  'still', 'zupt_updates', 'zupt_rollbacks', 'nhc_updates', 'speed_updates', 'faults',
-                 'reinitialisations')
+                 'reinitialisations', 'floor_updates')
 GATED_NAMES = ('zupt', 'zaru', 'nhc', 'speed')
 (K_SAMPLES, K_CALIBRATING, K_BAD_VALUES, K_NONPOSITIVE_DT, K_GAPS, K_SPIKES_CLIPPED, K_SATURATED, K_STILL,
- K_ZUPT_UPDATES, K_ZUPT_ROLLBACKS, K_NHC_UPDATES, K_SPEED_UPDATES, K_FAULTS, K_REINITIALISATIONS) = range(14)
+ K_ZUPT_UPDATES, K_ZUPT_ROLLBACKS, K_NHC_UPDATES, K_SPEED_UPDATES, K_FAULTS, K_REINITIALISATIONS,
+ K_FLOOR_UPDATES) = range(15)
 K_GATED = len(COUNTER_NAMES)
 """``counts[K_GATED + u]``: updates of kind ``u`` (``U_*``) gated; ``counts[K_REJECTIONS + u]``: rejected in a row"""
 K_REJECTIONS = K_GATED + len(GATED_NAMES)
@@ -148,12 +150,14 @@ class FilterArrays(NamedTuple):
     nis: np.ndarray
     """ring of (d2, dof) rows"""
     nis_head_count: np.ndarray
+    relearn: np.ndarray
+    """the still stretch a standstill the noise floor does not allow is found in (:mod:`imu_velocity.floor_tracking`)"""
 
 
 FLOAT_FIELDS = ('scalars', 'p', 'v', 'R', 'ba', 'bg', 'mount', 'P', 'gyro_sample_var', 'nhc_sum', 'accel_body',
                 'floor', 'detector_times', 'detector_rows', 'detector_sums', 'spike_mean', 'spike_var',
                 'rollback_times', 'rollback_samples', 'rollback_states', 'standing', 'beyond_doubt', 'driving_block',
-                'driving_spread', 'mount_start', 'bg_start', 'nis')
+                'driving_spread', 'mount_start', 'bg_start', 'nis', 'relearn')
 RINGS = {'detector_times': 0, 'detector_rows': 0, 'rollback_times': 1, 'rollback_samples': 1,
          'rollback_states': 1, 'nis': 2}
 """the fields that are rings, and which capacity (``L_CAPACITIES`` + i of the layout) each has"""
@@ -169,7 +173,7 @@ def _shapes(capacities: tuple[int, int, int]) -> dict[str, tuple[int, ...]]:
             'spike_var': (3,), 'rollback_times': (r,), 'rollback_samples': (r, ROLLBACK_SAMPLE_SIZE),
             'rollback_states': (r, SNAPSHOT_SIZE), 'standing': (STRETCH_SIZE,), 'beyond_doubt': (STRETCH_SIZE,),
             'driving_block': (MOMENTS_SIZE,), 'driving_spread': (DRIVING_BLOCKS, 2), 'mount_start': (3, 3),
-            'bg_start': (3,), 'nis': (n, 2)}
+            'bg_start': (3,), 'nis': (n, 2), 'relearn': (STRETCH_SIZE,)}
 
 
 def new_arena(detector_capacity: int = 256, rollback_capacity: int = 256,
@@ -188,6 +192,7 @@ def new_arena(detector_capacity: int = 256, rollback_capacity: int = 256,
     a = arrays_view(floats, ints, layout)
     a.scalars[X_T] = np.nan
     a.scalars[X_STILL_UNTIL] = -np.inf
+    a.scalars[X_QUIET_FROM] = np.nan
     a.scalars[X_DRIVING_SIGN] = 1.0
     a.R[:] = a.mount[:] = a.mount_start[:] = np.eye(3)
     return floats, ints, layout
@@ -228,7 +233,7 @@ def arrays_view(floats: np.ndarray, ints: np.ndarray, layout: np.ndarray) -> Fil
         ints[K_SIZE + 2:K_SIZE + 4], floats[o[20]:o[21]], floats[o[21]:o[22]], floats[o[22]:o[23]],
         floats[o[23]:o[24]].reshape((DRIVING_BLOCKS, 2)), ints[K_SIZE + 4:K_SIZE + 6],
         floats[o[24]:o[25]].reshape((3, 3)), floats[o[25]:o[26]],
-        floats[o[26]:o[27]].reshape((n, 2)), ints[K_SIZE + 6:K_SIZE + 8])
+        floats[o[26]:o[27]].reshape((n, 2)), ints[K_SIZE + 6:K_SIZE + 8], floats[o[27]:o[28]])
 
 
 # ------------------------------------------------------------ compiled accessors of the state

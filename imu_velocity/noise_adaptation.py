@@ -15,19 +15,12 @@ import numpy as np
 
 from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig, NoiseConfig
-from .standstill import SPREAD_FACTOR, NoiseFloor
+from .floor_tracking import quiet_fraction
+from .standstill import NoiseFloor
 
 __all__ = ['MovingStartLearner', 'QuietestDriving', 'still_start_densities']
 
 QuietestDriving = Callable[[float], float]
-CLEARLY_QUIETER = 0.5
-"""a faulty filter's speed is no evidence of standing: the stretch it learns from must shake less than this fraction
-of the quietest driving (as a standstill that overrules a filter sure it moves, :mod:`imu_velocity.recovery`)"""
-LONG_STANDING_SPREAD = SPREAD_FACTOR
-"""a stretch of ``health.standstill_s`` may shake up to this many times the quietest driving: on a board whose white
-noise drowns the road's shaking, a stop is no quieter than driving, and the quietest tenth of a drive's seconds
-reads below the noise itself (the least of many noisy estimates); a steady cruise that stands that long to the
-loose test shakes more (wid_trial04: 1.6 times)"""
 
 
 def still_start_densities(stats: RunningMoments, floor: NoiseFloor, noise: NoiseConfig) -> tuple[float, float]:
@@ -76,16 +69,14 @@ class MovingStartLearner:
         learn its gyro bias from, its speed may drift to nothing on a steady cruise, and a floor learnt there
         takes the rest of the cruise for standing. A faulty filter's speed neither keeps it from a stop (without a
         floor, a noisy board shows no stop to the tests that would end the fault) nor is evidence of one
-        (:data:`CLEARLY_QUIETER`); a stretch of ``health.standstill_s`` is judged with the detector's own margin
-        (:data:`LONG_STANDING_SPREAD`)."""
+        (:data:`~imu_velocity.floor_tracking.CLEARLY_QUIETER`); a stretch of ``health.standstill_s`` is judged with
+        the detector's own margin (:func:`~imu_velocity.floor_tracking.quiet_fraction`, the rule by which a filter
+        with a floor takes a new one at a stop)."""
         finder = self._first_stop
         finder.add(t, accel, gyro)
         stretch = finder.stretch
         slow = speed < self.config.still.max_speed
-        if stretch.span >= self.config.health.standstill_s:
-            fraction = LONG_STANDING_SPREAD
-        else:
-            fraction = 1.0 if slow else CLEARLY_QUIETER
+        fraction = quiet_fraction(stretch.span, slow, self.config.health.standstill_s)
         if not slow and not faulty:
             finder.reset()
         elif stretch.span >= self.config.calibration.duration_s and self._quieter_than_driving(stretch, fraction):

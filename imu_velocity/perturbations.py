@@ -30,6 +30,7 @@ __all__ = [
     'jitter_and_drop',
     'longest_truth_stop',
     'start_at',
+    'start_engine',
     'start_moving',
     'tilt_mount',
 ]
@@ -122,6 +123,22 @@ def add_white_noise(series: ImuSeries, truth: GroundTruth, rng: np.random.Genera
                    series.gyro + rng.normal(0.0, gyro_std, (n, 3))), truth
 
 
+def start_engine(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator, accel_std: float = 0.4,
+                 gyro_std: float = 0.01, lead_s: tuple[float, float] = (3.0, 8.0)) -> tuple[ImuSeries, GroundTruth]:
+    """The logger switched on before the engine: a quiet still start, then the engine's vibration (white noise
+    per axis, m/s², rad/s, as :func:`add_white_noise`) from a few seconds (``lead_s``) before the car drives off
+    to the end. A drive that does not start standing has its engine running throughout."""
+    stop = longest_truth_stop(truth)
+    on = np.ones(len(series), dtype=bool)
+    if stop is not None and stop[0] <= truth.t[0] + 1.0:
+        on = series.t >= stop[1] - rng.uniform(*lead_s)
+    n = int(on.sum())
+    accel, gyro = series.accel.copy(), series.gyro.copy()
+    accel[on] += rng.normal(0.0, accel_std, (n, 3))
+    gyro[on] += rng.normal(0.0, gyro_std, (n, 3))
+    return _series(series, series.t, accel, gyro), truth
+
+
 def jitter_and_drop(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
                     jitter_s: float = 0.003, drop_fraction: float = 0.03) -> tuple[ImuSeries, GroundTruth]:
     """A logger's irregular timing: stamps jittered by a few ms, a few percent of the samples lost."""
@@ -212,5 +229,6 @@ PERTURBATIONS: dict[str, Perturbation] = {
     'jitter_drop': jitter_and_drop,
     'back_to_back': back_to_back,
     'start_moving': start_moving,
+    'engine_start': start_engine,
 }
 """Every class of change the suite applies, by name."""

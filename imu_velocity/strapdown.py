@@ -40,18 +40,18 @@ from .calibration import RunningMoments, StillStretch
 from .config import EstimatorConfig
 from .error_state import BG, N_ERR, P, SHARED_SIZE, V, initial_covariance, shared_covariance, shared_state
 from .estimate import Estimate, FilterCounters, estimate_row
-from .filter_core import DONE, LEARN, NEEDS_PYTHON, ROW_SIZE, correct_in, has_room_in
+from .filter_core import DONE, LEARN, NEEDS_PYTHON, NEW_FLOOR, ROW_SIZE, correct_in, has_room_in
 from .filter_loop import run_in
 from .stop_finder import CLOSE_AT_STOP, CLOSE_LONG
 from .filter_layout import (COUNTER_NAMES, GATED_NAMES, K_BAD_VALUES, K_CALIBRATING, K_GATED, K_NONPOSITIVE_DT,
-                            K_REINITIALISATIONS, K_SAMPLES, K_SPEED_UPDATES, U_SPEED, X_ACCEL_DENSITY,
+                            K_FLOOR_UPDATES, K_REINITIALISATIONS, K_SAMPLES, K_SPEED_UPDATES, U_SPEED, X_ACCEL_DENSITY,
                             X_DRIVING_SIGN, X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC, X_LAST_STILL,
                             X_LEVER, X_SMOOTHER_PASS, X_STARTED_STILL, X_T, array_field, arrays_view,
                             backing_speed_of, hold_backing_speed, new_arena, pack_config, regrown, scalar_field,
                             turn_tolerance_in)
 from .health import FilterHealth
 from .measurements import forward_speed
-from .noise_adaptation import MovingStartLearner
+from .noise_adaptation import MovingStartLearner, still_start_densities
 from .recovery import REINIT_BEYOND_DOUBT, REINIT_STANDING, FaultRecovery, quietest_driving
 from .rollback import clear as clear_rollback
 from .rotation import rot_z, tilt_from_gravity, yaw_of
@@ -281,6 +281,8 @@ class StrapdownEstimator:
             self.recovery.beyond_doubt.reset()
         elif code == LEARN:
             self._learn_from_a_moving_start(t, accel.copy(), gyro)
+        elif code == NEW_FLOOR:
+            self._take_the_stop_s_floor()
 
     def run(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, known_still: np.ndarray | None = None,
             share_at: np.ndarray | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -339,6 +341,19 @@ class StrapdownEstimator:
             self.accel_density = max(self.accel_density, learner.accel_density)
         if learner.floor is not None:
             self.noise_floor = learner.floor
+
+    def _take_the_stop_s_floor(self) -> None:
+        """A standstill shakes more than the floor allows (:mod:`imu_velocity.floor_tracking`): its floor is the
+        filter's from here on, and the noise it shows raises the filter's, as a still start's does."""
+        c = self.config
+        stop = StillStretch(c.still, start=True, state=self.arrays.relearn)
+        self.noise_floor = floor = stop.noise_floor()
+        if c.noise.adapt_from_still_start:
+            accel, gyro = still_start_densities(stop.stretch, floor, c.noise)
+            self.accel_density, self.gyro_density = max(self.accel_density, accel), max(self.gyro_density, gyro)
+        self.gyro_sample_var = np.maximum(stop.stretch.var[3:6], c.noise.gyro_noise_density**2 * 100.0)
+        stop.reset()
+        self._count(K_FLOOR_UPDATES)
 
     def take_gyro_bias(self, bias: np.ndarray, covariance: np.ndarray) -> None:
         """The gyro bias is known (say, from a stop later in the recording), to ``covariance`` (rad/s)^2."""

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from imu_velocity.perturbations import (PERTURBATIONS, add_biases, back_to_back, block_average, insert_idle,
-                                        jitter_and_drop, start_moving, tilt_mount)
+                                        jitter_and_drop, start_engine, start_moving, tilt_mount)
 from imu_velocity.types import GRAVITY, GroundTruth, ImuSeries
 
 
@@ -52,6 +52,17 @@ def test_mount_and_bias_are_what_a_board_does():
     biased, _ = add_biases(imu, truth, np.random.default_rng(0))
     offset = (biased.accel - imu.accel)[0]
     assert np.all(np.abs(offset) <= 0.08 * GRAVITY + 1e-12)
+
+
+def test_the_engine_starts_a_few_seconds_before_the_car_drives_off():
+    imu, truth = drive()
+    started, same_truth = start_engine(imu, truth, np.random.default_rng(0))
+    assert same_truth is truth
+    noise = started.accel - imu.accel
+    quiet, running = started.t < 10.0 - 8.0, started.t >= 10.0 - 3.0
+    assert np.all(noise[quiet] == 0.0)
+    assert np.std(noise[running]) == pytest.approx(0.4, rel=0.05)
+    assert np.std(started.gyro[running] - imu.gyro[running]) == pytest.approx(0.01, rel=0.05)
 
 
 def test_back_to_back_doubles_the_route():

@@ -173,6 +173,58 @@ def test_a_start_that_was_not_still_learns_the_floor_at_its_first_stop():
     assert np.linalg.norm(e.velocity_world) < 0.1
 
 
+def _engine_started(quiet_s: float, idle_s: float, accel_rms: float = 0.5, drive_s: float = 0.0, seed: int = 5):
+    """The logger on before the engine: ``quiet_s`` of a parked car (the sensor's own noise), then the engine idling
+    (``accel_rms`` of vibration) for ``idle_s``, then, with ``drive_s``, 5 s at 1 m/s² and a cruise at 5 m/s, the
+    road shaking the sensor as much again."""
+    t, accel, gyro = idling(quiet_s + idle_s + drive_s, 0.02, 0.002, seed=seed)
+    rng = np.random.default_rng(seed + 1)
+    engine = t >= quiet_s
+    accel[engine] += rng.normal(0.0, accel_rms, (int(engine.sum()), 3))
+    gyro[engine] += rng.normal(0.0, 0.01, (int(engine.sum()), 3))
+    pulling_away = (t >= quiet_s + idle_s) & (t < quiet_s + idle_s + 5.0)
+    accel[pulling_away, 0] += 1.0
+    driving = t >= quiet_s + idle_s
+    accel[driving] += rng.normal(0.0, accel_rms, (int(driving.sum()), 3))
+    return t, accel, gyro
+
+
+def _max_speed_after(rows: np.ndarray, t: np.ndarray, after: float) -> float:
+    later = t >= after
+    return float(np.max(np.hypot(rows[later, R_VW], rows[later, R_VW + 1])))
+
+
+def test_a_stop_that_shakes_more_than_the_still_start_becomes_the_floor():
+    """Parked with the engine off, then idling at 0.5 m/s² RMS: against the quiet start's floor the idle is no
+    standstill, and the speed wanders off (no zero-velocity update, nothing to overrule the filter); the idle,
+    once it has stood the calibration time, slow and quieter than any driving, is the floor from then on."""
+    from imu_velocity.config import EstimatorConfig, from_flat
+
+    t, accel, gyro = _engine_started(10.0, 60.0)
+    est = StrapdownEstimator()
+    rows = est.run(t, accel, gyro)
+    assert est.counters.floor_updates == 1
+    assert est.noise_floor.accel_norm_std == pytest.approx(0.5, rel=0.2)
+    assert _max_speed_after(rows, t, 20.0) <= 0.05
+    assert est.accel_density > EstimatorConfig().noise.accel_noise_density  # the idle's noise is the filter's now
+
+    untracked = StrapdownEstimator(from_flat(EstimatorConfig, {'still.track_floor': False}))
+    assert _max_speed_after(untracked.run(t, accel, gyro), t, 20.0) > 0.2
+    assert untracked.counters.floor_updates == 0
+
+
+def test_a_noisy_cruise_teaches_the_floor_nothing():
+    """The same engine, then a pull-away to 5 m/s and a steady cruise: a cruise on a noisy board reads like
+    standing to a still stretch as loose as a still start, but the filter knows it is not slow."""
+    t, accel, gyro = _engine_started(10.0, 8.0, drive_s=25.0)
+    est = StrapdownEstimator()
+    rows = est.run(t, accel, gyro)
+    assert est.counters.floor_updates == 1  # the idle's
+    cruise = t >= 24.0
+    assert np.min(np.hypot(rows[cruise, R_VW], rows[cruise, R_VW + 1])) > 3.5
+    assert not rows[cruise, R_STILL].any()
+
+
 def test_running_moments_are_the_samples_mean_and_variance_compiled_or_not():
     rng = np.random.default_rng(3)
     accel, gyro = rng.normal(0.0, 1.0, (500, 3)) + [0.0, 0.0, 9.8], rng.normal(0.0, 0.01, (500, 3))
