@@ -14,7 +14,8 @@ from .filter_layout import pack_still
 from .standstill import NoiseFloor, packed_floor
 from .standstill_kernels import (BLOCK, BLOCK_MEANS, BROKEN, MOMENTS_SIZE, MOVED_OFF, STRETCH,
                                  STRETCH_SIZE, moments_add, moments_merge, moments_norm_std, moments_reset,
-                                 moments_span, stretch_add, stretch_reset, stretch_still_span)
+                                 moments_span, stretch_add, stretch_flush, stretch_reset,
+                                 stretch_still_span)
 from .types import GRAVITY
 
 __all__ = ['RunningMoments', 'StillCalibration', 'StillStretch', 'find_still_start', 'is_still_stretch',
@@ -196,6 +197,12 @@ class StillStretch:
         stretch_add(self.state, pack_still(self.config), floor is not None,
                     packed_floor(floor), self.start, self.strict, float(t),
                     np.asarray(accel, dtype=float), np.asarray(gyro, dtype=float))
+
+    def flush(self) -> None:
+        """The samples have ended: the open block is judged as it is (at least half a block of them)."""
+        floor = self.floor
+        stretch_flush(self.state, pack_still(self.config), floor is not None, packed_floor(floor), self.start,
+                      self.strict)
 
     def __deepcopy__(self, memo: dict) -> StillStretch:
         return StillStretch(self.config, self.floor, self.start, self.strict, self.state.copy())

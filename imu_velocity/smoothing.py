@@ -220,6 +220,9 @@ class StopSmoother:
         segment is the forward pass alone."""
         if self._rows.n == 0:
             return None
+        if self._stop is None:
+            self._standing.floor = self.forward.noise_floor
+            self._standing.flush()
         return self._close(ends_at_stop=self._stop is not None
                            or self._standing_for() >= self.config.calibration.duration_s)
 

@@ -29,7 +29,8 @@ from .kernels import accumulate_moments
 __all__ = ['FLOOR_SIZE', 'MOMENTS_SIZE', 'STILL_SIZE', 'STRETCH_SIZE', 'detector_excess', 'detector_full',
            'detector_is_still', 'detector_window_s', 'floor_mean_error', 'floor_window_s', 'mean_threshold',
            'moments_add', 'moments_mean', 'moments_merge', 'moments_norm_std', 'moments_reset', 'moments_span',
-           'moments_var', 'spread_factor', 'spread_threshold', 'stretch_add', 'stretch_reset', 'stretch_still_span',
+           'moments_var', 'spread_factor', 'spread_threshold', 'stretch_add', 'stretch_flush', 'stretch_reset',
+           'stretch_still_span',
            'strict_spread_threshold']
 
 MEAN_SIGMAS = 3.0
@@ -265,8 +266,23 @@ def stretch_add(s: np.ndarray, still: np.ndarray, has_floor: bool, floor: np.nda
                 t: float, accel: np.ndarray, gyro: np.ndarray) -> None:
     """One sample into a still stretch (:class:`imu_velocity.calibration.StillStretch`)."""
     moments_add(s, BLOCK, t, accel, gyro)
-    if moments_span(s, BLOCK) < stretch_block_s(still, has_floor, floor):
-        return
+    if moments_span(s, BLOCK) >= stretch_block_s(still, has_floor, floor):
+        _judge_block(s, still, has_floor, floor, start, strict)
+
+
+@njit(cache=True)
+def stretch_flush(s: np.ndarray, still: np.ndarray, has_floor: bool, floor: np.ndarray, start: bool,
+                  strict: bool) -> None:
+    """The open block judged as it is (the samples have ended): at least :data:`MIN_WINDOW_SAMPLES` of them and half
+    a block long, else left open."""
+    if s[BLOCK + _N] >= MIN_WINDOW_SAMPLES and moments_span(s, BLOCK) >= 0.5 * stretch_block_s(still, has_floor, floor):
+        _judge_block(s, still, has_floor, floor, start, strict)
+
+
+@njit(cache=True)
+def _judge_block(s: np.ndarray, still: np.ndarray, has_floor: bool, floor: np.ndarray, start: bool,
+                 strict: bool) -> None:
+    """The open block joins the stretch, or the stretch starts over from it (or from nothing)."""
     had = s[STRETCH + _N] > 0
     agrees = had and _agrees(s, still, has_floor, floor, start)
     if agrees:

@@ -225,6 +225,32 @@ def test_a_noisy_cruise_teaches_the_floor_nothing():
     assert not rows[cruise, R_STILL].any()
 
 
+def test_a_stretch_judges_its_open_block_when_the_samples_end():
+    """A recording that ends 4.6 s into its last stop, on a board noisy enough for 3 s blocks, leaves a block and a
+    half: the stretch has stood one block until the open half is judged (the smoother's last segment then ends at
+    the stop, and its backward pass calibrates there). A half block that moves off breaks it instead."""
+    config = StillConfig()
+    t, accel, gyro = idling(4.6, 0.4, 0.01)
+    floor = NoiseFloor.from_moments(np.r_[np.full(6, 0.4**2), 0.4**2], None, 60, 2.0, samples=400)
+    stretch = StillStretch(config, floor)
+    assert floor.window_s(config) == pytest.approx(3.0)
+    for i in range(t.size):
+        stretch.add(t[i], accel[i], gyro[i])
+    assert stretch.stretch.span == pytest.approx(3.0, abs=0.02)
+    moved = StillStretch(config, floor, state=stretch.state.copy())
+    stretch.flush()
+    assert stretch.stretch.span == pytest.approx(4.6, abs=0.02) and stretch.broken == 0
+
+    block = int(np.sum(t >= t[-1] - 1.5))
+    moved.state[:] = 0.0
+    drive_off = accel.copy()
+    drive_off[-block:, 0] += 1.5
+    for i in range(t.size):
+        moved.add(t[i], drive_off[i], gyro[i])
+    moved.flush()
+    assert moved.stretch.span < 2.0 and moved.broken == 1
+
+
 def test_running_moments_are_the_samples_mean_and_variance_compiled_or_not():
     rng = np.random.default_rng(3)
     accel, gyro = rng.normal(0.0, 1.0, (500, 3)) + [0.0, 0.0, 9.8], rng.normal(0.0, 0.01, (500, 3))
