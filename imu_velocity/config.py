@@ -160,6 +160,9 @@ class NhcConfig:
         0.5, 'apply at most this often: the constraint errors are correlated, not white per sample, s (chosen '
         'leave-one-drive-out, make loo)', low=0.0, high=10.0)
     estimate_mount_yaw: bool = param(True, 'estimate the sensor yaw in the vehicle as a filter state')
+    align_mount_yaw: bool = param(
+        True, 'at the first pull-away after a still start, turn the vehicle frame to the direction the vehicle '
+        'drove off in if the sensor\'s yaw is 45 to 135 deg off (a board fitted sideways)')
     mount_tilt_sigma_deg: float = param(
         2.0, 'prior std of the sensor pitch and roll in the vehicle (the start is taken as level), deg',
         low=0.0, high=30.0)

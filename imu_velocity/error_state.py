@@ -103,15 +103,24 @@ def shared_state(r: np.ndarray, v: np.ndarray, mount: np.ndarray, ba: np.ndarray
     for i in range(3):
         j[5 + i, 9 + i] = 1.0
         j[8 + i, 12 + i] = 1.0
-    # the mount as the axis-angle vector's sin-scaled form, vee((C - C^T) / 2); under C <- (I + [e]) C it
-    # moves by (tr(C) I - C) e / 2
+    # the mount's roll and pitch as the axis-angle vector's sin-scaled form, vee((C - C^T) / 2); under
+    # C <- (I + [e]) C it moves by (tr(C) I - C) e / 2. Its yaw as an angle, atan2 of that form's z and of
+    # (C00 + C11) / 2: the sine's slope vanishes at a quarter turn (a board fitted sideways), and two passes that
+    # differ by a few degrees there looked a whole radian apart with no doubt about it
     q[11] = 0.5 * (mount[2, 1] - mount[1, 2])
     q[12] = 0.5 * (mount[0, 2] - mount[2, 0])
-    q[13] = 0.5 * (mount[1, 0] - mount[0, 1])
+    sin_yaw = 0.5 * (mount[1, 0] - mount[0, 1])
+    cos_yaw = 0.5 * (mount[0, 0] + mount[1, 1])
+    q[13] = math.atan2(sin_yaw, cos_yaw)
     trace = mount[0, 0] + mount[1, 1] + mount[2, 2]
-    for i in range(3):
+    for i in range(2):
         for k in range(3):
             j[11 + i, 15 + k] = 0.5 * ((trace if i == k else 0.0) - mount[i, k])
+    norm2 = max(sin_yaw * sin_yaw + cos_yaw * cos_yaw, 1e-12)
+    d_sin = (-0.5 * mount[2, 0], -0.5 * mount[2, 1], 0.5 * (mount[0, 0] + mount[1, 1]))
+    d_cos = (-0.5 * mount[2, 1], 0.5 * mount[2, 0], 0.5 * (mount[0, 1] - mount[1, 0]))
+    for k in range(3):
+        j[13, 15 + k] = (cos_yaw * d_sin[k] - sin_yaw * d_cos[k]) / norm2
     q[14] = lever
     j[14, 18] = 1.0
     return q, j

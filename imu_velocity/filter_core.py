@@ -35,6 +35,7 @@ from .health import health_innovation
 from .kernels import window_push
 from .measurements import nhc_measurement, zero_rate, zero_velocity
 from .floor_tracking import floor_due
+from .mount_alignment import align_mount
 from .recovery import NO_ACTION, watch
 from .rollback import has_room, remember, restore
 from .spike_gate import spike_gate_apply, spike_gate_reset
@@ -42,7 +43,8 @@ from .standstill_kernels import MIN_WINDOW_SAMPLES, detector_excess, detector_fu
 from .strapdown_kernels import apply_update, innovation_distance, propagate, saturation_doubt, vehicle_motion
 from .types import GRAVITY
 
-__all__ = ['DONE', 'LEARN', 'NEEDS_PYTHON', 'NEW_FLOOR', 'ROW_SIZE', 'advance', 'correct', 'correct_in', 'has_room_in', 'write_row']
+__all__ = ['DONE', 'LEARN', 'NEEDS_PYTHON', 'NEW_FLOOR', 'ROW_SIZE', 'advance', 'correct', 'correct_in', 'has_room_in',
+           'write_row']
 
 DONE = 0
 """the sample is done (codes 1, 2 are :mod:`imu_velocity.recovery`'s re-initialisations)"""
@@ -288,6 +290,7 @@ def advance(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro:
     if _step(a, cfg, t, clipped, gyro, dt, doubt, known_still):
         if _undo_late_zupts(a, cfg):
             a.counts[K_ZUPT_ROLLBACKS] += 1
+    align_mount(a, cfg)
     if cfg[C_HEALTH]:
         action = watch(a, cfg, t, clipped, gyro)
         if action != NO_ACTION:

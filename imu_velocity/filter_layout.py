@@ -30,11 +30,11 @@ N_ERR = 19
  C_STILL, _S1, _S2, _S3, _S4, _S5, C_STILL_MAX_SPEED, C_HOLD_EXCESS, C_LOST_ENTRY, C_TRACK_FLOOR,
  C_ZUPT, C_ZUPT_SIGMA,
  C_NHC, C_NHC_LATERAL, C_NHC_VERTICAL, C_NHC_LEVEL_TILT_DEG, C_NHC_MOVING_LEVEL_TILT_DEG, C_NHC_MIN_SPEED,
- C_NHC_PERIOD,
+ C_NHC_PERIOD, C_ALIGN_MOUNT,
  C_HEALTH, C_MAX_SPEED, C_MAX_REVERSE, C_MAX_MOUNT_SHIFT_DEG, C_MAX_BIAS_SHIFT_DPS, C_STANDSTILL_S,
  C_CLEAR_STANDSTILL_S, C_MIN_DRIVING_S, C_HEALTH_CAUTIOUS, C_NIS_WINDOW, C_MAX_MEAN_NIS,
  C_SMOOTHING_CAUTIOUS, C_REVERSE_LIMIT, C_CALIBRATION_S,
- C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(52)
+ C_SPIKE_FLOOR, C_SPIKE_MEAN_TAU, C_SPIKE_VAR_TAU, C_SPIKE_WARMUP, C_SIZE) = range(53)
 C_STILL_END = C_STILL + STILL_SIZE
 
 SPIKE_FLOOR = 1.5
@@ -75,7 +75,7 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
                      s.hold_excess, s.lost_entry, s.track_floor,
                      z.enabled, z.velocity_sigma,
                      h.enabled, h.lateral_sigma, h.vertical_sigma, h.level_tilt_sigma_deg,
-                     h.moving_start_level_tilt_sigma_deg, h.min_speed, h.period_s,
+                     h.moving_start_level_tilt_sigma_deg, h.min_speed, h.period_s, h.align_mount_yaw,
                      a.enabled, a.max_speed, a.max_reverse_speed, a.max_mount_shift_deg, a.max_gyro_bias_shift_dps,
                      a.standstill_s, a.clear_standstill_s, a.min_driving_s, a.cautious_reinit, a.nis_window,
                      a.max_mean_nis,
@@ -88,10 +88,12 @@ def pack_config(c: EstimatorConfig) -> np.ndarray:
 (X_T, X_INITIALISED, X_STARTED_STILL, X_LEVER, X_ACCEL_DENSITY, X_GYRO_DENSITY, X_LAST_STILL, X_MOVING_EVIDENCE,
  X_LAST_NHC, X_NHC_COUNT, X_SPIKE_ELAPSED, X_SPIKE_READY, X_HAS_FLOOR, X_DRIVING_SIGN, X_SMOOTHER_PASS,
  X_REPLAYING, X_NIS_SUM, X_NIS_DOF, X_FAULT, X_FAULT_A, X_FAULT_B, X_LAST_FAULT, X_LAST_FAULT_A, X_LAST_FAULT_B,
- X_STILL_UNTIL, X_QUIET_FROM, X_QUIETEST, X_SIZE) = range(28)
+ X_STILL_UNTIL, X_QUIET_FROM, X_QUIETEST, X_MOUNT_ALIGNED, X_MOUNT_SLACK_DEG, X_SIZE) = range(30)
 """scalars (``FilterArrays.scalars``); NaN in ``X_T``: none yet; ``X_STILL_UNTIL``: the last sample the filter
 took for standing (-inf: none); ``X_QUIETEST``: the quietest driving before the ``relearn`` stretch that began at
-``X_QUIET_FROM`` (NaN: not asked yet)"""
+``X_QUIET_FROM`` (NaN: not asked yet); ``X_MOUNT_ALIGNED``: the first pull-away has been weighed
+(:mod:`imu_velocity.mount_alignment`), ``X_MOUNT_SLACK_DEG``: how much further than
+``health.max_mount_shift_deg`` the mount may turn after it was aligned"""
 
 COUNTER_NAMES = ('samples', 'calibrating', 'bad_values', 'nonpositive_dt', 'gaps', 'spikes_clipped', 'saturated',
                  'still', 'zupt_updates', 'zupt_rollbacks', 'nhc_updates', 'speed_updates', 'faults',

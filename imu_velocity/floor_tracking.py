@@ -9,9 +9,9 @@ stretch as loose as a still start runs (``FilterArrays.relearn``: spread up to `
 means agreeing within their own noise) while the filter is slow and not standing; once it has stood the
 calibration time, not turning, quieter than the driving before it, and shaking more than the floor allows, it
 is a standstill with a floor of its own (:func:`floor_due`). A faulty filter takes none: its speed is no evidence
-of standing, and a floor learnt on a steady cruise takes every cruise for a stop. That is the rule by which a start that was not
-still learns its first floor (:class:`imu_velocity.noise_adaptation.MovingStartLearner`), with the same
-margins (:func:`quiet_fraction`). Compiled (numba) over the filter's arrays. ROS-free.
+of standing, and a floor learnt on a steady cruise takes every cruise for a stop. That is the rule by which a
+start that was not still learns its first floor (:class:`imu_velocity.noise_adaptation.MovingStartLearner`),
+with the same margins (:func:`quiet_fraction`). Compiled (numba) over the filter's arrays. ROS-free.
 """
 
 from __future__ import annotations

@@ -33,6 +33,7 @@ __all__ = [
     'start_engine',
     'start_moving',
     'tilt_mount',
+    'turn_sideways',
 ]
 
 Perturbation = Callable[[ImuSeries, GroundTruth, np.random.Generator], tuple[ImuSeries, GroundTruth]]
@@ -102,6 +103,16 @@ def tilt_mount(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
                degrees: float = 4.0) -> tuple[ImuSeries, GroundTruth]:
     """A sensor taped on crooked: roll, pitch and yaw of up to ``degrees`` each, random signs."""
     angles = np.radians(degrees) * rng.uniform(0.6, 1.0, 3) * rng.choice([-1.0, 1.0], 3)
+    sensor_from_body = exp_so3(angles).T
+    return _series(series, series.t, series.accel @ sensor_from_body.T, series.gyro @ sensor_from_body.T), truth
+
+
+def turn_sideways(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
+                  degrees: float = 10.0) -> tuple[ImuSeries, GroundTruth]:
+    """A board fitted sideways: its x axis 90° left or right of forward (give or take ``degrees``), and
+    ``degrees``/3 crooked in roll and pitch."""
+    yaw = math.copysign(90.0, rng.choice([-1.0, 1.0])) + rng.uniform(-degrees, degrees)
+    angles = np.radians(np.array([*(rng.uniform(-degrees, degrees, 2) / 3.0), yaw]))
     sensor_from_body = exp_so3(angles).T
     return _series(series, series.t, series.accel @ sensor_from_body.T, series.gyro @ sensor_from_body.T), truth
 
@@ -230,5 +241,6 @@ PERTURBATIONS: dict[str, Perturbation] = {
     'back_to_back': back_to_back,
     'start_moving': start_moving,
     'engine_start': start_engine,
+    'sideways_mount': turn_sideways,
 }
 """Every class of change the suite applies, by name."""

@@ -26,9 +26,9 @@ from .config import EstimatorConfig
 from .filter_layout import (C_CALIBRATION_S, C_CLEAR_STANDSTILL_S, C_HEALTH_CAUTIOUS, C_MAX_BIAS_SHIFT_DPS,
                             C_MAX_MEAN_NIS, C_MAX_MOUNT_SHIFT_DEG, C_MAX_REVERSE, C_MAX_SPEED, C_MIN_DRIVING_S,
                             C_NIS_WINDOW, C_REVERSE_LIMIT, C_SMOOTHING_CAUTIOUS, C_STANDSTILL_S, C_STILL, C_STILL_END,
-                            C_STILL_MAX_SPEED, DRIVING_BLOCKS, K_FAULTS, X_FAULT, X_HAS_FLOOR, X_SMOOTHER_PASS,
-                            X_STARTED_STILL, X_STILL_UNTIL, FilterArrays, backing_speed_of, hold_backing_speed,
-                            speed_of, turn_tolerance_of)
+                            C_STILL_MAX_SPEED, DRIVING_BLOCKS, K_FAULTS, X_FAULT, X_HAS_FLOOR, X_MOUNT_SLACK_DEG,
+                            X_SMOOTHER_PASS, X_STARTED_STILL, X_STILL_UNTIL, FilterArrays, backing_speed_of,
+                            hold_backing_speed, speed_of, turn_tolerance_of)
 from .health import health_check
 from .standstill_kernels import STRETCH, moments_add, moments_end, moments_norm_std, moments_reset, moments_span, \
     moments_start, stretch_add, stretch_still_span
@@ -179,7 +179,8 @@ def watch(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro: n
             stopped = beyond_doubt if beyond_doubt >= needed else 0.0
     smoother_pass = s[X_SMOOTHER_PASS] != 0.0
     backing = backing_speed_of(a) if cfg[C_REVERSE_LIMIT] or not smoother_pass else 0.0
-    health_check(s, a.nis_head_count, cfg[C_MAX_SPEED], cfg[C_MAX_REVERSE], cfg[C_MAX_MOUNT_SHIFT_DEG],
+    health_check(s, a.nis_head_count, cfg[C_MAX_SPEED], cfg[C_MAX_REVERSE],
+                 cfg[C_MAX_MOUNT_SHIFT_DEG] + s[X_MOUNT_SLACK_DEG],
                  cfg[C_MAX_BIAS_SHIFT_DPS], int(cfg[C_NIS_WINDOW]), cfg[C_MAX_MEAN_NIS], speed, shift, bias_shift,
                  covariance_ok(a.P), stopped, backing)
     if s[X_FAULT] == 0.0:

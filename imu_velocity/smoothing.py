@@ -239,7 +239,8 @@ class StopSmoother:
         at, q_f, c_f, faulted_f = track.arrays()
         still = (rows[:, _STILL] == 1.0) & (rows[:, _CALIBRATING] != 1.0)
         if ends_at_stop:
-            backward = self._backward(rows, at, without_late_ends(still, rows[:, 0], self.forward.late_window_s))
+            backward = self._backward(rows, at, without_late_ends(still, rows[:, 0], self.forward.late_window_s),
+                                      started_still)
         else:
             backward = BackwardPass(np.full_like(q_f, np.nan), np.full_like(c_f, np.nan), False, {},
                                  np.zeros(at.size, dtype=bool))
@@ -305,7 +306,10 @@ class StopSmoother:
         stop = rows[(rows[:, 0] >= first) & (rows[:, 0] <= last)]
         return stop[:, 4:7].mean(axis=0), np.diag(stop[:, 4:7].var(axis=0) / len(stop))
 
-    def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray) -> BackwardPass:
+    def _backward(self, rows: np.ndarray, at: np.ndarray, known_still: np.ndarray,
+                  forward_started_still: bool) -> BackwardPass:
+        """The segment run backwards from its stop. Its mount is aligned at its first pull-away (the approach to the
+        stop) only where the forward pass's could be, at a still start: the two are combined."""
         n = len(rows)
         t = rows[:, 0]
         t_back = t[0] + (t[-1] - t[::-1])
@@ -315,7 +319,8 @@ class StopSmoother:
         # whole detector windows, so it needs up to two more to span the calibration time)
         c = self.config
         config = replace(c, initial_speed=0.0, calibration=replace(
-            c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._stop_block_s))
+            c.calibration, max_wait_s=c.calibration.duration_s + 2.0 * self._stop_block_s),
+            nhc=replace(c.nhc, align_mount_yaw=c.nhc.align_mount_yaw and forward_started_still))
         estimator = StrapdownEstimator(config, time_reversed=True, smoother_pass=True)
         at_back = (n - 1 - at)[::-1]  # the shared states' samples in the reversed order, increasing
         shared, covariance = np.empty((at.size, SHARED_SIZE)), np.empty((at.size, SHARED_SIZE, SHARED_SIZE))

@@ -43,12 +43,12 @@ from .estimate import Estimate, FilterCounters, estimate_row
 from .filter_core import DONE, LEARN, NEEDS_PYTHON, NEW_FLOOR, ROW_SIZE, correct_in, has_room_in
 from .filter_loop import run_in
 from .stop_finder import CLOSE_AT_STOP, CLOSE_LONG
-from .filter_layout import (COUNTER_NAMES, GATED_NAMES, K_BAD_VALUES, K_CALIBRATING, K_GATED, K_NONPOSITIVE_DT,
-                            K_FLOOR_UPDATES, K_REINITIALISATIONS, K_SAMPLES, K_SPEED_UPDATES, U_SPEED, X_ACCEL_DENSITY,
-                            X_DRIVING_SIGN, X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC, X_LAST_STILL,
-                            X_LEVER, X_SMOOTHER_PASS, X_STARTED_STILL, X_T, array_field, arrays_view,
-                            backing_speed_of, hold_backing_speed, new_arena, pack_config, regrown, scalar_field,
-                            turn_tolerance_in)
+from .filter_layout import (COUNTER_NAMES, GATED_NAMES, K_BAD_VALUES, K_CALIBRATING, K_FLOOR_UPDATES, K_GATED,
+                            K_NONPOSITIVE_DT, K_REINITIALISATIONS, K_SAMPLES, K_SPEED_UPDATES, U_SPEED,
+                            X_ACCEL_DENSITY, X_DRIVING_SIGN, X_GYRO_DENSITY, X_HAS_FLOOR, X_INITIALISED, X_LAST_NHC,
+                            X_LAST_STILL, X_LEVER, X_MOUNT_ALIGNED, X_MOUNT_SLACK_DEG, X_SMOOTHER_PASS,
+                            X_STARTED_STILL, X_T, array_field, arrays_view, backing_speed_of, hold_backing_speed,
+                            new_arena, pack_config, regrown, scalar_field, turn_tolerance_in)
 from .health import FilterHealth
 from .measurements import forward_speed
 from .noise_adaptation import MovingStartLearner, still_start_densities
@@ -213,6 +213,7 @@ class StrapdownEstimator:
         self.initialised = True
         self.started_still = still and c.calibration.enabled
         self._last_still = self.started_still
+        self.arrays.scalars[X_MOUNT_ALIGNED] = self.arrays.scalars[X_MOUNT_SLACK_DEG] = 0.0
         self.recovery.restart()
         self.health.reset()
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from imu_velocity.perturbations import (PERTURBATIONS, add_biases, back_to_back, block_average, insert_idle,
-                                        jitter_and_drop, start_engine, start_moving, tilt_mount)
+                                        jitter_and_drop, start_engine, start_moving, tilt_mount,
+                                        turn_sideways)
 from imu_velocity.types import GRAVITY, GroundTruth, ImuSeries
 
 
@@ -63,6 +64,17 @@ def test_the_engine_starts_a_few_seconds_before_the_car_drives_off():
     assert np.all(noise[quiet] == 0.0)
     assert np.std(noise[running]) == pytest.approx(0.4, rel=0.05)
     assert np.std(started.gyro[running] - imu.gyro[running]) == pytest.approx(0.01, rel=0.05)
+
+
+def test_a_board_fitted_sideways_turns_forward_to_its_y_axis():
+    imu, truth = drive()
+    moving = (imu.t > 10.0) & (imu.t < 30.0)
+    push = imu.accel.copy()
+    push[moving, 0] += 1.0
+    turned, _ = turn_sideways(ImuSeries(imu.t, push, imu.gyro), truth, np.random.default_rng(4))
+    forward = turned.accel[moving].mean(0) - turned.accel[imu.t < 10.0].mean(0)
+    assert abs(forward[1]) > 0.95 and abs(forward[0]) < 0.2
+    np.testing.assert_allclose(np.linalg.norm(turned.accel, axis=1), np.linalg.norm(push, axis=1))
 
 
 def test_back_to_back_doubles_the_route():

@@ -143,6 +143,49 @@ def test_mount_yaw_is_estimated():
     assert math.degrees(est.mount_yaw) == pytest.approx(5.0, abs=1.0)
 
 
+@pytest.mark.parametrize('yaw_deg', [90.0, -80.0])
+def test_a_board_fitted_sideways_is_turned_at_the_first_pull_away(yaw_deg):
+    """The same car with the board's x axis pointing left or right of forward: the 10 deg prior of the mount's
+    yaw cannot reach it, and the car's forward acceleration reads as sliding (the speed held down, the mount
+    faulty). The first pull-away's direction turns the vehicle frame to it; the odometry still starts facing
+    along x, and the rest of the drive is that of the car's own frame."""
+    level = dataclasses.replace(drawn(4)[0], mount_rpy=np.zeros(3))
+    imu, truth = simulate(4, car=level)
+    rot = rot_z(-np.radians(yaw_deg))
+    turned = ImuSeries(imu.t, imu.accel @ rot.T, imu.gyro @ rot.T)
+    before_braking = int(np.searchsorted(imu.t, 50.0))
+    plain = StrapdownEstimator()
+    plain_rows = plain.run(imu.t[:before_braking], imu.accel[:before_braking], imu.gyro[:before_braking])
+    est = StrapdownEstimator()
+    rows = est.run(turned.t[:before_braking], turned.accel[:before_braking], turned.gyro[:before_braking])
+    assert est.counters.faults == 0
+    assert math.degrees(est.mount_yaw) == pytest.approx(yaw_deg, abs=5.0)
+    from imu_velocity.filter_core import R_HEADING, R_VB
+    driving = imu.t[:before_braking] > 20.0
+    np.testing.assert_allclose(rows[driving, R_VB], plain_rows[driving, R_VB], rtol=0.08, atol=0.2)
+    # the odometry faces as it did to within what the pull-away left of the mount yaw error
+    np.testing.assert_allclose(rows[driving, R_HEADING], plain_rows[driving, R_HEADING], atol=np.radians(10.0))
+
+    unaligned = StrapdownEstimator(dataclasses.replace(
+        EstimatorConfig(), nhc=dataclasses.replace(EstimatorConfig().nhc, align_mount_yaw=False)))
+    off = unaligned.run(turned.t[:before_braking], turned.accel[:before_braking], turned.gyro[:before_braking])
+    assert np.max(np.abs(off[driving, R_VB] - plain_rows[driving, R_VB])) > 2.0
+
+
+def test_a_car_reversing_off_its_still_start_keeps_its_mount():
+    """Backing out of a parking space moves the car backwards: that is no board fitted backwards."""
+    rate = 100.0
+    t = np.arange(int(20 * rate)) / rate
+    accel = np.tile([0.0, 0.0, GRAVITY], (t.size, 1)) + np.random.default_rng(2).normal(0.0, 0.02, (t.size, 3))
+    backing = (t >= 5.0) & (t < 7.0)
+    accel[backing, 0] -= 1.0
+    accel[(t >= 9.0) & (t < 11.0), 0] += 1.0
+    gyro = np.random.default_rng(3).normal(0.0, 0.001, (t.size, 3))
+    est = StrapdownEstimator()
+    est.run(t, accel, gyro)
+    assert abs(math.degrees(est.mount_yaw)) < 2.0
+
+
 def test_still_start_calibration_removes_biases():
     imu, truth = simulate(2, ideal=True)
     biased = ImuSeries(imu.t, imu.accel + [0.0, 0.0, 0.2], imu.gyro + np.radians([0.5, -0.3, 0.8]))
