@@ -290,7 +290,7 @@ def advance(a: FilterArrays, cfg: np.ndarray, t: float, accel: np.ndarray, gyro:
     if _step(a, cfg, t, clipped, gyro, dt, doubt, known_still):
         if _undo_late_zupts(a, cfg):
             a.counts[K_ZUPT_ROLLBACKS] += 1
-    align_mount(a, cfg)
+    align_mount(a, cfg, gyro)
     if cfg[C_HEALTH]:
         action = watch(a, cfg, t, clipped, gyro)
         if action != NO_ACTION:

@@ -21,13 +21,22 @@ import numpy as np
 from numba import njit
 
 from .filter_layout import (C_ALIGN_MOUNT, C_NHC_MIN_SPEED, X_DRIVING_SIGN, X_MOUNT_ALIGNED, X_MOUNT_SLACK_DEG,
-                            X_NHC_COUNT, X_STARTED_STILL, FilterArrays, vehicle_velocity_of)
+                            X_NHC_COUNT, X_STARTED_STILL, X_STILL_UNTIL, X_T, FilterArrays, vehicle_velocity_of)
 from .rollback import clear as clear_rollback
 
 __all__ = ['ALIGN_DOUBT_DEG', 'ALIGN_MIN_DEG', 'align_mount', 'turn_vehicle']
 
 ALIGN_MIN_DEG = 45.0
 """the least yaw error of the mount the first pull-away corrects, deg (the prior's 10° four times over)"""
+PROMPT_S = 3.0
+"""a pull-away's direction is weighed only if the speed reaches ``nhc.min_speed`` within this time of the last
+standstill, s: over a creep of tens of seconds at a few tenths of a metre a second the tilt's and the biases' errors
+build up a velocity of their own, and turn its direction; a later pull-away, after the next standstill, is weighed
+instead"""
+STRAIGHT_RATE = 0.1
+"""rad/s: a pull-away is weighed only while the vehicle turns slower than this (in a tight turn at a creep the sensor,
+ahead of the rear axle, slides sideways at the rate times the lever arm: a parking manoeuvre turns its velocity by
+tens of degrees); a later one is weighed instead"""
 FIRST_METRES = 5.0
 """within this distance of where its odometry frame began (a still start's first pull-away) the odometry frame turns
 with the vehicle's, so that the odometry starts facing along its x axis; further (a re-initialisation mid-drive) only
@@ -78,15 +87,21 @@ def turn_vehicle(a: FilterArrays, angle: float, odometry_too: bool) -> None:
 
 
 @njit(cache=True, inline='always')
-def align_mount(a: FilterArrays, cfg: np.ndarray) -> None:
-    """Once after a still start, at the first sample the filter's horizontal speed reaches ``nhc.min_speed``:
+def align_mount(a: FilterArrays, cfg: np.ndarray, gyro: np.ndarray) -> None:
+    """Once after a still start, at the first sample the filter's horizontal speed reaches ``nhc.min_speed`` promptly
+    after a standstill (:data:`PROMPT_S`) and not turning (:data:`STRAIGHT_RATE`; ``gyro``: the sample's rates):
     turn the vehicle frame to the velocity's direction if the mount's yaw is that far off (module docstring)."""
     s = a.scalars
     if s[X_MOUNT_ALIGNED] or not s[X_STARTED_STILL] or not cfg[C_ALIGN_MOUNT]:
         return
     w = vehicle_velocity_of(a.R, a.v, a.mount)
     forward, left = s[X_DRIVING_SIGN] * w[0], s[X_DRIVING_SIGN] * w[1]
-    if forward * forward + left * left < cfg[C_NHC_MIN_SPEED] ** 2:
+    if forward * forward + left * left < cfg[C_NHC_MIN_SPEED] ** 2 or s[X_T] - s[X_STILL_UNTIL] > PROMPT_S:
+        return
+    yaw_rate = 0.0
+    for i in range(3):
+        yaw_rate += a.mount[2, i] * (gyro[i] - a.bg[i])
+    if abs(yaw_rate) > STRAIGHT_RATE:
         return
     s[X_MOUNT_ALIGNED] = 1.0
     off = math.atan2(left, forward)
