@@ -213,6 +213,21 @@ def test_a_stop_that_shakes_more_than_the_still_start_becomes_the_floor():
     assert untracked.counters.floor_updates == 0
 
 
+def test_a_filter_faulted_by_the_engine_starting_still_takes_the_idle_for_its_floor():
+    """At 25 Hz the idle's samples against the quiet floor make the filter's innovations unreasonable at once: it is
+    faulty a second after the engine starts, and a faulty filter's speed is no evidence of standing. The idle
+    continues the standstill the filter last saw, and that is evidence enough (before: no new floor, 58 m/s)."""
+    t, accel, gyro = idling(130.0, 0.02, 0.002, rate=25.0, seed=6)
+    rng = np.random.default_rng(7)
+    engine = t >= 10.0
+    accel[engine] += rng.normal(0.0, 0.6, (int(engine.sum()), 3))
+    gyro[engine] += rng.normal(0.0, 0.01, (int(engine.sum()), 3))
+    est = StrapdownEstimator()
+    rows = est.run(t, accel, gyro)
+    assert est.counters.faults >= 1 and est.counters.floor_updates == 1
+    assert _max_speed_after(rows, t, 25.0) <= 0.05
+
+
 def test_a_noisy_cruise_teaches_the_floor_nothing():
     """The same engine, then a pull-away to 5 m/s and a steady cruise: a cruise on a noisy board reads like
     standing to a still stretch as loose as a still start, but the filter knows it is not slow."""
