@@ -129,8 +129,9 @@ class StillConfig:
         'later stops are judged against what the still start showed', low=0.0, high=10.0)
     track_floor: bool = param(
         True, 'a stop that shakes more than the still start did (the engine started after the logger, an idle that '
-        'changed) becomes the noise floor: a still stretch as loose as a still start, while the filter is slow, '
-        'sure of it and not faulty, for the calibration time, quieter than the driving before it')
+        'changed) becomes the noise floor: a still stretch as loose as a still start, while the filter is slow and '
+        'sure of it (a faulty filter: one that began within 1 s of its last standstill), for the calibration time, '
+        'quieter than the driving before it')
 
 
 @dataclass

@@ -8,11 +8,11 @@ zero-velocity update, no segment end for the smoother, the speed free to drift. 
 stretch as loose as a still start runs (``FilterArrays.relearn``: spread up to ``still.max_vibration``, block
 means agreeing within their own noise) while the filter is slow and not standing; once it has stood the
 calibration time, not turning, quieter than the driving before it, and shaking more than the floor allows, it
-is a standstill with a floor of its own (:func:`floor_due`). A faulty filter takes one only from a stretch that
-continues its last standstill (:data:`ADJOINING_S`): its speed is no evidence of standing, and a floor learnt on a
-steady cruise takes every cruise for a stop. That is the rule by which a
-start that was not still learns its first floor (:class:`imu_velocity.noise_adaptation.MovingStartLearner`),
-with the same margins (:func:`quiet_fraction`). Compiled (numba) over the filter's arrays. ROS-free.
+is a standstill with a floor of its own (:func:`floor_due`), by the margins with which a start that was not still
+learns its first floor (:func:`quiet_fraction`, :class:`imu_velocity.noise_adaptation.MovingStartLearner`). A
+faulty filter takes one only from a stretch that continues its last standstill (:data:`ADJOINING_S`): its speed is
+no evidence of standing, and a floor learnt on a steady cruise takes every cruise for a stop. Compiled (numba) over
+the filter's arrays. ROS-free.
 """
 
 from __future__ import annotations

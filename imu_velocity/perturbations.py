@@ -44,6 +44,12 @@ def _series(series: ImuSeries, t: np.ndarray, accel: np.ndarray, gyro: np.ndarra
     return replace(series, t=t, accel=accel, gyro=gyro, stamp_ns=None)
 
 
+def _turned(series: ImuSeries, angles: np.ndarray) -> ImuSeries:
+    """The sensor turned in the vehicle by the rotation vector ``angles`` (rad): its readings rotated with it."""
+    sensor_from_body = exp_so3(angles).T
+    return _series(series, series.t, series.accel @ sensor_from_body.T, series.gyro @ sensor_from_body.T)
+
+
 def longest_truth_stop(truth: GroundTruth, first: bool = True, min_s: float = 2.0,
                        speed: float = 0.05) -> tuple[float, float] | None:
     """(start, end) stamps of the first (or the longest) stretch the truth stands still for at least ``min_s``."""
@@ -103,8 +109,7 @@ def tilt_mount(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
                degrees: float = 4.0) -> tuple[ImuSeries, GroundTruth]:
     """A sensor taped on crooked: roll, pitch and yaw of up to ``degrees`` each, random signs."""
     angles = np.radians(degrees) * rng.uniform(0.6, 1.0, 3) * rng.choice([-1.0, 1.0], 3)
-    sensor_from_body = exp_so3(angles).T
-    return _series(series, series.t, series.accel @ sensor_from_body.T, series.gyro @ sensor_from_body.T), truth
+    return _turned(series, angles), truth
 
 
 def turn_sideways(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,
@@ -113,8 +118,7 @@ def turn_sideways(series: ImuSeries, truth: GroundTruth, rng: np.random.Generato
     ``degrees``/3 crooked in roll and pitch."""
     yaw = math.copysign(90.0, rng.choice([-1.0, 1.0])) + rng.uniform(-degrees, degrees)
     angles = np.radians(np.array([*(rng.uniform(-degrees, degrees, 2) / 3.0), yaw]))
-    sensor_from_body = exp_so3(angles).T
-    return _series(series, series.t, series.accel @ sensor_from_body.T, series.gyro @ sensor_from_body.T), truth
+    return _turned(series, angles), truth
 
 
 def add_biases(series: ImuSeries, truth: GroundTruth, rng: np.random.Generator,

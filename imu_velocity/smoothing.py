@@ -204,11 +204,16 @@ class StopSmoother:
                     taken_by_python, segment_ends)
             flush(ct.size)
 
+    def _standing_stretch(self) -> StillStretch:
+        """The samples' still stretch, judged against the forward pass's noise floor as it is now (the floor is
+        tracked at stops: :mod:`imu_velocity.floor_tracking`)."""
+        self._standing.floor = self.forward.noise_floor
+        return self._standing
+
     @property
     def _stop_block_s(self) -> float:
         """The still stretch's block length (the forward pass's noise floor sets it)."""
-        self._standing.floor = self.forward.noise_floor
-        return self._standing.block_s
+        return self._standing_stretch().block_s
 
     def _standing_for(self) -> float:
         """How long the samples have been one still stretch, not turning (s)."""
@@ -221,8 +226,7 @@ class StopSmoother:
         if self._rows.n == 0:
             return None
         if self._stop is None:
-            self._standing.floor = self.forward.noise_floor
-            self._standing.flush()
+            self._standing_stretch().flush()
         return self._close(ends_at_stop=self._stop is not None
                            or self._standing_for() >= self.config.calibration.duration_s)
 
